@@ -1,0 +1,15 @@
+"""lerobot_gcvrl: goal-conditioned visual RL for dexterous hands with limited demonstrations, as a LeRobot extension.
+
+Importing the package (LeRobot does it for you through the `lerobot_policy_gcvrl` shim) registers:
+- the gymnasium envs `lerobot_gcvrl/Adroit{Door,Hammer,Pen}GoalImage-v0` and LeRobot env type `gcvrl_adroit`;
+- the LeRobot policy type `gcvrl_tdmpc`.
+"""
+
+from lerobot_gcvrl.envs.rendering import configure_mujoco_gl
+
+# Must run before anything imports mujoco: MuJoCo fixes its GL backend at import time.
+configure_mujoco_gl()
+
+from lerobot_gcvrl.envs import configs as _env_configs  # noqa: E402,F401  (registers gcvrl_adroit)
+
+__version__ = "0.1.0"

@@ -1,0 +1,268 @@
+"""Goal-image Adroit env: gymnasium-robotics' AdroitHand{Door,Hammer,Pen}-v1 seen through a camera, with a goal image.
+
+Observations follow LeRobot's env conventions, so `lerobot.envs.utils.preprocess_observation` maps them to
+`observation.images.image`, `observation.images.goal` and `observation.state`:
+
+    {"pixels": {"image": HxWx3 uint8, "goal": HxWx3 uint8}, "agent_pos": float32 proprioception}
+
+Control follows MoDem: action repeat 2, fixed-length episodes (door 100, hammer 125, pen 50 agent steps), sparse
+reward `success - 1` per agent step. The simulator's dense reward is reported in `info["dense_reward"]` for analysis
+only (gymnasium-robotics 1.4.2 has a sign bug in its door/hammer palm terms; nothing here trains on it).
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+from typing import Any
+
+import gymnasium as gym
+import mujoco
+import numpy as np
+from gymnasium import spaces
+
+from lerobot_gcvrl.envs.camera import OffscreenCamera, load_model_with_cameras
+from lerobot_gcvrl.envs.tasks import SUCCESS_THRESHOLDS, TASKS, TaskSpec
+
+CONTROL_DT = 0.01  # frame_skip 5 x timestep 0.002 s of every Adroit model
+_ACTION_TOL = 1e-5  # float32 round-off of policies that clamp to [-1, 1]
+
+
+def _with_cameras(sim_class: type, max_size: int) -> type:
+    """Subclass of a gymnasium-robotics Adroit env whose model carries MoDem's view_1 camera."""
+
+    def _initialize_simulation(self):
+        model = load_model_with_cameras(self.fullpath, max_size)
+        return model, mujoco.MjData(model)
+
+    return type(f"{sim_class.__name__}WithCameras", (sim_class,), {"_initialize_simulation": _initialize_simulation})
+
+
+def load_goal_image(goal: str | Path | np.ndarray, size: int) -> np.ndarray:
+    """A user's goal image (PNG/JPEG path or HxWx3 uint8 array) as a size x size x 3 uint8 array."""
+    from PIL import Image, UnidentifiedImageError
+
+    if isinstance(goal, (str, Path)):
+        path = Path(goal)
+        if not path.is_file():
+            raise FileNotFoundError(f"Goal image file not found: {path}")
+        try:
+            with Image.open(path) as img:
+                goal = np.asarray(img.convert("RGB"))
+        except (UnidentifiedImageError, OSError) as exc:
+            raise ValueError(f"Goal image {path} is not a readable image file: {exc}") from exc
+    if not isinstance(goal, np.ndarray):
+        raise TypeError(f"Goal image must be a path or a numpy array, got {type(goal).__name__}.")
+    if goal.dtype != np.uint8:
+        raise ValueError(f"Goal image must be uint8 (0-255), got dtype {goal.dtype}.")
+    if goal.ndim != 3 or goal.shape[2] != 3:
+        raise ValueError(f"Goal image must be HxWx3 (RGB, channels last), got shape {goal.shape}.")
+    if goal.shape[:2] != (size, size):
+        goal = np.asarray(Image.fromarray(goal).resize((size, size), Image.Resampling.BILINEAR))
+    return np.ascontiguousarray(goal)
+
+
+class GoalImageAdroitEnv(gym.Env):
+    """One Adroit task with a goal image; see the module docstring for the observation and reward contract."""
+
+    metadata = {"render_modes": ["rgb_array"], "render_fps": 50}
+
+    def __init__(
+        self,
+        task: str = "door",
+        image_size: int = 84,
+        camera: str = "view_1",
+        action_repeat: int = 2,
+        episode_length: int | None = None,
+        success_threshold: str = "modem",
+        goal_image: str | Path | np.ndarray | None = None,
+        hide_target: bool = False,
+        render_mode: str | None = "rgb_array",
+        render_size: int | None = None,
+    ):
+        if task not in TASKS:
+            raise ValueError(f"Unknown task {task!r}; choose one of {sorted(TASKS)}.")
+        if success_threshold not in SUCCESS_THRESHOLDS:
+            raise ValueError(f"Unknown success_threshold {success_threshold!r}; choose one of {sorted(SUCCESS_THRESHOLDS)}.")
+        for name, value in (("image_size", image_size), ("action_repeat", action_repeat)):
+            if not isinstance(value, int) or value < 1:
+                raise ValueError(f"{name} must be a positive int, got {value!r}.")
+        if episode_length is not None and (not isinstance(episode_length, int) or episode_length < 1):
+            raise ValueError(f"episode_length must be a positive int or None, got {episode_length!r}.")
+        if render_mode not in (None, "rgb_array"):
+            raise ValueError(f"render_mode must be 'rgb_array' or None, got {render_mode!r}.")
+        if hide_target and task != "pen":
+            raise ValueError("hide_target only applies to the pen task (its visible target pen).")
+
+        self.spec_task: TaskSpec = TASKS[task]
+        self.task = task
+        self.task_description = self.spec_task.description
+        self.image_size, self.action_repeat = image_size, action_repeat
+        self.episode_length = episode_length or self.spec_task.episode_length
+        self.success_threshold = success_threshold
+        self.render_mode = render_mode
+        self.render_size = render_size or image_size
+        self.metadata = {**self.metadata, "render_fps": int(round(1.0 / (CONTROL_DT * action_repeat)))}
+
+        sim_class = _with_cameras(self.spec_task.sim_class, max(image_size, self.render_size))
+        self.sim = sim_class(reward_type="dense")
+        self.model, self.data = self.sim.model, self.sim.data
+        if hide_target:
+            target = mujoco.mj_name2id(self.model, mujoco.mjtObj.mjOBJ_BODY, "target")
+            self.model.geom_rgba[self.model.geom_bodyid == target, 3] = 0.0
+        self.camera_name = camera
+        self._camera = OffscreenCamera(self.model, task, camera, image_size, image_size)
+        self._video_camera = (
+            self._camera if self.render_size == image_size
+            else OffscreenCamera(self.model, task, camera, self.render_size, self.render_size)
+        )
+
+        self._fixed_goal = None if goal_image is None else load_goal_image(goal_image, image_size)
+        self._goal: np.ndarray | None = None
+        self._t: int | None = None  # agent steps into the episode; None before the first reset
+        self._sticky = False
+        self._frame: np.ndarray | None = None
+
+        action_dim = self.sim.action_space.shape[0]
+        self.action_space = spaces.Box(-1.0, 1.0, (action_dim,), np.float32)
+        img = spaces.Box(0, 255, (image_size, image_size, 3), np.uint8)
+        self.observation_space = spaces.Dict(
+            {
+                "pixels": spaces.Dict({"image": img, "goal": img}),
+                "agent_pos": spaces.Box(-np.inf, np.inf, (self.spec_task.state_dim,), np.float32),
+            }
+        )
+        self._state_layout = self._make_state_layout()
+
+    # ------------------------------------------------------------------------------------------- gym API
+    def reset(self, *, seed: int | None = None, options: dict[str, Any] | None = None):
+        super().reset(seed=seed)
+        # The inner env draws this episode's randomisation (door position, board height, pen target) from its seed.
+        self.sim.reset(seed=seed)
+        self._t, self._sticky = 0, False
+        self._goal = self._fixed_goal if self._fixed_goal is not None else self.render_goal_state()
+        obs = self._observation()
+        return obs, {"is_success": False, "success_sticky": False, **self.task_progress()}
+
+    def step(self, action):
+        if self._t is None:
+            raise RuntimeError("Call reset() before step().")
+        if self._t >= self.episode_length:
+            raise RuntimeError(f"The episode ended after {self.episode_length} steps; call reset().")
+        ctrl = self._validate_action(action)
+        dense = 0.0
+        for _ in range(self.action_repeat):
+            _, r, _, _, _ = self.sim.step(ctrl)
+            dense += float(r)
+        self._t += 1
+        progress = self.task_progress()
+        success = self.spec_task.success(progress, SUCCESS_THRESHOLDS[self.success_threshold])
+        self._sticky = self._sticky or success
+        reward = float(success) - 1.0  # MoDem's sparse reward, per agent step
+        truncated = self._t >= self.episode_length
+        info = {"is_success": success, "success_sticky": self._sticky, "dense_reward": dense, **progress}
+        return self._observation(), reward, False, truncated, info
+
+    def render(self) -> np.ndarray:
+        if self._video_camera is self._camera and self._frame is not None:
+            return self._frame.copy()
+        return self._video_camera.render(self.data)
+
+    def close(self) -> None:
+        self._camera.close()
+        self._video_camera.close()
+        self.sim.close()
+
+    # ------------------------------------------------------------------------------------------- goal image
+    @property
+    def goal_image(self) -> np.ndarray:
+        if self._goal is None:
+            raise RuntimeError("No goal image before the first reset().")
+        return self._goal
+
+    def set_goal_image(self, goal: str | Path | np.ndarray | None) -> None:
+        """Use this image (path or array) as the goal from now on; None goes back to rendered goal states."""
+        self._fixed_goal = None if goal is None else load_goal_image(goal, self.image_size)
+        if self._t is not None:
+            self._goal = self._fixed_goal if self._fixed_goal is not None else self.render_goal_state()
+
+    def render_goal_state(self) -> np.ndarray:
+        """Render this episode's goal state; the episode's own sim state is left exactly as it was."""
+        saved = self.get_sim_state()
+        self.spec_task.goal_state(self.sim)
+        mujoco.mj_forward(self.model, self.data)
+        frame = self._camera.render(self.data)
+        self.set_sim_state(saved)
+        return frame
+
+    def is_goal_state_successful(self) -> bool:
+        """Whether the task's success test holds in the goal state (used by tests and to check goal renders)."""
+        saved = self.get_sim_state()
+        self.spec_task.goal_state(self.sim)
+        mujoco.mj_forward(self.model, self.data)
+        ok = self.spec_task.success(self.task_progress(), SUCCESS_THRESHOLDS[self.success_threshold])
+        self.set_sim_state(saved)
+        return ok
+
+    # ------------------------------------------------------------------------------------------- sim state
+    def _make_state_layout(self) -> list[tuple[str, int]]:
+        layout = [("physics", mujoco.mj_stateSize(self.model, mujoco.mjtState.mjSTATE_INTEGRATION))]
+        for attr, body in self.spec_task.randomised:
+            layout.append((f"{body}.{attr}", getattr(self.model, attr).shape[1]))
+        return layout
+
+    @property
+    def sim_state_layout(self) -> list[tuple[str, int]]:
+        """(name, size) of each block of the flat sim-state vector: MuJoCo's mjSTATE_INTEGRATION state, then the
+        model fields randomised at reset."""
+        return list(self._state_layout)
+
+    @property
+    def sim_state_size(self) -> int:
+        return sum(n for _, n in self._state_layout)
+
+    def get_sim_state(self) -> np.ndarray:
+        """Full simulator state as one float64 vector (layout: `sim_state_layout`)."""
+        physics = np.empty(self._state_layout[0][1])
+        mujoco.mj_getState(self.model, self.data, physics, mujoco.mjtState.mjSTATE_INTEGRATION)
+        parts = [physics]
+        for attr, body in self.spec_task.randomised:
+            parts.append(getattr(self.model, attr)[self._body_id(body)].copy())
+        return np.concatenate(parts)
+
+    def set_sim_state(self, state: np.ndarray) -> None:
+        state = np.asarray(state, dtype=np.float64)
+        if state.shape != (self.sim_state_size,):
+            raise ValueError(f"Sim state must have shape ({self.sim_state_size},), got {state.shape}.")
+        n = self._state_layout[0][1]
+        for attr, body in self.spec_task.randomised:
+            size = getattr(self.model, attr).shape[1]
+            getattr(self.model, attr)[self._body_id(body)] = state[n : n + size]
+            n += size
+        mujoco.mj_setState(self.model, self.data, state[: self._state_layout[0][1]], mujoco.mjtState.mjSTATE_INTEGRATION)
+        mujoco.mj_forward(self.model, self.data)
+
+    def _body_id(self, name: str) -> int:
+        return mujoco.mj_name2id(self.model, mujoco.mjtObj.mjOBJ_BODY, name)
+
+    # ------------------------------------------------------------------------------------------- helpers
+    def task_progress(self) -> dict[str, float]:
+        """Privileged task measurements (door angle, nail distance, pen distance/orientation) for logs and experts."""
+        return self.spec_task.progress(self.sim)
+
+    def proprioception(self) -> np.ndarray:
+        return self.spec_task.proprioception(self.sim).astype(np.float32)
+
+    def _observation(self) -> dict:
+        self._frame = self._camera.render(self.data)
+        # Fresh arrays each step: callers keep observations (gymnasium contract).
+        return {"pixels": {"image": self._frame, "goal": self._goal.copy()}, "agent_pos": self.proprioception()}
+
+    def _validate_action(self, action) -> np.ndarray:
+        a = np.asarray(action, dtype=np.float64)
+        if a.shape != self.action_space.shape:
+            raise ValueError(f"Action must have shape {self.action_space.shape} for {self.task}, got {a.shape}.")
+        if not np.all(np.isfinite(a)):
+            raise ValueError(f"Action contains NaN or inf: {a}")
+        if np.any(np.abs(a) > 1.0 + _ACTION_TOL):
+            raise ValueError(f"Actions must lie in [-1, 1]; got min {a.min():.4f}, max {a.max():.4f}.")
+        return np.clip(a, -1.0, 1.0)

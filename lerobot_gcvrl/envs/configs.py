@@ -1,0 +1,83 @@
+"""LeRobot env type `gcvrl_adroit`: `lerobot-eval --env.type=gcvrl_adroit --env.task=door` and the train loops."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+from lerobot.configs import FeatureType, PolicyFeature
+from lerobot.envs.configs import EnvConfig
+from lerobot.utils.constants import ACTION, OBS_STATE
+
+from lerobot_gcvrl.envs import ACTION_DIMS, EPISODE_LENGTHS, GYM_IDS, STATE_DIMS
+
+CAMERAS = ("view_1", "fixed", "vil_camera", "free")
+SUCCESS_THRESHOLDS = ("modem", "gymnasium")
+IMAGE_KEY, GOAL_KEY = "observation.images.image", "observation.images.goal"
+
+
+@EnvConfig.register_subclass("gcvrl_adroit")
+@dataclass
+class GCVRLAdroitEnvConfig(EnvConfig):
+    task: str = "door"  # door | hammer | pen
+    fps: int = 50  # control rate: 1 / (0.01 s x action_repeat 2)
+    image_size: int = 84  # policy view, square; 224 for VIP-scale runs
+    camera: str = "view_1"  # MoDem's oblique view; also fixed | vil_camera | free (probe's per-task free camera)
+    action_repeat: int = 2  # as MoDem
+    episode_length: int | None = None  # agent steps; None = MoDem's (door 100, hammer 125, pen 50)
+    success_threshold: str = "modem"  # modem (door 1.0 rad, nail 0.02 m) | gymnasium (1.35 rad, 0.01 m)
+    goal_image: str | None = None  # PNG to use as goal for every episode; None = render each episode's goal state
+    hide_target: bool = False  # pen: hide the green target pen, so the goal is only in the goal image
+    render_size: int | None = None  # size of render() frames (eval videos); None = image_size
+    features: dict[str, PolicyFeature] = field(default_factory=dict)
+    features_map: dict[str, str] = field(default_factory=dict)
+
+    def __post_init__(self):
+        if self.task not in GYM_IDS:
+            raise ValueError(f"Unknown gcvrl_adroit task {self.task!r}; choose one of {sorted(GYM_IDS)}.")
+        if self.camera not in CAMERAS:
+            raise ValueError(f"Unknown camera {self.camera!r}; choose one of {list(CAMERAS)}.")
+        if self.success_threshold not in SUCCESS_THRESHOLDS:
+            raise ValueError(
+                f"Unknown success_threshold {self.success_threshold!r}; choose one of {list(SUCCESS_THRESHOLDS)}."
+            )
+        if self.image_size < 8:
+            raise ValueError(f"image_size must be >= 8, got {self.image_size}.")
+        if self.episode_length is None:
+            self.episode_length = EPISODE_LENGTHS[self.task]
+        size = (self.image_size, self.image_size, 3)
+        self.features = {
+            ACTION: PolicyFeature(type=FeatureType.ACTION, shape=(ACTION_DIMS[self.task],)),
+            "agent_pos": PolicyFeature(type=FeatureType.STATE, shape=(STATE_DIMS[self.task],)),
+            "pixels/image": PolicyFeature(type=FeatureType.VISUAL, shape=size),
+            "pixels/goal": PolicyFeature(type=FeatureType.VISUAL, shape=size),
+        }
+        # Must equal what lerobot.envs.utils.preprocess_observation makes of our {"pixels": {...}} dict.
+        self.features_map = {
+            ACTION: ACTION,
+            "agent_pos": OBS_STATE,
+            "pixels/image": IMAGE_KEY,
+            "pixels/goal": GOAL_KEY,
+        }
+
+    @property
+    def package_name(self) -> str:
+        return "lerobot_gcvrl"  # imported by create_envs (and vector-env workers) when the gym id is missing
+
+    @property
+    def gym_id(self) -> str:
+        return GYM_IDS[self.task]
+
+    @property
+    def gym_kwargs(self) -> dict:
+        return {
+            "image_size": self.image_size,
+            "camera": self.camera,
+            "action_repeat": self.action_repeat,
+            "episode_length": self.episode_length,
+            "success_threshold": self.success_threshold,
+            "goal_image": self.goal_image,
+            "hide_target": self.hide_target,
+            "render_mode": "rgb_array",
+            "render_size": self.render_size,
+            "max_episode_steps": self.episode_length,
+        }
