@@ -153,6 +153,10 @@ class GoalImageAdroitEnv(gym.Env):
         for _ in range(self.action_repeat):
             _, r, _, _, _ = self.sim.step(ctrl)
             dense += float(r)
+        # mj_step leaves positions one substep behind qpos; recompute them so that the frame, the proprioception and
+        # the success test all show the stored state (re-rendering a saved state then gives the same pixels). The
+        # dynamics are unchanged: the next mj_step recomputes everything from qpos, qvel and the warm start.
+        mujoco.mj_forward(self.model, self.data)
         self._t += 1
         progress = self.task_progress()
         success = self.spec_task.success(progress, SUCCESS_THRESHOLDS[self.success_threshold])
@@ -240,6 +244,7 @@ class GoalImageAdroitEnv(gym.Env):
             n += size
         mujoco.mj_setState(self.model, self.data, state[: self._state_layout[0][1]], mujoco.mjtState.mjSTATE_INTEGRATION)
         mujoco.mj_forward(self.model, self.data)
+        self._frame = None  # the cached camera frame no longer shows this state
 
     def _body_id(self, name: str) -> int:
         return mujoco.mj_name2id(self.model, mujoco.mjtObj.mjOBJ_BODY, name)

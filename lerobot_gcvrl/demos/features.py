@@ -1,0 +1,32 @@
+"""The LeRobotDataset layout of the demonstrations (recorded or imported), shared by writer, importers and tests."""
+
+from __future__ import annotations
+
+FPS = 50  # control rate: 1 / (0.01 s x action repeat 2)
+ROBOT_TYPE = "adroit_hand"
+IMAGE_KEY = "observation.images.image"
+GOAL_KEY = "observation.images.goal"
+STATE_KEY = "observation.state"
+# Not an observation.* key on purpose: LeRobot turns every observation.* float feature into a STATE policy input
+# (lerobot.utils.feature_utils.dataset_to_policy_features) and the learner must never see privileged sim state.
+# Keys outside observation./action are skipped by policies but kept in the dataset for re-rendering.
+SIM_STATE_KEY = "sim_state"
+META_FILE = "meta/gcvrl_demos.json"  # how the demos were made (seeds, expert settings, per-episode stats, layout)
+
+
+def demo_features(image_size: int, state_dim: int, action_dim: int, sim_state_size: int) -> dict:
+    image = {"dtype": "video", "shape": (image_size, image_size, 3), "names": ["height", "width", "channels"]}
+    return {
+        IMAGE_KEY: dict(image),
+        GOAL_KEY: dict(image),
+        STATE_KEY: {"dtype": "float32", "shape": (state_dim,), "names": [f"q{i}" for i in range(state_dim)]},
+        "action": {"dtype": "float32", "shape": (action_dim,), "names": [f"a{i}" for i in range(action_dim)]},
+        "next.reward": {"dtype": "float32", "shape": (1,), "names": None},
+        "next.success": {"dtype": "bool", "shape": (1,), "names": None},
+        "next.done": {"dtype": "bool", "shape": (1,), "names": None},
+        SIM_STATE_KEY: {"dtype": "float64", "shape": (sim_state_size,), "names": None},
+    }
+
+
+def default_repo_id(task: str) -> str:
+    return f"lerobot_gcvrl/gcvrl_adroit_{task}"

@@ -1,0 +1,110 @@
+"""True-simulator MPPI expert for the goal-image Adroit envs (it makes the demonstrations; the learner never plans here).
+
+Each agent step: save the env's full MuJoCo state, sample K action sequences around the current mean (Gaussian
+noise at a few knots, linearly interpolated over the H agent steps; the unperturbed mean is one of the K), roll
+each out on a planning copy of the model made after reset (the per-episode randomisation lives in the model),
+score it with the task's dense reward terms (`costs.py`), take the softmax-weighted mean, execute its first action
+through the env (same action repeat), shift the mean by one step.
+
+Settings measured on a 2-core CPU (shared/notes/adroit-probe.md): horizon 20 env steps, 64 samples, noise 0.3,
+temperature 10, 4 knots solved door and hammer. Here the horizon counts agent steps (action repeat 2), so
+horizon 10 looks as far ahead (0.2 s) as the probe's 20 env steps and costs the same per plan.
+"""
+
+from __future__ import annotations
+
+import copy
+from dataclasses import asdict, dataclass, field
+
+import mujoco
+import numpy as np
+
+from lerobot_gcvrl.experts.costs import PLANNING_REWARDS
+
+
+@dataclass
+class MPPIConfig:
+    horizon: int = 10  # agent steps looked ahead (x action repeat 2 = 0.2 s of simulated time)
+    num_samples: int = 64  # candidate sequences per step, the mean included
+    num_iterations: int = 1  # refinements per step (the probe solved door/hammer with 1)
+    noise_std: float = 0.3  # Gaussian noise at the knots, in the [-1, 1] action scale
+    temperature: float = 10.0  # weights exp(T (R - Rmax) / (Rmax - Rmin)): scale-free in the reward
+    num_knots: int = 4  # noise knots over the horizon, linearly interpolated (smooth candidates)
+    noslip_iterations: int = 0  # planning copy only (env keeps 20): ~1.4x faster rollouts, plans still transfer
+    discount: float = 1.0  # weight gamma^t of the t-th planning reward
+
+    @classmethod
+    def for_task(cls, task: str, **overrides) -> "MPPIConfig":
+        """The settings that solved each task in the probe (pen: longer horizon, smaller noise)."""
+        base = {"door": {}, "hammer": {}, "pen": {"horizon": 15, "noise_std": 0.15}}[task]
+        return cls(**{**base, **overrides})
+
+    def to_dict(self) -> dict:
+        return asdict(self)
+
+
+@dataclass
+class MPPIExpert:
+    """MPPI on the true simulator. Call `reset(env)` after every `env.reset()`, then `act(env)` each step."""
+
+    task: str
+    config: MPPIConfig = field(default_factory=MPPIConfig)
+    seed: int | None = None
+
+    def __post_init__(self):
+        if self.task not in PLANNING_REWARDS:
+            raise ValueError(f"No planning reward for task {self.task!r}; choose one of {sorted(PLANNING_REWARDS)}.")
+        c = self.config
+        if c.horizon < 1 or c.num_samples < 1 or c.num_iterations < 1 or c.num_knots < 2:
+            raise ValueError(f"Invalid MPPI settings: {c}")
+        self._rng = np.random.default_rng(self.seed)
+        self._model: mujoco.MjModel | None = None
+
+    def reset(self, env, seed: int | None = None) -> None:
+        """Make the planning copy of this episode's model and a zero mean sequence."""
+        if seed is not None:
+            self._rng = np.random.default_rng(seed)
+        self._model = copy.deepcopy(env.model)
+        self._model.opt.noslip_iterations = self.config.noslip_iterations
+        self._data = mujoco.MjData(self._model)
+        self._reward = PLANNING_REWARDS[self.task](self._model)
+        self._act_mean = np.asarray(env.sim.act_mean, dtype=np.float64)
+        self._act_rng = np.asarray(env.sim.act_rng, dtype=np.float64)
+        self._nstep = env.sim.frame_skip * env.action_repeat  # physics steps per agent step
+        self._state_spec = mujoco.mjtState.mjSTATE_INTEGRATION
+        self._state = np.empty(mujoco.mj_stateSize(self._model, self._state_spec))
+        self._mean = np.zeros((self.config.horizon, env.action_space.shape[0]))
+        # Linear interpolation from knots to steps: (H, num_knots) matrix.
+        h, k = self.config.horizon, self.config.num_knots
+        t = np.linspace(0.0, k - 1.0, h) if h > 1 else np.zeros(1)
+        self._interp = np.maximum(0.0, 1.0 - np.abs(t[:, None] - np.arange(k)[None, :]))
+
+    def act(self, env) -> np.ndarray:
+        """The next action in [-1, 1] (float32) for `env`'s current state; env's state is left untouched."""
+        if self._model is None:
+            raise RuntimeError("Call expert.reset(env) after env.reset() first.")
+        mujoco.mj_getState(env.model, env.data, self._state, self._state_spec)
+        c = self.config
+        for _ in range(c.num_iterations):
+            knots = self._rng.normal(0.0, c.noise_std, (c.num_samples, c.num_knots, self._mean.shape[1]))
+            knots[0] = 0.0  # the current mean is always a candidate
+            candidates = np.clip(self._mean[None] + np.einsum("hk,nka->nha", self._interp, knots), -1.0, 1.0)
+            returns = np.array([self._rollout(seq) for seq in candidates])
+            spread = max(returns.max() - returns.min(), 1e-8)
+            weights = np.exp(c.temperature * (returns - returns.max()) / spread)
+            self._mean = np.einsum("n,nha->ha", weights / weights.sum(), candidates)
+        action = self._mean[0].copy()
+        self._mean = np.concatenate([self._mean[1:], self._mean[-1:]])
+        self.last_return = float(returns.max())
+        return np.clip(action, -1.0, 1.0).astype(np.float32)
+
+    def _rollout(self, actions: np.ndarray) -> float:
+        model, data = self._model, self._data
+        mujoco.mj_setState(model, data, self._state, self._state_spec)
+        total, gamma = 0.0, 1.0
+        for a in actions:
+            data.ctrl[:] = self._act_mean + a * self._act_rng
+            mujoco.mj_step(model, data, nstep=self._nstep)
+            total += gamma * self._reward(data)
+            gamma *= self.config.discount
+        return total
