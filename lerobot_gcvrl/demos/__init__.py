@@ -1,0 +1,1 @@
+"""Demonstrations as LeRobotDatasets: recording from the MPPI expert, dataset card, hub push, importers."""

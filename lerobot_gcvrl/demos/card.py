@@ -1,0 +1,130 @@
+"""Dataset card (README.md, the hub's dataset-card form) of a demo dataset, built from its meta/gcvrl_demos.json."""
+
+from __future__ import annotations
+
+import json
+
+from lerobot_gcvrl.demos.features import GOAL_KEY, IMAGE_KEY, SIM_STATE_KEY, STATE_KEY
+
+TAGS = ["LeRobot", "adroit", "dexterous-manipulation", "goal-conditioned", "gcvrl", "mujoco"]
+
+_SIM_STATE_TEXT = {
+    "door": "`frame.body_pos` is the door frame position (drawn at reset).",
+    "hammer": "`nail_board.body_pos` is the nail board position (its height is drawn at reset).",
+    "pen": "`target.body_quat` is the target pen orientation (drawn at reset).",
+}
+
+PEN_BIAS = (
+    "**Bias of the pen demos.** The expert reaches only targets that need less than about 90 degrees of rotation "
+    "(initial pen/target axis dot > 0); seeds with larger rotations fail and are skipped (listed under failed "
+    "seeds). The kept demos' targets are therefore biased toward smaller rotations than the task's distribution. "
+    "After success the pen may drift out of the success region before the episode ends (success is sticky, as in "
+    "MoDem)."
+)
+
+
+def _expert_text(meta: dict) -> str:
+    e = meta["expert"]
+    planning = {
+        "door": "D4RL's dense door reward with the palm-to-handle sign fixed (gymnasium-robotics 1.4.2 has +0.1 |palm - handle|; "
+                "D4RL and gymnasium-robotics >= 1.4.3 use -0.1)",
+        "hammer": "D4RL's dense hammer reward (palm sign fixed) plus shaping -1.0 |palm - hammer| + 2 min(hammer_z, 0.08) "
+                  "- 3 |head - nail| - 40 |nail - goal|",
+        "pen": "gymnasium's dense pen reward plus shaping -10 dist - 200 max(dist - 0.06, 0) + dot - 0.2 |v_pen| "
+               "- 20 [pen_z < 0.15]; an episode is abandoned as soon as the pen is dropped",
+    }[meta["task"]]
+    return (
+        "The demonstrations come from a sampling-based MPC expert (MPPI) that plans on the true MuJoCo simulator "
+        "with privileged state (the learner never sees it). Each agent step it saves the full MuJoCo state, rolls "
+        f"{e['num_samples']} candidate action sequences of {e['horizon']} agent steps (action repeat 2, so "
+        f"{2 * e['horizon'] * 0.01:.2f} s) out on a planning copy of the episode's model (made after reset; "
+        f"noslip_iterations {e['noslip_iterations']} there), perturbs the mean with Gaussian noise (std "
+        f"{e['noise_std']}) at {e['num_knots']} knots linearly interpolated over the horizon (the unperturbed mean "
+        f"is one candidate), weights candidates by exp({e['temperature']} (R - Rmax) / (Rmax - Rmin)), "
+        f"{e['num_iterations']} iteration(s), executes the first action through the env's action repeat 2 and "
+        f"shifts the mean. Planning reward: {planning}.\n\n"
+        "Seeds are tried in order; only successful episodes are kept (success at any step, MoDem's sticky episode "
+        "success), and every kept episode runs the env's full episode length so it matches online episodes."
+    )
+
+
+def dataset_description(meta: dict) -> str:
+    task = meta["task"]
+    source = meta.get("source", "mppi_expert")
+    eps = meta["episodes"]
+    lines = [
+        f"Goal-conditioned Adroit **{task}** demonstrations for lerobot_gcvrl ({len(eps)} episodes, "
+        f"{sum(e['length'] for e in eps)} frames at {meta['fps']} fps = control rate, action repeat 2).",
+        "",
+        f"Task string: \"{meta['task_description']}\"",
+        "",
+        "## How the demos were made",
+        "",
+    ]
+    if source == "mppi_expert":
+        lines.append(_expert_text(meta))
+    else:
+        lines.append(
+            f"Imported from {source} demonstration files ({meta.get('import_source', '')}); every frame was "
+            "re-rendered from the stored simulator state with lerobot_gcvrl's camera. Rewards and success flags "
+            "were recomputed from the restored states with the env's success test."
+        )
+    lines += [
+        "",
+        f"- env: `lerobot_gcvrl.envs.adroit.GoalImageAdroitEnv(task={task!r}, image_size={meta['image_size']}, "
+        f"camera={meta['camera']!r}, success_threshold={meta['success_threshold']!r})`, episode length "
+        f"{meta['episode_length']} agent steps",
+    ]
+    if "failed_seeds" in meta:
+        lines.append(f"- failed (skipped) seeds: {meta['failed_seeds'] or 'none'}")
+    if task == "pen" and source == "mppi_expert":
+        lines += ["", PEN_BIAS]
+    lines += ["", "## Episodes", "",
+              "| episode | seed | length | first success (agent step) | success steps | final success | wall time (s) |",
+              "|---|---|---|---|---|---|---|"]
+    for i, e in enumerate(eps):
+        lines.append(f"| {i} | {e.get('seed', '-')} | {e['length']} | {e['first_success']} | {e['success_steps']} | "
+                     f"{e['final_success']} | {e.get('wall_time_s', '-')} |")
+    layout = meta["sim_state_layout"]
+    offsets, n = [], 0
+    for name, size in layout:
+        offsets.append(f"`{name}` [{n}:{n + size}]")
+        n += size
+    lines += [
+        "", "## Features", "",
+        f"- `{IMAGE_KEY}`: camera image before the action (video, {meta['image_size']} px, uint8 RGB)",
+        f"- `{GOAL_KEY}`: the episode's goal image, the same in every frame (video)",
+        f"- `{STATE_KEY}`: proprioception (float32, MoDem's slice of the state)",
+        "- `action`: float32 in [-1, 1]",
+        "- `next.reward`: sparse reward success - 1 after the action; `next.success`: success after the action; "
+        "`next.done`: last frame of the episode",
+        f"- `{SIM_STATE_KEY}`: full simulator state the frame was rendered from (float64, {n} values). Deliberately "
+        "not an `observation.*` key: LeRobot feeds every `observation.*` vector to policies as state, and this is "
+        "privileged. Layout: " + ", ".join(offsets) + ". `physics` is MuJoCo's `mjSTATE_INTEGRATION` state "
+        "(`mj_getState`); " + _SIM_STATE_TEXT[task] + " Restore with `GoalImageAdroitEnv.set_sim_state(vec)` to "
+        "re-render a frame at any camera or size.",
+        "",
+        "## Loading",
+        "",
+        "```python",
+        "from lerobot.datasets.lerobot_dataset import LeRobotDataset",
+        f"ds = LeRobotDataset(\"{meta.get('repo_id', 'lerobot_gcvrl/gcvrl_adroit_' + task)}\", "
+        f"root=\"datasets/gcvrl_adroit_{task}\",",
+        "                    delta_timestamps={\"action\": [i / 50 for i in range(5)]})",
+        "```",
+    ]
+    return "\n".join(lines)
+
+
+def dataset_card(repo_id: str, meta: dict, info: dict | None = None) -> str:
+    """The full README.md: hub card metadata + LeRobot's card template with our description."""
+    from lerobot.datasets.utils import create_lerobot_dataset_card
+
+    card = create_lerobot_dataset_card(tags=TAGS[1:], dataset_info=None, license="apache-2.0", repo_id=repo_id,
+                                       dataset_description=dataset_description({**meta, "repo_id": repo_id}))
+    text = str(card)
+    if info is not None:
+        info = info if isinstance(info, dict) else info.to_dict()
+        structure = f"[meta/info.json](meta/info.json):\n```json\n{json.dumps(info, indent=4)}\n```\n"
+        text = text.replace("## Dataset Structure\n\n[More Information Needed]", f"## Dataset Structure\n\n{structure}")
+    return text

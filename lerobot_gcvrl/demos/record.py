@@ -1,0 +1,151 @@
+"""Record expert demonstrations into a LeRobotDataset, resumably, one staged file per episode.
+
+`record_demos` runs episodes seed after seed (start_seed, start_seed + 1, ...) until `num_episodes` successful
+ones exist. Every finished episode is staged at once in `staging_dir` (seed_XXXXX.npz for successes with all
+frames, seed_XXXXX.json for failures, so a rerun skips them too); an interrupted run resumes where it stopped and
+loses at most the episode in flight. When enough successes are staged the dataset is (re)written from them.
+"""
+
+from __future__ import annotations
+
+import json
+import logging
+import os
+import time
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+
+from lerobot_gcvrl.demos.episodes import Episode, write_dataset
+from lerobot_gcvrl.demos.features import FPS, default_repo_id
+
+log = logging.getLogger(__name__)
+
+
+@dataclass
+class RecordConfig:
+    task: str = "door"
+    num_episodes: int = 5  # successful episodes to keep
+    root: Path | None = None  # dataset folder; default datasets/gcvrl_adroit_<task>
+    repo_id: str | None = None  # default lerobot_gcvrl/gcvrl_adroit_<task>
+    staging_dir: Path | None = None  # per-episode staging; default ~/.cache/lerobot_gcvrl/staging/<root name>
+    start_seed: int = 0
+    max_attempts: int = 20  # seeds tried at most before giving up
+    image_size: int = 224  # recorded size (VIP uses 224; policies resize)
+    camera: str = "view_1"
+    success_threshold: str = "modem"
+    episode_length: int | None = None  # None: the task's MoDem length (door 100, hammer 125, pen 50)
+    vcodec: str = "libsvtav1"
+    expert: dict = field(default_factory=dict)  # MPPIConfig overrides, e.g. {"num_samples": 16}
+    require_success: bool = True  # keep only successful episodes (False: keep all; for tests and debugging)
+    progress: bool = True
+
+    def resolved(self) -> "RecordConfig":
+        name = f"gcvrl_adroit_{self.task}"
+        root = Path(self.root) if self.root is not None else Path("datasets") / name
+        staging = self.staging_dir
+        if staging is None:
+            base = Path(os.environ.get("XDG_CACHE_HOME", Path.home() / ".cache"))
+            staging = base / "lerobot_gcvrl" / "staging" / root.name
+        return RecordConfig(**{**self.__dict__, "root": root, "staging_dir": Path(staging),
+                               "repo_id": self.repo_id or default_repo_id(self.task)})
+
+
+def run_episode(env, expert, seed: int, abort_on_drop: bool = True) -> Episode:
+    """One full-length expert episode from `env.reset(seed=seed)` (pen: stops early once the pen is dropped)."""
+    from lerobot_gcvrl.experts.costs import pen_dropped
+
+    t0 = time.perf_counter()
+    obs, _ = env.reset(seed=seed)
+    expert.reset(env, seed=seed)
+    goal = env.goal_image.copy()
+    images, states, actions, rewards, successes, sims = [], [], [], [], [], []
+    aborted = False
+    for _ in range(env.episode_length):
+        images.append(obs["pixels"]["image"])
+        states.append(obs["agent_pos"])
+        sims.append(env.get_sim_state())
+        action = expert.act(env)
+        obs, reward, _, _, info = env.step(action)
+        actions.append(action)
+        rewards.append(reward)
+        successes.append(info["is_success"])
+        if abort_on_drop and env.task == "pen" and pen_dropped(env.model, env.data) and not any(successes):
+            aborted = True
+            break
+    return Episode(
+        images=np.stack(images), goal=goal, state=np.stack(states).astype(np.float32),
+        action=np.stack(actions).astype(np.float32), reward=np.asarray(rewards, np.float32),
+        success=np.asarray(successes, bool), sim_state=np.stack(sims),
+        info={"seed": int(seed), "wall_time_s": round(time.perf_counter() - t0, 1), "aborted": aborted,
+              "source": "mppi_expert"},
+    )
+
+
+def _staged(staging: Path) -> dict[int, Path]:
+    out = {}
+    for p in sorted(staging.glob("seed_*")):
+        if p.suffix in (".npz", ".json") and not p.name.endswith(".tmp.npz"):
+            out[int(p.stem.split("_")[1])] = p
+    return out
+
+
+def record_demos(cfg: RecordConfig) -> Path:
+    """Record until `cfg.num_episodes` successful episodes are staged, then write the dataset at `cfg.root`."""
+    import lerobot_gcvrl  # noqa: F401  (MUJOCO_GL before mujoco)
+    from tqdm import tqdm
+
+    from lerobot_gcvrl.envs.adroit import GoalImageAdroitEnv
+    from lerobot_gcvrl.experts.mppi import MPPIConfig, MPPIExpert
+
+    cfg = cfg.resolved()
+    cfg.staging_dir.mkdir(parents=True, exist_ok=True)
+    env = GoalImageAdroitEnv(task=cfg.task, image_size=cfg.image_size, camera=cfg.camera,
+                             episode_length=cfg.episode_length, success_threshold=cfg.success_threshold)
+    expert_cfg = MPPIConfig.for_task(cfg.task, **cfg.expert)
+    expert = MPPIExpert(cfg.task, expert_cfg)
+    settings = {"task": cfg.task, "image_size": cfg.image_size, "camera": cfg.camera,
+                "success_threshold": cfg.success_threshold, "episode_length": env.episode_length,
+                "expert": expert_cfg.to_dict()}
+    settings_file = cfg.staging_dir / "settings.json"
+    if settings_file.exists() and json.loads(settings_file.read_text()) != settings:
+        raise ValueError(f"Staging dir {cfg.staging_dir} holds episodes recorded with other settings "
+                         f"({settings_file}); use another --staging-dir or delete it.")
+    settings_file.write_text(json.dumps(settings, indent=2))
+
+    staged = _staged(cfg.staging_dir)
+    successes = [s for s, p in staged.items() if p.suffix == ".npz"]
+    bar = tqdm(total=cfg.num_episodes, initial=min(len(successes), cfg.num_episodes), desc=f"{cfg.task} demos",
+               unit="demo", disable=not cfg.progress)
+    seed, tried = cfg.start_seed, 0
+    try:
+        while len(successes) < cfg.num_episodes:
+            if tried >= cfg.max_attempts:
+                raise RuntimeError(f"Only {len(successes)}/{cfg.num_episodes} successful {cfg.task} episodes after "
+                                   f"{tried} seeds from {cfg.start_seed}; raise --max-attempts or change the expert.")
+            if seed not in staged:
+                ep = run_episode(env, expert, seed)
+                s = ep.summary()
+                log.info("seed %d: success=%s first=%s (%.0f s)", seed, ep.successful, s["first_success"],
+                         s["wall_time_s"])
+                bar.set_postfix(seed=seed, ok=ep.successful, first=s["first_success"], sec=s["wall_time_s"])
+                if (ep.successful or not cfg.require_success) and not ep.info["aborted"]:
+                    ep.save(cfg.staging_dir / f"seed_{seed:05d}.npz")
+                    successes.append(seed)
+                    bar.update(1)
+                else:
+                    (cfg.staging_dir / f"seed_{seed:05d}.json").write_text(json.dumps(s))
+            seed += 1
+            tried += 1
+    finally:
+        bar.close()
+        env.close()
+
+    staged = _staged(cfg.staging_dir)
+    keep = sorted(successes)[: cfg.num_episodes]
+    episodes = [Episode.load(staged[s]) for s in keep]
+    failed = [json.loads(p.read_text()) for s, p in staged.items() if p.suffix == ".json" and s < max(keep)]
+    metadata = {**settings, "fps": FPS, "sim_state_layout": env.sim_state_layout,
+                "task_description": env.task_description, "failed_seeds": [f["seed"] for f in failed]}
+    return write_dataset(episodes, cfg.root, cfg.repo_id, env.task_description, metadata, cfg.vcodec)

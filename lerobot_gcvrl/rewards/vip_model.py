@@ -1,0 +1,308 @@
+"""The VIP encoder phi (Ma et al. 2023) and one loader for every place its weights can come from.
+
+Architecture (official): torchvision ResNet-50 whose fc is replaced by Linear(2048, 1024); phi(s) is the 1024-d
+output for a normalised 224 x 224 RGB image. In-domain encoders use the same module with a smaller ResNet and
+input size (see vip_training.py).
+
+Weight formats read by `load_vip_encoder`:
+- official: a torch file `model.pt` whose key 'vip' holds the state dict of `nn.DataParallel(VIP)` (keys
+  'module.convnet.*'), with the Hydra `config.yaml` beside it (`agent.size`, `agent.hidden_dim`);
+- in-domain: `model.safetensors` (keys 'convnet.*') + `config.json` written by `save_vip_encoder`.
+
+Sources: a local file or folder; "official" (the official URL, through torch.hub's cache folder, also finding
+VIP's own cache ~/.vip/resnet50/); or a Hugging Face Hub repo id "owner/name" holding either format.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import socket
+import urllib.parse
+from dataclasses import asdict, dataclass, field
+from pathlib import Path
+
+import numpy as np
+import torch
+import torchvision
+from torch import nn
+
+from lerobot_gcvrl.rewards.preprocessing import Layout, preprocess
+
+OFFICIAL_MODEL_URL = "https://pytorch.s3.amazonaws.com/models/rl/vip/model.pt"
+OFFICIAL_CONFIG_URL = "https://pytorch.s3.amazonaws.com/models/rl/vip/config.yaml"
+VIP_HOME_CACHE = Path("~/.vip/resnet50").expanduser()  # where VIP's own load_vip() keeps model.pt/config.yaml
+FORMAT_NAME = "lerobot_gcvrl.vip_encoder"
+FORMAT_VERSION = 1
+RESNET_FEATURES = {18: 512, 34: 512, 50: 2048}
+
+
+class VIPWeightsUnavailableError(RuntimeError):
+    """VIP weights could not be obtained (offline, unreachable URL, missing hub files)."""
+
+
+@dataclass
+class VIPEncoderConfig:
+    # ResNet depth of the backbone: 50 is the official VIP; 18 (or 34) for in-domain encoders trained on a CPU.
+    size: int = 50
+    # Embedding dimension: the Linear layer that replaces the ResNet's fc (official: 1024).
+    hidden_dim: int = 1024
+    # Side of the square input the encoder sees; frames of another size are resized + centre-cropped to it.
+    input_size: int = 224
+    # Free-form provenance (training config, data) kept with in-domain checkpoints.
+    extra: dict = field(default_factory=dict)
+
+    def __post_init__(self):
+        if self.size not in RESNET_FEATURES:
+            raise ValueError(f"VIP backbone size must be one of {sorted(RESNET_FEATURES)}, got {self.size!r}.")
+        if self.hidden_dim < 1 or self.input_size < 16:
+            raise ValueError(f"Bad VIP encoder config: hidden_dim={self.hidden_dim}, input_size={self.input_size}.")
+
+
+class VIPEncoder(nn.Module):
+    """phi: uint8 frames -> embeddings. `forward` takes already preprocessed float NCHW input."""
+
+    def __init__(self, config: VIPEncoderConfig | None = None):
+        super().__init__()
+        self.config = config or VIPEncoderConfig()
+        resnet = getattr(torchvision.models, f"resnet{self.config.size}")
+        self.convnet = resnet(weights=None)
+        self.convnet.fc = nn.Linear(RESNET_FEATURES[self.config.size], self.config.hidden_dim)
+
+    @property
+    def device(self) -> torch.device:
+        return next(self.parameters()).device
+
+    def forward(self, x: torch.Tensor) -> torch.Tensor:
+        return self.convnet(x)
+
+    def embed(
+        self, frames: np.ndarray | torch.Tensor, layout: Layout = "NHWC", batch_size: int = 64
+    ) -> torch.Tensor:
+        """Embeddings (N, hidden_dim) of uint8 frames, in batches of `batch_size`, under inference mode, eval mode."""
+        if batch_size < 1:
+            raise ValueError(f"batch_size must be >= 1, got {batch_size}.")
+        was_training = self.training
+        self.eval()
+        try:
+            with torch.inference_mode():
+                out = [
+                    self(preprocess(frames[i : i + batch_size], self.config.input_size, layout, self.device))
+                    for i in range(0, len(frames), batch_size)
+                ]
+        finally:
+            self.train(was_training)
+        if not out:
+            raise ValueError("No frames to embed.")
+        return torch.cat(out)
+
+
+# ----------------------------------------------------------------------------------------------- saving
+def official_state_dict(encoder: VIPEncoder) -> dict[str, torch.Tensor]:
+    """The encoder's weights keyed as VIP's released checkpoint is (DataParallel: 'module.convnet.*')."""
+    return {f"module.{k}": v for k, v in encoder.state_dict().items()}
+
+
+def save_official_format(encoder: VIPEncoder, folder: str | Path) -> Path:
+    """Write `model.pt` ({'vip': DataParallel state dict}) + `config.yaml` as VIP's release does (used by tests)."""
+    import yaml
+
+    folder = Path(folder)
+    folder.mkdir(parents=True, exist_ok=True)
+    torch.save({"vip": official_state_dict(encoder)}, folder / "model.pt")
+    agent = {"_target_": "vip.VIP", "size": encoder.config.size, "hidden_dim": encoder.config.hidden_dim}
+    (folder / "config.yaml").write_text(yaml.safe_dump({"agent": agent}))
+    return folder / "model.pt"
+
+
+def save_vip_encoder(encoder: VIPEncoder, folder: str | Path) -> Path:
+    """Write an in-domain checkpoint: `model.safetensors` + `config.json` (read back by load_vip_encoder)."""
+    from safetensors.torch import save_file
+
+    folder = Path(folder)
+    folder.mkdir(parents=True, exist_ok=True)
+    state = {k: v.detach().cpu().contiguous() for k, v in encoder.state_dict().items()}
+    save_file(state, folder / "model.safetensors")
+    config = {"format": FORMAT_NAME, "version": FORMAT_VERSION, **asdict(encoder.config)}
+    (folder / "config.json").write_text(json.dumps(config, indent=2))
+    return folder
+
+
+# ----------------------------------------------------------------------------------------------- loading
+def _strip_prefix(state: dict[str, torch.Tensor]) -> dict[str, torch.Tensor]:
+    out = {}
+    for key, value in state.items():
+        if key.startswith("module."):
+            key = key[len("module.") :]
+        out[key] = value
+    return out
+
+
+def _read_official_config(path: Path | None) -> VIPEncoderConfig:
+    if path is None or not path.is_file():
+        return VIPEncoderConfig()  # the released model: ResNet-50, 1024-d
+    import yaml
+
+    cfg = yaml.safe_load(path.read_text()) or {}
+    agent = cfg.get("agent", cfg) if isinstance(cfg, dict) else {}
+    return VIPEncoderConfig(size=int(agent.get("size", 50)), hidden_dim=int(agent.get("hidden_dim", 1024)))
+
+
+def _load_official_file(model_path: Path, config_path: Path | None, device) -> VIPEncoder:
+    try:
+        payload = torch.load(model_path, map_location="cpu", weights_only=True)
+    except Exception as exc:  # a pickle that needs code, or not a torch file at all
+        raise ValueError(f"{model_path} is not a loadable VIP checkpoint (torch.load weights_only): {exc}") from exc
+    if not isinstance(payload, dict) or "vip" not in payload:
+        keys = list(payload)[:5] if isinstance(payload, dict) else type(payload).__name__
+        raise ValueError(f"{model_path}: expected VIP's format, a dict with key 'vip'; got {keys}.")
+    encoder = VIPEncoder(_read_official_config(config_path))
+    _load_state(encoder, _strip_prefix(payload["vip"]), model_path)
+    return encoder.to(device)
+
+
+def _load_safetensors_file(model_path: Path, device) -> VIPEncoder:
+    from safetensors.torch import load_file
+
+    config_path = model_path.with_name("config.json")
+    if not config_path.is_file():
+        raise FileNotFoundError(f"{model_path} needs its config.json beside it.")
+    raw = json.loads(config_path.read_text())
+    if raw.get("format") != FORMAT_NAME:
+        raise ValueError(f"{config_path} is not a {FORMAT_NAME} config (format={raw.get('format')!r}).")
+    names = {"size", "hidden_dim", "input_size", "extra"}
+    encoder = VIPEncoder(VIPEncoderConfig(**{k: v for k, v in raw.items() if k in names}))
+    _load_state(encoder, _strip_prefix(load_file(model_path)), model_path)
+    return encoder.to(device)
+
+
+def _load_state(encoder: VIPEncoder, state: dict, where: Path) -> None:
+    missing, unexpected = encoder.load_state_dict(state, strict=False)
+    if missing or unexpected:
+        raise ValueError(
+            f"{where}: weights do not match a VIP ResNet-{encoder.config.size} / {encoder.config.hidden_dim}-d "
+            f"encoder: {len(missing)} missing (e.g. {missing[:3]}), {len(unexpected)} unexpected "
+            f"(e.g. {unexpected[:3]})."
+        )
+
+
+def _load_local(path: Path, device) -> VIPEncoder:
+    if path.is_dir():
+        if (path / "model.safetensors").is_file():
+            return _load_safetensors_file(path / "model.safetensors", device)
+        if (path / "model.pt").is_file():
+            return _load_official_file(path / "model.pt", path / "config.yaml", device)
+        raise FileNotFoundError(f"{path} holds neither model.safetensors (+config.json) nor model.pt (+config.yaml).")
+    if path.suffix == ".safetensors":
+        return _load_safetensors_file(path, device)
+    return _load_official_file(path, path.with_name("config.yaml"), device)
+
+
+def _offline() -> bool:
+    return any(os.environ.get(v, "").strip().lower() in ("1", "true", "yes", "on") for v in ("HF_HUB_OFFLINE", "LEROBOT_GCVRL_OFFLINE"))
+
+
+def _local_option(what: str) -> str:
+    return (
+        f"{what} To use VIP weights offline, download them on a machine with internet ({OFFICIAL_MODEL_URL} and "
+        f"{OFFICIAL_CONFIG_URL}) and pass the local path instead: load_vip_encoder('/path/to/vip/model.pt') "
+        "(a folder holding model.pt + config.yaml works too, as does ~/.vip/resnet50/), or "
+        "--vip_weights=/path/to/vip on the CLIs. An in-domain encoder (lerobot-gcvrl-train-vip) needs no download."
+    )
+
+
+def _hub_cache_dir() -> Path:
+    return Path(torch.hub.get_dir()) / "checkpoints" / "vip_resnet50"
+
+
+def _download(url: str, dest: Path, timeout_s: float) -> None:
+    parsed = urllib.parse.urlparse(url)
+    if parsed.scheme not in ("http", "https") or not parsed.hostname:
+        raise VIPWeightsUnavailableError(_local_option(f"Bad VIP weights URL {url!r}."))
+    if _offline():
+        raise VIPWeightsUnavailableError(_local_option(f"Offline mode is on (HF_HUB_OFFLINE); not downloading {url}."))
+    port = parsed.port or (443 if parsed.scheme == "https" else 80)
+    try:  # cheap reachability check with a short timeout, so an offline machine fails fast instead of hanging
+        socket.create_connection((parsed.hostname, port), timeout=timeout_s).close()
+    except OSError as exc:
+        raise VIPWeightsUnavailableError(_local_option(f"Cannot reach {parsed.hostname} to download {url} ({exc}).")) from exc
+    dest.parent.mkdir(parents=True, exist_ok=True)
+    previous = socket.getdefaulttimeout()
+    socket.setdefaulttimeout(max(timeout_s, 30.0))
+    try:
+        torch.hub.download_url_to_file(url, str(dest), progress=True)
+    except Exception as exc:
+        raise VIPWeightsUnavailableError(_local_option(f"Downloading {url} failed ({exc}).")) from exc
+    finally:
+        socket.setdefaulttimeout(previous)
+
+
+def _load_official_url(url: str, config_url: str | None, device, timeout_s: float) -> VIPEncoder:
+    for folder in (_hub_cache_dir(), VIP_HOME_CACHE):
+        if (folder / "model.pt").is_file():
+            return _load_official_file(folder / "model.pt", folder / "config.yaml", device)
+    folder = _hub_cache_dir()
+    _download(url, folder / "model.pt", timeout_s)
+    if config_url:
+        try:
+            _download(config_url, folder / "config.yaml", timeout_s)
+        except VIPWeightsUnavailableError:
+            pass  # the released config only says ResNet-50 / 1024-d, which are the defaults
+    return _load_official_file(folder / "model.pt", folder / "config.yaml", device)
+
+
+def _load_hub(repo_id: str, revision: str | None, device) -> VIPEncoder:
+    from huggingface_hub import hf_hub_download
+
+    offline = _offline()
+    errors = []
+    for weights, config in (("model.safetensors", "config.json"), ("model.pt", "config.yaml")):
+        try:
+            path = Path(hf_hub_download(repo_id, weights, revision=revision, local_files_only=offline))
+        except Exception as exc:  # not in this repo, not cached, or no network
+            errors.append(f"{weights}: {type(exc).__name__}")
+            continue
+        try:
+            hf_hub_download(repo_id, config, revision=revision, local_files_only=offline)
+        except Exception:
+            if weights.endswith(".safetensors"):
+                raise
+        return _load_local(path, device)
+    raise VIPWeightsUnavailableError(
+        _local_option(f"No VIP weights found for hub repo {repo_id!r} ({'offline; ' if offline else ''}{'; '.join(errors)}).")
+    )
+
+
+def load_vip_encoder(
+    source: str | Path = "official",
+    device: str | torch.device = "cpu",
+    url: str = OFFICIAL_MODEL_URL,
+    config_url: str | None = OFFICIAL_CONFIG_URL,
+    revision: str | None = None,
+    timeout_s: float = 5.0,
+) -> VIPEncoder:
+    """A VIP encoder in eval mode from `source`:
+
+    - a local path: `model.pt` (official format, config.yaml beside), `model.safetensors` (in-domain, config.json
+      beside) or a folder holding either;
+    - "official" / "resnet50": the released weights from `url`, found in (or downloaded to) torch.hub's cache
+      (<torch hub dir>/checkpoints/vip_resnet50/) or VIP's own ~/.vip/resnet50/;
+    - "owner/name": a Hugging Face Hub repo holding either format (HF_HUB_OFFLINE=1: cached files only);
+    - "random50" / "random18": randomly initialised encoders (baselines, tests; seeded by torch's RNG).
+
+    Raises VIPWeightsUnavailableError, naming the local-path option, when weights would have to be downloaded and
+    cannot be (offline mode, unreachable host).
+    """
+    text = str(source)
+    if text.startswith("random"):
+        return VIPEncoder(VIPEncoderConfig(size=int(text[len("random") :] or 50))).to(device).eval()
+    path = Path(text).expanduser()
+    if path.exists():
+        encoder = _load_local(path, device)
+    elif text in ("official", "resnet50"):
+        encoder = _load_official_url(url, config_url, device, timeout_s)
+    elif text.count("/") == 1 and not text.startswith((".", "/", "~")) and not text.endswith((".pt", ".safetensors")):
+        encoder = _load_hub(text, revision, device)
+    else:
+        raise FileNotFoundError(f"VIP weights not found: {text!r} is not a file, folder, 'official' or hub repo id.")
+    return encoder.eval()
