@@ -120,6 +120,9 @@ def write_dataset(
             )
         ds.save_episode()
     ds.finalize()
+    images_dir = tmp_root / "images"  # per-frame PNG scratch space of the video encoder, empty by now
+    if images_dir.exists() and not any(p.is_file() for p in images_dir.rglob("*")):
+        shutil.rmtree(images_dir)
     meta = {**metadata, "episodes": [ep.summary() for ep in episodes]}
     (tmp_root / META_FILE).write_text(json.dumps(meta, indent=2) + "\n")
     (tmp_root / "README.md").write_text(dataset_card(repo_id, meta, ds.meta.info))
