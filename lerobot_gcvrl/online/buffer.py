@@ -1,0 +1,232 @@
+"""Sequence replay buffer for TD-MPC: whole episodes in, episode-aware (H+1)-step windows out.
+
+LeRobot's `lerobot.rl.ReplayBuffer` stores single (s, a, r, s') transitions as float32; TD-MPC's loss (Eq. 2) needs
+windows of H+1 consecutive steps, and Adroit images at 84-224 px must stay uint8 to fit 100K steps in memory.
+
+Windows come out in exactly the format `LeRobotDataset(..., delta_timestamps=...)` gives `lerobot-train`: for each
+key a (B, T, ...) tensor at the requested frame offsets, indices clamped to the episode, and a `<key>_is_pad` mask
+for offsets outside it. So one policy `forward` serves both the offline CLI and the online loop.
+
+Layout: a ring of `capacity` frames (agent steps). Frame t of an episode holds o_t, a_t and r_t = r(o_t, a_t, o_t+1),
+as in LeRobot datasets. Each episode also stores its goal image once. When full, the oldest frames are overwritten.
+"""
+
+from __future__ import annotations
+
+import os
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+import torch
+
+GOAL_KEY = "observation.images.goal"
+STATE_KEY = "observation.state"
+
+
+@dataclass(frozen=True)
+class WindowSpec:
+    """Frame offsets of a training window, as a policy's observation/action/reward delta indices give them."""
+
+    observation: tuple[int, ...]
+    action: tuple[int, ...]
+    reward: tuple[int, ...]
+
+    @classmethod
+    def from_policy_config(cls, config) -> "WindowSpec":
+        def idx(v, default):
+            return tuple(default if v is None else v)
+
+        return cls(idx(config.observation_delta_indices, [0]), idx(config.action_delta_indices, [0]),
+                   idx(config.reward_delta_indices, [0]))
+
+
+class SequenceBuffer:
+    """Episodes of uint8 images, float32 states/actions/rewards, sampled as padded windows.
+
+    image_keys: camera keys stored per frame (e.g. "observation.images.image"); the goal image is stored per episode
+    under GOAL_KEY and repeated over the window when sampled.
+    """
+
+    def __init__(self, capacity: int, image_keys: list[str], image_shape: tuple[int, int, int], state_dim: int,
+                 action_dim: int, store_goal: bool = True):
+        if capacity < 1:
+            raise ValueError(f"capacity must be >= 1, got {capacity}")
+        if len(image_shape) != 3 or image_shape[0] != 3:
+            raise ValueError(f"image_shape must be (3, H, W), got {image_shape}")
+        self.capacity = int(capacity)
+        self.image_keys = list(image_keys)
+        self.image_shape = tuple(image_shape)
+        self.state_dim, self.action_dim = state_dim, action_dim
+        self.store_goal = store_goal
+        self.images = {k: np.zeros((capacity, *image_shape), np.uint8) for k in self.image_keys}
+        self.states = np.zeros((capacity, state_dim), np.float32)
+        self.actions = np.zeros((capacity, action_dim), np.float32)
+        self.rewards = np.zeros(capacity, np.float32)  # the reward the learner trains on (VIP and/or sparse)
+        self.sparse_rewards = np.zeros(capacity, np.float32)
+        self.vip_rewards = np.zeros(capacity, np.float32)
+        self.successes = np.zeros(capacity, bool)
+        self.episode_of = np.full(capacity, -1, np.int64)  # episode number of each ring slot
+        # Per episode (absolute frame counters, never wrapped): first frame and length; goal image.
+        self.episode_starts: list[int] = []
+        self.episode_lengths: list[int] = []
+        self.goals: list[np.ndarray] = []
+        self.total_frames = 0  # frames ever added (absolute counter)
+
+    # ----------------------------------------------------------------------------------------- size
+    def __len__(self) -> int:
+        return min(self.total_frames, self.capacity)
+
+    @property
+    def num_episodes(self) -> int:
+        return len(self.episode_starts)
+
+    @property
+    def oldest_frame(self) -> int:
+        return max(0, self.total_frames - self.capacity)
+
+    def nbytes(self) -> int:
+        arrays = [*self.images.values(), self.states, self.actions, self.rewards, self.sparse_rewards,
+                  self.vip_rewards, self.successes, self.episode_of]
+        return sum(a.nbytes for a in arrays) + sum(g.nbytes for g in self.goals)
+
+    @staticmethod
+    def bytes_needed(capacity, image_keys, image_shape, state_dim, action_dim) -> int:
+        per_frame = len(image_keys) * int(np.prod(image_shape)) + 4 * (state_dim + action_dim + 3) + 1 + 8
+        return capacity * per_frame
+
+    # ----------------------------------------------------------------------------------------- writing
+    def add_episode(self, images: dict[str, np.ndarray], states: np.ndarray, actions: np.ndarray,
+                    rewards: np.ndarray, sparse_rewards: np.ndarray | None = None,
+                    vip_rewards: np.ndarray | None = None, successes: np.ndarray | None = None,
+                    goal: np.ndarray | None = None) -> int:
+        """Append one episode of T frames (images (T, 3, H, W) uint8). Returns its episode number."""
+        T = len(actions)
+        if T == 0:
+            raise ValueError("Empty episode.")
+        if T > self.capacity:
+            raise ValueError(f"Episode of {T} frames does not fit a buffer of capacity {self.capacity}.")
+        if set(images) != set(self.image_keys):
+            raise ValueError(f"Episode images have keys {sorted(images)}, buffer expects {self.image_keys}.")
+        for k, v in images.items():
+            if v.dtype != np.uint8 or v.shape != (T, *self.image_shape):
+                raise ValueError(f"{k}: expected uint8 {(T, *self.image_shape)}, got {v.dtype} {v.shape}.")
+        for name, arr, shape in (("states", states, (T, self.state_dim)), ("actions", actions, (T, self.action_dim)),
+                                 ("rewards", rewards, (T,))):
+            if np.shape(arr) != shape:
+                raise ValueError(f"{name}: expected shape {shape}, got {np.shape(arr)}.")
+            if not np.all(np.isfinite(arr)):
+                raise ValueError(f"{name} contain NaN or inf.")
+        if self.store_goal:
+            if goal is None or goal.dtype != np.uint8 or goal.shape != self.image_shape:
+                raise ValueError(f"goal: expected uint8 {self.image_shape}, got "
+                                 f"{None if goal is None else (goal.dtype, goal.shape)}.")
+        ep = self.num_episodes
+        slots = (self.total_frames + np.arange(T)) % self.capacity
+        for k, v in images.items():
+            self.images[k][slots] = v
+        self.states[slots] = states
+        self.actions[slots] = actions
+        self.rewards[slots] = rewards
+        self.sparse_rewards[slots] = 0.0 if sparse_rewards is None else sparse_rewards
+        self.vip_rewards[slots] = 0.0 if vip_rewards is None else vip_rewards
+        self.successes[slots] = False if successes is None else successes
+        self.episode_of[slots] = ep
+        self.episode_starts.append(self.total_frames)
+        self.episode_lengths.append(T)
+        self.goals.append(goal if self.store_goal else np.zeros((0,), np.uint8))
+        self.total_frames += T
+        return ep
+
+    def set_rewards(self, rewards: np.ndarray) -> None:
+        """Overwrite the training reward of every live frame (relabelling, in slot order of `live_frames`)."""
+        self.rewards[self._slot(self.live_frames())] = rewards
+
+    def live_frames(self) -> np.ndarray:
+        return np.arange(self.oldest_frame, self.total_frames)
+
+    def _slot(self, frames: np.ndarray) -> np.ndarray:
+        return frames % self.capacity
+
+    def episode_frames(self, ep: int) -> np.ndarray:
+        start = self.episode_starts[ep]
+        return np.arange(start, start + self.episode_lengths[ep])
+
+    # ----------------------------------------------------------------------------------------- sampling
+    def sample(self, batch_size: int, spec: WindowSpec, rng: np.random.Generator) -> dict[str, torch.Tensor]:
+        """B windows starting at uniformly drawn live frames; images as float32 in [0, 1] (as lerobot-train)."""
+        if len(self) == 0:
+            raise RuntimeError("Cannot sample from an empty buffer.")
+        starts = rng.integers(self.oldest_frame, self.total_frames, size=batch_size)
+        return self.windows(starts, spec)
+
+    def windows(self, starts: np.ndarray, spec: WindowSpec) -> dict[str, torch.Tensor]:
+        eps = self.episode_of[self._slot(starts)]
+        ep_first = np.maximum(np.asarray(self.episode_starts)[eps], self.oldest_frame)
+        ep_last = np.asarray(self.episode_starts)[eps] + np.asarray(self.episode_lengths)[eps] - 1
+
+        def query(offsets):
+            q = starts[:, None] + np.asarray(offsets)[None, :]
+            pad = (q < ep_first[:, None]) | (q > ep_last[:, None])
+            return self._slot(np.clip(q, ep_first[:, None], ep_last[:, None])), torch.from_numpy(pad)
+
+        batch: dict[str, torch.Tensor] = {}
+        obs_idx, obs_pad = query(spec.observation)
+        for k in self.image_keys:
+            batch[k] = torch.from_numpy(self.images[k][obs_idx]).float().div_(255.0)
+            batch[f"{k}_is_pad"] = obs_pad
+        if self.store_goal:
+            goals = np.stack([self.goals[e] for e in eps])  # (B, 3, H, W)
+            g = torch.from_numpy(goals).float().div_(255.0)
+            batch[GOAL_KEY] = g[:, None].expand(-1, len(spec.observation), -1, -1, -1)
+            batch[f"{GOAL_KEY}_is_pad"] = obs_pad
+        batch[STATE_KEY] = torch.from_numpy(self.states[obs_idx])
+        batch[f"{STATE_KEY}_is_pad"] = obs_pad
+        act_idx, act_pad = query(spec.action)
+        batch["action"] = torch.from_numpy(self.actions[act_idx])
+        batch["action_is_pad"] = act_pad
+        rew_idx, rew_pad = query(spec.reward)
+        batch["next.reward"] = torch.from_numpy(self.rewards[rew_idx])
+        batch["next.reward_is_pad"] = rew_pad
+        batch["episode_index"] = torch.from_numpy(eps)
+        batch["index"] = torch.from_numpy(starts)
+        return batch
+
+    # ----------------------------------------------------------------------------------------- persistence
+    def save(self, path: str | Path) -> None:
+        """Write the buffer to one .npz file atomically (temp file, then rename)."""
+        path = Path(path)
+        live = self._slot(self.live_frames())
+        arrays = {f"img::{k}": v[live] for k, v in self.images.items()}
+        arrays.update(states=self.states[live], actions=self.actions[live], rewards=self.rewards[live],
+                      sparse_rewards=self.sparse_rewards[live], vip_rewards=self.vip_rewards[live],
+                      successes=self.successes[live], episode_of=self.episode_of[live],
+                      episode_starts=np.asarray(self.episode_starts, np.int64),
+                      episode_lengths=np.asarray(self.episode_lengths, np.int64),
+                      meta=np.asarray([self.capacity, self.total_frames, self.state_dim, self.action_dim,
+                                       int(self.store_goal), *self.image_shape], np.int64))
+        if self.store_goal and self.goals:
+            arrays["goals"] = np.stack(self.goals)
+        tmp = path.with_name(f".{path.name}.tmp{os.getpid()}")
+        with open(tmp, "wb") as f:
+            np.savez(f, **arrays)
+            f.flush()
+            os.fsync(f.fileno())
+        os.replace(tmp, path)
+
+    @classmethod
+    def load(cls, path: str | Path) -> "SequenceBuffer":
+        with np.load(path) as z:
+            capacity, total, state_dim, action_dim, store_goal, *shape = z["meta"].tolist()
+            keys = [k[len("img::"):] for k in z.files if k.startswith("img::")]
+            buf = cls(capacity, keys, tuple(shape), state_dim, action_dim, bool(store_goal))
+            buf.total_frames = total
+            live = buf._slot(buf.live_frames())
+            for k in keys:
+                buf.images[k][live] = z[f"img::{k}"]
+            for name in ("states", "actions", "rewards", "sparse_rewards", "vip_rewards", "successes", "episode_of"):
+                getattr(buf, name)[live] = z[name]
+            buf.episode_starts = z["episode_starts"].tolist()
+            buf.episode_lengths = z["episode_lengths"].tolist()
+            buf.goals = list(z["goals"]) if "goals" in z.files else [np.zeros((0,), np.uint8)] * len(buf.episode_starts)
+        return buf

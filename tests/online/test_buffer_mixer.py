@@ -1,0 +1,119 @@
+"""Sequence buffer windows and the balanced demo/online mixer."""
+
+import numpy as np
+import pytest
+import torch
+
+from lerobot_gcvrl.online.buffer import GOAL_KEY, SequenceBuffer, WindowSpec
+from lerobot_gcvrl.online.mixer import BalancedMixer, DemoShareSchedule
+
+IMG = "observation.images.image"
+SPEC = WindowSpec(observation=(-1, 0, 1, 2, 3), action=(0, 1, 2), reward=(0, 1, 2))
+
+
+def make_buffer(capacity=100, lengths=(10, 7, 12), offset=0):
+    buf = SequenceBuffer(capacity, [IMG], (3, 4, 4), state_dim=2, action_dim=3)
+    for e, T in enumerate(lengths):
+        t = np.arange(T)
+        # Encode (episode, step) in every field so windows can be checked exactly.
+        code = (offset + e) * 100 + t
+        images = np.broadcast_to((code % 256).astype(np.uint8)[:, None, None, None], (T, 3, 4, 4)).copy()
+        states = np.stack([code, code], 1).astype(np.float32)
+        actions = np.stack([code] * 3, 1).astype(np.float32) / 1000
+        goal = np.full((3, 4, 4), e, np.uint8)
+        buf.add_episode({IMG: images}, states, actions, rewards=code.astype(np.float32), goal=goal,
+                        sparse_rewards=-np.ones(T, np.float32), successes=t == T - 1)
+    return buf
+
+
+def test_windows_never_cross_episode_boundaries():
+    buf = make_buffer()
+    batch = buf.windows(np.arange(len(buf)), SPEC)
+    ep = batch["episode_index"].numpy()
+    codes = batch["observation.state"][..., 0].numpy()
+    assert ((codes // 100) == ep[:, None]).all()  # every frame of a window is from the window's episode
+    rewards = batch["next.reward"].numpy()
+    assert ((rewards // 100) == ep[:, None]).all()
+
+
+def test_padding_masks_follow_lerobot_conventions():
+    buf = make_buffer(lengths=(10,))
+    batch = buf.windows(np.array([0, 8, 9]), SPEC)
+    pad = batch["observation.state_is_pad"].numpy()
+    # Start of episode: offset -1 is padded (clamped to frame 0); end of episode: offsets past frame 9 are padded.
+    assert pad[0].tolist() == [True, False, False, False, False]
+    assert pad[1].tolist() == [False, False, False, True, True]
+    assert batch["observation.state"][1, :, 0].tolist() == [7, 8, 9, 9, 9]
+    assert batch["action_is_pad"][2].tolist() == [False, True, True]
+
+
+def test_batch_format_matches_lerobot_training_batches():
+    buf = make_buffer()
+    batch = buf.sample(6, SPEC, np.random.default_rng(0))
+    assert batch[IMG].shape == (6, 5, 3, 4, 4) and batch[IMG].dtype == torch.float32
+    assert float(batch[IMG].max()) <= 1.0
+    assert batch[GOAL_KEY].shape == (6, 5, 3, 4, 4)
+    assert batch["observation.state"].shape == (6, 5, 2)
+    assert batch["action"].shape == (6, 3, 3) and batch["next.reward"].shape == (6, 3)
+    # The goal image is the window's own episode's goal.
+    assert (batch[GOAL_KEY][:, 0, 0, 0, 0] * 255).round().long().tolist() == batch["episode_index"].tolist()
+
+
+def test_ring_overwrites_oldest_frames_and_keeps_windows_valid():
+    buf = make_buffer(capacity=20, lengths=(10, 7, 12))  # 29 frames into 20 slots
+    assert len(buf) == 20 and buf.oldest_frame == 9
+    batch = buf.windows(buf.live_frames(), SPEC)
+    codes = batch["observation.state"][..., 0].numpy()
+    ep = batch["episode_index"].numpy()
+    assert ((codes // 100) == ep[:, None]).all()
+
+
+def test_bad_episodes_are_rejected():
+    buf = make_buffer(lengths=())
+    with pytest.raises(ValueError, match="uint8"):
+        buf.add_episode({IMG: np.zeros((2, 3, 4, 4), np.float32)}, np.zeros((2, 2)), np.zeros((2, 3)),
+                        np.zeros(2), goal=np.zeros((3, 4, 4), np.uint8))
+    with pytest.raises(ValueError, match="NaN"):
+        buf.add_episode({IMG: np.zeros((2, 3, 4, 4), np.uint8)}, np.zeros((2, 2)), np.full((2, 3), np.nan),
+                        np.zeros(2), goal=np.zeros((3, 4, 4), np.uint8))
+    with pytest.raises(RuntimeError, match="empty"):
+        buf.sample(2, SPEC, np.random.default_rng(0))
+
+
+def test_save_load_round_trip(tmp_path):
+    buf = make_buffer(capacity=20)
+    buf.save(tmp_path / "buffer.npz")
+    loaded = SequenceBuffer.load(tmp_path / "buffer.npz")
+    assert len(loaded) == len(buf) and loaded.total_frames == buf.total_frames
+    starts = buf.live_frames()
+    a, b = buf.windows(starts, SPEC), loaded.windows(starts, SPEC)
+    for k in a:
+        assert torch.equal(a[k], b[k]), k
+
+
+@pytest.mark.parametrize("kind,expected", [("none", [0, 0, 0]), ("fixed", [0.5, 0.5, 0.5]),
+                                           ("linear", [0.75, 0.5, 0.25])])
+def test_schedules(kind, expected):
+    s = DemoShareSchedule(kind, start=0.75 if kind != "fixed" else 0.5, end=0.25, steps=100)
+    assert [s(0), s(50), s(200)] == pytest.approx(expected)
+
+
+def test_mixer_demo_share_follows_the_schedule_exactly():
+    demo, online = make_buffer(offset=50), make_buffer()
+    mixer = BalancedMixer(online, demo, DemoShareSchedule("linear", 0.75, 0.25, 1000), SPEC)
+    for step in (0, 250, 500, 1000, 5000):
+        mixer.set_step(step)
+        batch = mixer.sample(64)
+        n_demo = int(DemoShareSchedule("linear", 0.75, 0.25, 1000)(step) * 64)
+        from_demo = (batch["observation.state"][:, 1, 0] // 100 >= 50).sum().item()
+        assert from_demo == n_demo == batch["is_demo"].sum().item()
+
+
+def test_mixer_without_demos_and_before_interaction():
+    online_only = BalancedMixer(make_buffer(), None, DemoShareSchedule("none"), SPEC)
+    assert online_only.sample(8)["is_demo"].sum() == 0
+    with pytest.raises(ValueError, match="demo buffer"):
+        BalancedMixer(make_buffer(), None, DemoShareSchedule("fixed", 0.5), SPEC)
+    empty_online = SequenceBuffer(10, [IMG], (3, 4, 4), 2, 3)
+    mixer = BalancedMixer(empty_online, make_buffer(), DemoShareSchedule("linear"), SPEC)
+    assert mixer.sample(8)["is_demo"].all()  # phase 1 / seeding: demos only
