@@ -11,5 +11,6 @@ from lerobot_gcvrl.envs.rendering import configure_mujoco_gl
 configure_mujoco_gl()
 
 from lerobot_gcvrl.envs import configs as _env_configs  # noqa: E402,F401  (registers gcvrl_adroit)
+from lerobot_gcvrl.policies.gcvrl_tdmpc import configuration_gcvrl_tdmpc as _policy_config  # noqa: E402,F401
 
 __version__ = "0.1.0"

@@ -1,0 +1,230 @@
+"""`gcvrl_tdmpc`: the LeRobot-facing glue around the world model (world_model.py), MPPI (planner.py) and losses (losses.py).
+
+Batch contract of `forward` (lerobot-train's delta_timestamps format, see the config's *_delta_indices):
+  every camera key and observation.state: (B, frame_stack + H, ...) = frames -(frame_stack-1) .. H
+  action (B, H, A); next.reward (B, H); `<key>_is_pad` (B, T) masks; optional `weights` (B,) PER weights.
+  Images float in [0, 1]. In the "bc" phase shorter windows also work (only o_0 and a_0 are used).
+After `forward` in the "tdmpc" phase, `policy.last_priorities` (B,) holds sum_t rho^t |TD error| for PER.
+
+Acting: `select_action(obs)` on single-step observations (B, 3, h, w) / (B, S): MPPI (train mode: explore; eval mode:
+the mean), or the policy prior with `use_prior=True` (or config.use_mpc=False): pi(z) + clipped N(0, std) noise, std =
+`std` argument, else config.prior_std in train mode and 0 in eval mode.
+"""
+
+from __future__ import annotations
+
+from collections import deque
+
+import torch
+from torch import Tensor
+
+from lerobot.policies.pretrained import PreTrainedPolicy
+from lerobot.utils.constants import ACTION, OBS_STATE, REWARD
+
+from lerobot_gcvrl.policies.gcvrl_tdmpc import losses
+from lerobot_gcvrl.policies.gcvrl_tdmpc.configuration_gcvrl_tdmpc import PHASES, GCVRLTDMPCConfig
+from lerobot_gcvrl.policies.gcvrl_tdmpc.planner import MPPIConfig, plan
+from lerobot_gcvrl.policies.gcvrl_tdmpc.world_model import (
+    TargetModel,
+    WorldModel,
+    linear_schedule,
+    shift_pad,
+)
+
+
+class GCVRLTDMPCPolicy(PreTrainedPolicy):
+    config_class = GCVRLTDMPCConfig
+    name = "gcvrl_tdmpc"
+
+    def __init__(self, config: GCVRLTDMPCConfig, dataset_stats=None, **kwargs):
+        super().__init__(config)
+        config.validate_features()
+        self.config = config
+        self.camera_keys = config.camera_keys
+        image_shape = config.image_features[self.camera_keys[0]].shape  # (3, h, w)
+        channels_per_frame = sum(config.image_features[k].shape[0] for k in self.camera_keys)
+        in_channels = channels_per_frame * config.frame_stack
+        if config.use_goal_image:
+            in_channels += config.image_features[config.goal_image_key].shape[0]
+        state_ft = config.robot_state_feature
+        self.state_key = OBS_STATE if state_ft is not None else None
+        state_dim = state_ft.shape[0] if state_ft is not None else 0
+        action_dim = config.action_feature.shape[0]
+        self.image_size = image_shape[-1]
+        self.model = WorldModel(in_channels, self.image_size, state_dim, action_dim, config)
+        self.model_target = TargetModel(self.model)
+        # Persisted counters: the agent step driving the schedules, and the number of update() calls (EMA cadence).
+        self.register_buffer("training_step", torch.zeros((), dtype=torch.long))
+        self.register_buffer("num_updates", torch.zeros((), dtype=torch.long))
+        self.last_priorities: Tensor | None = None
+        self.reset()
+
+    # ---------------------------------------------------------------- LeRobot API
+    def get_optim_params(self):
+        return self.model.parameters()  # one optimizer; the target is updated by EMA only
+
+    def reset(self):
+        """Clear the frame-stack queue and the MPPI warm-start mean (call at every episode start)."""
+        self._frames: deque[Tensor] = deque(maxlen=self.config.frame_stack)
+        self._prev_mean: Tensor | None = None
+
+    def set_phase(self, phase: str) -> None:
+        """"bc" (MoDem phase 1) or "tdmpc" (Eq. 2 + policy loss); same as setting config.phase."""
+        if phase not in PHASES:
+            raise ValueError(f"phase must be one of {PHASES}, got {phase!r}.")
+        self.config.phase = phase
+
+    def set_training_step(self, step: int) -> None:
+        """Agent step driving the horizon and std schedules (persisted in checkpoints)."""
+        self.training_step.fill_(int(step))
+
+    @property
+    def plan_horizon(self) -> int:
+        step = int(self.training_step)
+        return max(1, int(min(self.config.horizon, linear_schedule(self.config.horizon_schedule, step))))
+
+    @property
+    def plan_min_std(self) -> float:
+        return linear_schedule(self.config.std_schedule, int(self.training_step))
+
+    def update(self) -> None:
+        """EMA of the target encoder and Qs (tau every update_freq calls); lerobot-train calls it per optimizer step."""
+        self.num_updates += 1
+        if int(self.num_updates) % self.config.update_freq == 0:
+            self.model_target.ema_(self.model, self.config.tau)
+
+    def sync_target(self) -> None:
+        """Hard copy online -> target (e.g. after BC pretraining)."""
+        self.model_target.copy_(self.model)
+
+    def _autocast(self):
+        device = next(self.parameters()).device.type
+        return torch.autocast(device_type=device, dtype=torch.bfloat16, enabled=self.config.bf16_autocast)
+
+    # ---------------------------------------------------------------- observations
+    def _frame(self, batch: dict[str, Tensor]) -> Tensor:
+        """Concatenate the cameras of one time step: (..., 3 * n_cameras, h, w)."""
+        return torch.cat([batch[k] for k in self.camera_keys], dim=-3)
+
+    def _stack_window(self, batch: dict[str, Tensor]) -> tuple[Tensor, Tensor | None]:
+        """(B, T, ...) windows -> frame stacks (B, T - fs + 1, C, h, w) and states (B, T - fs + 1, S)."""
+        fs = self.config.frame_stack
+        frames = self._frame(batch)
+        if frames.ndim == 4:
+            frames = frames[:, None]
+        b, t = frames.shape[:2]
+        if t < fs:
+            raise ValueError(f"Observation window of {t} frames is shorter than frame_stack={fs}.")
+        stacks = frames.unfold(1, fs, 1)  # (B, T-fs+1, C, h, w, fs)
+        stacks = stacks.permute(0, 1, 5, 2, 3, 4).reshape(b, t - fs + 1, -1, *frames.shape[-2:])
+        if self.config.use_goal_image:
+            goal = batch[self.config.goal_image_key]
+            goal = goal[:, None] if goal.ndim == 4 else goal
+            stacks = torch.cat([stacks, goal[:, fs - 1 :]], dim=2)
+        state = None
+        if self.state_key is not None:
+            state = batch[self.state_key]
+            state = state[:, None] if state.ndim == 2 else state
+            state = state[:, fs - 1 :]
+        return stacks, state
+
+    def _encode_single(self, batch: dict[str, Tensor]) -> Tensor:
+        frame = self._frame(batch)
+        if len(self._frames) == 0 or self._frames[-1].shape != frame.shape:
+            self.reset()
+            for _ in range(self.config.frame_stack):
+                self._frames.append(frame)
+        else:
+            self._frames.append(frame)
+        image = torch.cat(list(self._frames), dim=1)
+        if self.config.use_goal_image:
+            image = torch.cat([image, batch[self.config.goal_image_key]], dim=1)
+        state = batch[self.state_key] if self.state_key is not None else None
+        return self.model.encode(image, state)
+
+    # ---------------------------------------------------------------- acting
+    def _mppi_config(self) -> MPPIConfig:
+        c = self.config
+        return MPPIConfig(
+            horizon=self.plan_horizon,
+            iterations=c.iterations,
+            num_samples=c.num_samples,
+            num_elites=c.num_elites,
+            num_pi_trajs=c.num_pi_trajs,
+            temperature=c.temperature,
+            momentum=c.momentum,
+            min_std=self.plan_min_std,
+            max_std=c.max_std,
+            pi_std=c.min_std,
+            pi_clip=c.prior_noise_clip,
+            discount=c.discount,
+        )
+
+    @torch.no_grad()
+    def select_action(self, batch: dict[str, Tensor], use_prior: bool | None = None, std: float | None = None):
+        """One action (B, A) in [-1, 1] for single-step observations. See the module docstring for the modes."""
+        with self._autocast():
+            z = self._encode_single(batch)
+            if use_prior or (use_prior is None and not self.config.use_mpc):
+                noise = std if std is not None else (self.config.prior_std if self.training else 0.0)
+                action = self.model.pi(z, noise, self.config.prior_noise_clip)
+            else:
+                action, self._prev_mean = plan(
+                    self.model, z, self._mppi_config(), prev_mean=self._prev_mean, explore=self.training
+                )
+        return action.float().clamp(-1.0, 1.0)
+
+    @torch.no_grad()
+    def predict_action_chunk(self, batch: dict[str, Tensor], **kwargs) -> Tensor:
+        """(B, 1, A): TD-MPC replans every step, so the chunk is the next action (advances the frame queue)."""
+        return self.select_action(batch, **kwargs)[:, None]
+
+    # ---------------------------------------------------------------- training
+    def forward(self, batch: dict[str, Tensor]) -> tuple[Tensor, dict[str, float]]:
+        cfg = self.config
+        pad = shift_pad(self.image_size, cfg.random_shift_ratio)
+        actions = batch[ACTION]
+        actions = actions[:, None] if actions.ndim == 2 else actions
+        with self._autocast():
+            obs, state = self._stack_window(batch)
+            if cfg.phase == "bc":
+                loss = losses.bc_loss(
+                    self.model, obs[:, 0], None if state is None else state[:, 0], actions[:, 0].float(), pad
+                )
+                return loss, {"bc": loss.item(), "total": loss.item()}
+
+            horizon = min(actions.shape[1], obs.shape[1] - 1)
+            if horizon < 1:
+                raise ValueError("The tdmpc phase needs observation windows of frame_stack + H frames, H >= 1.")
+            rewards = batch[REWARD]
+            rewards = rewards[:, None] if rewards.ndim == 1 else rewards
+            mask = self._valid_mask(batch, horizon)
+            loss, terms, priorities = losses.tdmpc_loss(
+                self.model,
+                self.model_target,
+                obs[:, : horizon + 1],
+                None if state is None else state[:, : horizon + 1],
+                actions[:, :horizon].float(),
+                rewards[:, :horizon].float(),
+                mask,
+                cfg,
+                pad,
+                weights=batch.get("weights"),
+            )
+        self.last_priorities = priorities
+        info = {k: float(v) for k, v in terms.items()}
+        info["total"] = float(loss.detach())
+        return loss, info
+
+    def _valid_mask(self, batch: dict[str, Tensor], horizon: int) -> Tensor:
+        """(B, H) 1 while a_t, r_t and o_{t+1} are real (not padding past the episode end)."""
+        fs = self.config.frame_stack
+        b = batch[ACTION].shape[0]
+        valid = torch.ones(b, horizon, dtype=torch.bool, device=batch[ACTION].device)
+        for key in (f"{ACTION}_is_pad", f"{REWARD}_is_pad"):
+            if key in batch:
+                valid &= ~batch[key][:, :horizon].bool()
+        obs_pad_key = f"{self.camera_keys[0]}_is_pad"
+        if obs_pad_key in batch:
+            valid &= ~batch[obs_pad_key][:, fs : fs + horizon].bool()
+        return valid.long().cumprod(dim=1).bool()

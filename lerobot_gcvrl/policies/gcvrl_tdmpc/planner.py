@@ -1,0 +1,112 @@
+"""MPPI in latent space (TD-MPC's `plan`), batched over environments: (B, samples, horizon, action_dim) at once.
+
+Value of an action sequence: sum_t gamma^t R(z_t, a_t) + gamma^H min(Q1, Q2)(z_H, pi(z_H)).
+Samples: `num_samples` from N(mean, std) clamped to [-1, 1], plus `num_pi_trajs` rollouts of the policy prior (drawn
+once per plan and reused across iterations, so their value is computed once). The top `num_elites` are weighted by
+exp(temperature (v - max v)); the mean moves with momentum, the std is clamped to [min_std, max_std].
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import torch
+from torch import Tensor
+
+from lerobot_gcvrl.policies.gcvrl_tdmpc.world_model import WorldModel
+
+
+@dataclass
+class MPPIConfig:
+    horizon: int = 5
+    iterations: int = 8
+    num_samples: int = 512
+    num_elites: int = 64
+    num_pi_trajs: int = 25
+    temperature: float = 0.5
+    momentum: float = 0.1
+    min_std: float = 0.05  # lower clamp of the sampling std (MoDem's std schedule)
+    max_std: float = 2.0
+    pi_std: float = 0.05  # noise of pi in rollouts (TD-MPC: cfg.min_std)
+    pi_clip: float = 0.3
+    discount: float = 0.99
+
+
+def estimate_value(model: WorldModel, z: Tensor, actions: Tensor, cfg: MPPIConfig) -> Tensor:
+    """z (M, L), actions (M, T, A) -> (M,) discounted reward + terminal min Q."""
+    value = torch.zeros(z.shape[0], device=z.device, dtype=torch.float32)
+    discount = 1.0
+    for t in range(actions.shape[1]):
+        z, r = model.next(z, actions[:, t])
+        value = value + discount * r.float()
+        discount *= cfg.discount
+    q = model.Q(z, model.pi(z, cfg.pi_std, cfg.pi_clip)).float()
+    return value + discount * q.min(dim=0).values
+
+
+@torch.no_grad()
+def plan(
+    model: WorldModel,
+    z: Tensor,
+    cfg: MPPIConfig,
+    prev_mean: Tensor | None = None,
+    explore: bool = False,
+) -> tuple[Tensor, Tensor]:
+    """Plan from latents z (B, L). Returns (action (B, A) in [-1, 1], final mean (B, T, A) for warm starts).
+
+    prev_mean: the previous call's mean; shifted by one step as the initial mean (warm start).
+    explore=False (eval): act on the mean's first action. explore=True (train): sample one elite by its score and add
+    std * N(0, 1) noise, as TD-MPC.
+    """
+    b, latent = z.shape
+    horizon, a_dim = cfg.horizon, model.action_dim
+    n, p = cfg.num_samples, cfg.num_pi_trajs
+
+    # Policy-prior trajectories and their values (fixed across iterations).
+    pi_actions = pi_value = None
+    if p > 0:
+        zp = z[:, None].expand(b, p, latent).reshape(b * p, latent)
+        acts = []
+        zt = zp
+        for _ in range(horizon):
+            a = model.pi(zt, cfg.pi_std, cfg.pi_clip)
+            acts.append(a)
+            zt, _ = model.next(zt, a)
+        pi_actions = torch.stack(acts, dim=1).float().view(b, p, horizon, a_dim)
+        pi_value = estimate_value(model, zp, pi_actions.view(b * p, horizon, a_dim).to(zp.dtype), cfg).view(b, p)
+
+    mean = torch.zeros(b, horizon, a_dim, device=z.device)
+    if prev_mean is not None and prev_mean.shape[0] == b:
+        keep = min(horizon, prev_mean.shape[1] - 1)
+        if keep > 0:
+            mean[:, :keep] = prev_mean[:, 1 : keep + 1].to(mean)
+    std = torch.full_like(mean, cfg.max_std)
+    zs = z[:, None].expand(b, n, latent).reshape(b * n, latent)
+
+    for _ in range(cfg.iterations):
+        noise = torch.randn(b, n, horizon, a_dim, device=z.device)
+        actions = (mean[:, None] + std[:, None] * noise).clamp_(-1.0, 1.0)
+        value = estimate_value(model, zs, actions.view(b * n, horizon, a_dim).to(zs.dtype), cfg).view(b, n)
+        if p > 0:
+            actions = torch.cat([actions, pi_actions], dim=1)
+            value = torch.cat([value, pi_value], dim=1)
+        value = torch.nan_to_num(value, nan=-1e9)
+        elite_value, elite_idx = value.topk(cfg.num_elites, dim=1)  # (B, K)
+        elite_actions = actions.gather(
+            1, elite_idx[:, :, None, None].expand(b, cfg.num_elites, horizon, a_dim)
+        )  # (B, K, T, A)
+        score = torch.exp(cfg.temperature * (elite_value - elite_value.max(dim=1, keepdim=True).values))
+        score = score / score.sum(dim=1, keepdim=True)
+        w = score[:, :, None, None]
+        elite_mean = (w * elite_actions).sum(dim=1)
+        elite_std = ((w * (elite_actions - elite_mean[:, None]) ** 2).sum(dim=1)).sqrt()
+        std = elite_std.clamp(cfg.min_std, cfg.max_std)
+        mean = cfg.momentum * mean + (1.0 - cfg.momentum) * elite_mean
+
+    if explore:
+        pick = torch.multinomial(score, 1).squeeze(1)  # (B,)
+        action = elite_actions[torch.arange(b, device=z.device), pick, 0]
+        action = action + std[:, 0] * torch.randn_like(action)
+    else:
+        action = mean[:, 0]
+    return action.clamp(-1.0, 1.0), mean

@@ -1,0 +1,212 @@
+"""The TOLD world model of Eq. 1 (TD-MPC as used by MoDem): encoder h, dynamics d, reward R, twin Q, policy prior pi.
+
+    z_t = h(o_t, s_t)        z_{t+1} = d(z_t, a_t)        r_t = R(z_t, a_t)        Q1, Q2 (z_t, a_t)        a_t = pi(z_t)
+
+Shapes: images (N, C, H, W) float in [0, 1] with C = 3 x frame_stack x cameras (+3 with the goal image); state (N, S);
+z (N, latent_dim); a (N, action_dim). Leading dims of MLP inputs may be anything.
+"""
+
+from __future__ import annotations
+
+import copy
+import math
+
+import torch
+import torch.nn.functional as F  # noqa: N812
+from torch import Tensor, nn
+
+
+def _orthogonal_init(module: nn.Module) -> None:
+    """TD-MPC's init: orthogonal weights (ReLU gain for convs), zero biases."""
+    if isinstance(module, nn.Linear):
+        nn.init.orthogonal_(module.weight)
+        if module.bias is not None:
+            nn.init.zeros_(module.bias)
+    elif isinstance(module, nn.Conv2d):
+        nn.init.orthogonal_(module.weight, nn.init.calculate_gain("relu"))
+        if module.bias is not None:
+            nn.init.zeros_(module.bias)
+
+
+def mlp(in_dim: int, hidden: int, out_dim: int, n_hidden: int = 2) -> nn.Sequential:
+    """Linear -> ELU (x n_hidden) -> Linear."""
+    layers: list[nn.Module] = []
+    dim = in_dim
+    for _ in range(n_hidden):
+        layers += [nn.Linear(dim, hidden), nn.ELU()]
+        dim = hidden
+    layers.append(nn.Linear(dim, out_dim))
+    return nn.Sequential(*layers)
+
+
+def conv_out_size(size: int, kernel: int, stride: int) -> int:
+    return (size - kernel) // stride + 1
+
+
+def conv_layout(image_size: int, num_3x3: int = 0) -> list[tuple[int, int]]:
+    """(kernel, stride) of each conv: 7s2, 5s2, then 3s2 convs (automatic: while the map stays >= 2 px)."""
+    layout = [(7, 2), (5, 2)]
+    size = conv_out_size(conv_out_size(image_size, 7, 2), 5, 2)
+    if size < 1:
+        raise ValueError(f"image_size {image_size} is too small for the encoder (needs >= 17).")
+    if num_3x3 > 0:
+        layout += [(3, 2)] * num_3x3
+    else:
+        while conv_out_size(size, 3, 2) >= 2:
+            layout.append((3, 2))
+            size = conv_out_size(size, 3, 2)
+    return layout
+
+
+class Encoder(nn.Module):
+    """h: conv stack on the stacked frames -> Linear(latent), plus a state MLP added to it, then a fuse MLP (MoDem)."""
+
+    def __init__(self, in_channels: int, image_size: int, state_dim: int, cfg):
+        super().__init__()
+        convs: list[nn.Module] = []
+        channels, size = in_channels, image_size
+        for kernel, stride in conv_layout(image_size, cfg.num_3x3_convs):
+            convs += [nn.Conv2d(channels, cfg.num_channels, kernel, stride), nn.ReLU()]
+            channels, size = cfg.num_channels, conv_out_size(size, kernel, stride)
+        self.convs = nn.Sequential(*convs)
+        self.image_proj = nn.Linear(channels * size * size, cfg.latent_dim)
+        self.state_dim = state_dim
+        if state_dim > 0:
+            self.state_enc = mlp(state_dim, cfg.enc_dim, cfg.latent_dim, n_hidden=1)
+            self.fuse = mlp(cfg.latent_dim, cfg.enc_dim, cfg.latent_dim, n_hidden=1)
+        self.channels_last = cfg.channels_last
+
+    def forward(self, image: Tensor, state: Tensor | None) -> Tensor:
+        if self.channels_last:
+            image = image.contiguous(memory_format=torch.channels_last)
+        z = self.image_proj(self.convs(image).flatten(1))
+        if self.state_dim > 0:
+            z = self.fuse(z + self.state_enc(state))
+        return z
+
+
+class TwinQ(nn.Module):
+    """Q1, Q2 fused into batched matmuls: Linear -> LayerNorm -> Tanh -> Linear -> ELU -> Linear, per head."""
+
+    def __init__(self, in_dim: int, hidden: int, n_heads: int = 2):
+        super().__init__()
+        self.n_heads, self.hidden = n_heads, hidden
+        self.w1 = nn.Parameter(torch.empty(in_dim, n_heads * hidden))  # both heads' first layers in one matmul
+        self.b1 = nn.Parameter(torch.zeros(n_heads * hidden))
+        self.ln_w = nn.Parameter(torch.ones(n_heads, hidden))
+        self.ln_b = nn.Parameter(torch.zeros(n_heads, hidden))
+        self.w2 = nn.Parameter(torch.empty(n_heads, hidden, hidden))
+        self.b2 = nn.Parameter(torch.zeros(n_heads, 1, hidden))
+        self.w3 = nn.Parameter(torch.zeros(n_heads, hidden, 1))  # last layer zero-init, as TD-MPC
+        self.b3 = nn.Parameter(torch.zeros(n_heads, 1, 1))
+        with torch.no_grad():
+            for i in range(n_heads):
+                w = torch.empty(hidden, in_dim)
+                nn.init.orthogonal_(w)
+                self.w1[:, i * hidden : (i + 1) * hidden] = w.T
+                w2 = torch.empty(hidden, hidden)
+                nn.init.orthogonal_(w2)
+                self.w2[i] = w2.T
+
+    def forward(self, x: Tensor, detach_params: bool = False) -> Tensor:
+        """x (..., in_dim) -> (n_heads, ..., 1). detach_params: no gradient into Q (the policy loss)."""
+        params = [self.w1, self.b1, self.ln_w, self.ln_b, self.w2, self.b2, self.w3, self.b3]
+        if detach_params:
+            params = [p.detach() for p in params]
+        w1, b1, ln_w, ln_b, w2, b2, w3, b3 = params
+        lead = x.shape[:-1]
+        x = x.reshape(-1, x.shape[-1])
+        h = torch.addmm(b1, x, w1).view(-1, self.n_heads, self.hidden)
+        h = torch.tanh(F.layer_norm(h, (self.hidden,)) * ln_w + ln_b).transpose(0, 1)  # (heads, N, hidden)
+        h = F.elu(torch.baddbmm(b2, h, w2))
+        q = torch.baddbmm(b3, h, w3)  # (heads, N, 1)
+        return q.view(self.n_heads, *lead, 1)
+
+
+class WorldModel(nn.Module):
+    """The five components of Eq. 1 with TD-MPC's forward methods: encode, next, pi, Q."""
+
+    def __init__(self, in_channels: int, image_size: int, state_dim: int, action_dim: int, cfg):
+        super().__init__()
+        self.action_dim, self.latent_dim = action_dim, cfg.latent_dim
+        self.encoder = Encoder(in_channels, image_size, state_dim, cfg)
+        self.dynamics = mlp(cfg.latent_dim + action_dim, cfg.mlp_dim, cfg.latent_dim)
+        self.reward = mlp(cfg.latent_dim + action_dim, cfg.mlp_dim, 1)
+        self.pi_net = mlp(cfg.latent_dim, cfg.mlp_dim, action_dim)
+        self.apply(_orthogonal_init)
+        self.q = TwinQ(cfg.latent_dim + action_dim, cfg.mlp_dim)
+        nn.init.zeros_(self.reward[-1].weight)  # zero-init reward head, as TD-MPC
+        nn.init.zeros_(self.reward[-1].bias)
+
+    def encode(self, image: Tensor, state: Tensor | None) -> Tensor:
+        return self.encoder(image, state)
+
+    def next(self, z: Tensor, a: Tensor) -> tuple[Tensor, Tensor]:
+        """(d(z, a), R(z, a)) with R squeezed to (...,)."""
+        x = torch.cat([z, a], dim=-1)
+        return self.dynamics(x), self.reward(x).squeeze(-1)
+
+    def pi(self, z: Tensor, std: float = 0.0, clip: float = 0.3) -> Tensor:
+        """tanh policy prior; std > 0 adds N(0, std) noise clipped to +-clip, then clamps to [-1, 1]."""
+        mu = torch.tanh(self.pi_net(z))
+        if std > 0:
+            eps = (torch.randn_like(mu) * std).clamp(-clip, clip)
+            mu = (mu + eps).clamp(-1.0, 1.0)
+        return mu
+
+    def Q(self, z: Tensor, a: Tensor, detach_params: bool = False) -> Tensor:  # noqa: N802
+        """(2, ..., ) Q1 and Q2."""
+        return self.q(torch.cat([z, a], dim=-1), detach_params=detach_params).squeeze(-1)
+
+
+class TargetModel(nn.Module):
+    """EMA copies of the encoder (consistency targets) and the twin Q (TD targets)."""
+
+    def __init__(self, model: WorldModel):
+        super().__init__()
+        self.encoder = copy.deepcopy(model.encoder)
+        self.q = copy.deepcopy(model.q)
+        self.requires_grad_(False)
+
+    def Q(self, z: Tensor, a: Tensor) -> Tensor:  # noqa: N802
+        return self.q(torch.cat([z, a], dim=-1)).squeeze(-1)
+
+    @torch.no_grad()
+    def ema_(self, model: WorldModel, tau: float) -> None:
+        """target <- (1 - tau) target + tau online."""
+        for mine, theirs in ((self.encoder, model.encoder), (self.q, model.q)):
+            tgt = list(mine.parameters())
+            src = [p.detach() for p in theirs.parameters()]
+            torch._foreach_lerp_(tgt, src, tau)
+
+    @torch.no_grad()
+    def copy_(self, model: WorldModel) -> None:
+        self.encoder.load_state_dict(model.encoder.state_dict())
+        self.q.load_state_dict(model.q.state_dict())
+
+
+def random_shift(image: Tensor, pad: int) -> Tensor:
+    """DrQ random shift: replicate-pad by `pad` and crop back at a random integer offset, one per sample.
+
+    image (N, C, H, W) -> same shape. All channels of a sample (its stacked frames) share the shift.
+    """
+    if pad <= 0:
+        return image
+    n, c, h, w = image.shape
+    padded = F.pad(image, (pad, pad, pad, pad), mode="replicate")
+    shift = torch.randint(0, 2 * pad + 1, (n, 2), device=image.device)
+    rows = (torch.arange(h, device=image.device)[None] + shift[:, :1])[:, :, None]  # (N, H, 1)
+    cols = (torch.arange(w, device=image.device)[None] + shift[:, 1:])[:, None, :]  # (N, 1, W)
+    idx = (rows * (w + 2 * pad) + cols).view(n, 1, h * w).expand(n, c, h * w)
+    return padded.flatten(2).gather(2, idx).view(n, c, h, w)
+
+
+def linear_schedule(schedule: tuple[float, float, float], step: int) -> float:
+    """MoDem's linear(init, final, duration)."""
+    init, final, duration = schedule
+    mix = min(max(step / max(duration, 1.0), 0.0), 1.0)
+    return init + mix * (final - init)
+
+
+def shift_pad(image_size: int, ratio: float) -> int:
+    return int(math.floor(image_size * ratio + 1e-9))
