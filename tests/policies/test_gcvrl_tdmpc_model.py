@@ -1,0 +1,225 @@
+"""Shapes, the batch contract, loss terms (finite, falling), gradient isolation, EMA and BC."""
+
+from __future__ import annotations
+
+import pytest
+import torch
+from conftest import ACTION_DIM, GOAL_KEY, IMAGE_KEY, IMG, STATE_DIM, fixed_batches, tiny_config
+
+from lerobot_gcvrl.policies.gcvrl_tdmpc.modeling_gcvrl_tdmpc import GCVRLTDMPCPolicy
+from lerobot_gcvrl.policies.gcvrl_tdmpc.world_model import conv_layout, random_shift
+
+
+def _obs(b=1):
+    return {
+        IMAGE_KEY: torch.rand(b, 3, IMG, IMG),
+        GOAL_KEY: torch.rand(b, 3, IMG, IMG),
+        "observation.state": torch.randn(b, STATE_DIM),
+    }
+
+
+def test_delta_indices_and_defaults():
+    cfg = tiny_config(horizon=5)
+    assert cfg.observation_delta_indices == [-1, 0, 1, 2, 3, 4, 5]
+    assert cfg.action_delta_indices == [0, 1, 2, 3, 4]
+    assert cfg.reward_delta_indices == [0, 1, 2, 3, 4]
+    d = type(cfg)(device="cpu")  # MoDem's Adroit defaults
+    assert (d.iterations, d.num_samples, d.num_elites, d.num_pi_trajs) == (8, 512, 64, 25)
+    assert (d.latent_dim, d.mlp_dim, d.tau, d.update_freq, d.discount) == (50, 512, 0.01, 2, 0.99)
+    assert conv_layout(84) == [(7, 2), (5, 2), (3, 2), (3, 2)]  # TD-MPC's 84 px encoder
+    assert conv_layout(224) == [(7, 2), (5, 2)] + [(3, 2)] * 4  # MoDem's 224 px encoder
+
+
+def test_forward_shapes_and_terms(tiny_dataset_root):
+    cfg = tiny_config()
+    (batch,) = fixed_batches(tiny_dataset_root, cfg, n_batches=1)
+    assert batch[IMAGE_KEY].shape == (8, cfg.horizon + 2, 3, IMG, IMG)
+    assert batch["action"].shape == (8, cfg.horizon, ACTION_DIM)
+    assert batch["next.reward"].shape == (8, cfg.horizon)
+    policy = GCVRLTDMPCPolicy(cfg)
+    loss, info = policy.forward(batch)
+    assert loss.ndim == 0 and torch.isfinite(loss)
+    for key in ("consistency", "reward", "value", "pi", "total"):
+        assert isinstance(info[key], float) and info[key] == info[key]
+    assert policy.last_priorities.shape == (8,)
+    policy.set_phase("bc")
+    loss, info = policy.forward(batch)
+    assert set(info) == {"bc", "total"}
+
+
+def test_goal_image_is_ignored_unless_enabled():
+    torch.manual_seed(0)
+    policy = GCVRLTDMPCPolicy(tiny_config()).eval()
+    obs = _obs()
+    z1 = policy._encode_single(obs)
+    policy.reset()
+    z2 = policy._encode_single({**obs, GOAL_KEY: torch.rand(1, 3, IMG, IMG)})
+    assert torch.equal(z1, z2)
+    assert policy.model.encoder.convs[0].in_channels == 6  # 2 stacked frames of the camera only
+    goal_policy = GCVRLTDMPCPolicy(tiny_config(use_goal_image=True)).eval()
+    assert goal_policy.model.encoder.convs[0].in_channels == 9
+    z3 = goal_policy._encode_single(obs)
+    goal_policy.reset()
+    z4 = goal_policy._encode_single({**obs, GOAL_KEY: torch.rand(1, 3, IMG, IMG)})
+    assert not torch.equal(z3, z4)
+
+
+def test_other_camera_names():
+    from lerobot.configs import FeatureType, PolicyFeature
+
+    cfg = tiny_config(
+        input_features={
+            "observation.images.left": PolicyFeature(FeatureType.VISUAL, (3, IMG, IMG)),
+            "observation.images.right": PolicyFeature(FeatureType.VISUAL, (3, IMG, IMG)),
+            "observation.state": PolicyFeature(FeatureType.STATE, (STATE_DIM,)),
+        }
+    )
+    policy = GCVRLTDMPCPolicy(cfg)
+    assert policy.model.encoder.convs[0].in_channels == 12
+    obs = {k: torch.rand(2, 3, IMG, IMG) for k in cfg.camera_keys} | {"observation.state": torch.randn(2, STATE_DIM)}
+    assert policy.select_action(obs).shape == (2, ACTION_DIM)
+
+
+def test_select_action_modes_and_reset():
+    torch.manual_seed(0)
+    policy = GCVRLTDMPCPolicy(tiny_config())
+    obs = _obs(3)
+    a = policy.select_action(obs)  # train mode: exploring MPPI
+    assert a.shape == (3, ACTION_DIM) and a.abs().max() <= 1.0
+    assert policy._prev_mean.shape == (3, policy.plan_horizon, ACTION_DIM)
+    assert len(policy._frames) == 2
+    policy.reset()
+    assert policy._prev_mean is None and len(policy._frames) == 0
+    prior = policy.select_action(obs, use_prior=True)  # seeding: pi(z) + clipped N(0, prior_std)
+    policy.eval()
+    policy.reset()
+    mean = policy.select_action(obs, use_prior=True)
+    assert (prior - mean).abs().max() <= policy.config.prior_noise_clip + 1e-6
+    policy.reset()
+    noisy = policy.select_action(obs, use_prior=True, std=0.5)
+    assert noisy.abs().max() <= 1.0 and not torch.equal(noisy, mean)
+    assert policy.predict_action_chunk(obs).shape == (3, 1, ACTION_DIM)
+
+
+def test_schedules():
+    policy = GCVRLTDMPCPolicy(tiny_config(horizon=5))
+    assert policy.plan_horizon == 1 and policy.plan_min_std == pytest.approx(0.1)
+    policy.set_training_step(12500)
+    assert policy.plan_horizon == 3 and policy.plan_min_std == pytest.approx(0.05)
+    policy.set_training_step(10**6)
+    assert policy.plan_horizon == 5
+
+
+def test_random_shift_keeps_shape_and_shifts():
+    torch.manual_seed(0)
+    x = torch.arange(2 * 6 * 8 * 8, dtype=torch.float32).view(2, 6, 8, 8)
+    y = random_shift(x, 2)
+    assert y.shape == x.shape and not torch.equal(x, y)
+    # every output row is a (clamped) row of the input, so values stay inside the input's range
+    assert y.min() >= x.min() and y.max() <= x.max()
+
+
+def test_padded_steps_are_masked(tiny_dataset_root):
+    cfg = tiny_config()
+    (batch,) = fixed_batches(tiny_dataset_root, cfg, n_batches=1)
+    policy = GCVRLTDMPCPolicy(cfg)
+    batch = dict(batch)
+    batch["action_is_pad"] = torch.zeros_like(batch["action_is_pad"])
+    batch["action_is_pad"][:, 1:] = True
+    torch.manual_seed(1)
+    _, info1 = policy.forward(batch)
+    batch["next.reward"] = batch["next.reward"].clone()
+    batch["next.reward"][:, 1:] = 1e3  # garbage in padded steps must not matter
+    torch.manual_seed(1)
+    _, info2 = policy.forward(batch)
+    assert info1["reward"] == pytest.approx(info2["reward"])
+
+
+def _train(policy, batches, steps, lr=1e-3):
+    opt = torch.optim.Adam(policy.get_optim_params(), lr=lr)
+    history = []
+    for i in range(steps):
+        loss, info = policy.forward(batches[i % len(batches)])
+        opt.zero_grad()
+        loss.backward()
+        torch.nn.utils.clip_grad_norm_(policy.model.parameters(), 10.0)
+        opt.step()
+        policy.update()
+        history.append(info)
+    return history
+
+
+def test_loss_terms_finite_and_falling(tiny_dataset_root):
+    torch.manual_seed(0)
+    cfg = tiny_config(discount=0.5, tau=0.1, bc_coef=1.0)
+    batches = fixed_batches(tiny_dataset_root, cfg, n_batches=2)
+    policy = GCVRLTDMPCPolicy(cfg).train()
+    hist = _train(policy, batches, 60)
+    for key in ("consistency", "reward", "value", "bc"):
+        values = [h[key] for h in hist]
+        assert all(v == v and abs(v) < 1e6 for v in values), key
+        first, last = sum(values[:6]) / 6, sum(values[-6:]) / 6
+        assert last < 0.7 * first, (key, first, last)
+    assert all(h["pi"] == h["pi"] for h in hist)
+
+
+def test_policy_loss_moves_only_pi_and_falls_with_q_fixed(tiny_dataset_root):
+    torch.manual_seed(0)
+    cfg = tiny_config(consistency_coef=0.0, reward_coef=0.0, value_coef=0.0)
+    batches = fixed_batches(tiny_dataset_root, cfg, n_batches=1)
+    policy = GCVRLTDMPCPolicy(cfg).train()
+    with torch.no_grad():  # a non-trivial, fixed Q
+        policy.model.q.w3.normal_(0, 0.1)
+    loss, _ = policy.forward(batches[0])
+    loss.backward()
+    for name, p in policy.model.named_parameters():
+        has_grad = p.grad is not None and p.grad.abs().sum() > 0
+        assert has_grad == name.startswith("pi_net"), name
+    before = {n: p.detach().clone() for n, p in policy.model.named_parameters() if not n.startswith("pi_net")}
+    hist = _train(policy, batches, 30, lr=3e-3)
+    assert hist[-1]["pi"] < hist[0]["pi"]
+    for n, p in policy.model.named_parameters():
+        if n in before:
+            assert torch.equal(p, before[n]), n
+
+
+def test_ema_moves_target_toward_online():
+    torch.manual_seed(0)
+    policy = GCVRLTDMPCPolicy(tiny_config(tau=0.01, update_freq=2))
+    with torch.no_grad():
+        for p in policy.model.parameters():
+            p.add_(torch.randn_like(p))
+    online = torch.cat([p.flatten() for p in [*policy.model.encoder.parameters(), *policy.model.q.parameters()]])
+
+    def target():
+        return torch.cat([p.flatten() for p in policy.model_target.parameters()])
+
+    t0 = target().clone()
+    policy.update()  # odd call: no EMA
+    assert torch.equal(target(), t0)
+    policy.update()
+    t1 = target()
+    torch.testing.assert_close(t1, t0 + 0.01 * (online - t0))
+    assert (t1 - online).norm() < (t0 - online).norm()
+
+
+def test_bc_cuts_action_mse(tiny_dataset_root):
+    torch.manual_seed(0)
+    cfg = tiny_config(phase="bc")
+    batches = fixed_batches(tiny_dataset_root, cfg, n_batches=3)
+    policy = GCVRLTDMPCPolicy(cfg)
+
+    def action_mse():
+        policy.eval()
+        errs = []
+        with torch.no_grad():
+            for b in batches:
+                obs, state = policy._stack_window(b)
+                errs.append(((policy.model.pi(policy.model.encode(obs[:, 0], state[:, 0])) - b["action"][:, 0]) ** 2).mean())
+        policy.train()
+        return float(torch.stack(errs).mean())
+
+    before = action_mse()
+    _train(policy, batches, 80, lr=3e-3)
+    after = action_mse()
+    assert after < 0.5 * before, (before, after)
