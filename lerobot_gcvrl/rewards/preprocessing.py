@@ -5,8 +5,9 @@ Contract (the same for the official ResNet-50 VIP and for in-domain encoders):
   as a numpy array or a torch tensor; the layout is named by the caller, never guessed from the values
   (VIP's own forward guesses "pixels are 0-255 when max > 2", which a dark frame breaks);
 - output: float32 NCHW on `device`, scaled by 1/255, resized to the encoder's `input_size` the way VIP does it
-  (Resize(256) + CenterCrop(224) for 224 px, the same 256/224 ratio for other sizes) when the frames are not
-  already input_size x input_size, then ImageNet mean/std normalised.
+  (Resize(256) + CenterCrop(224) for 224 px, the same 256/224 ratio for other sizes; in-domain encoders may
+  use ratio 1, a plain resize) when the frames are not already input_size x input_size, then ImageNet mean/std
+  normalised.
 """
 
 from __future__ import annotations
@@ -54,12 +55,17 @@ def as_uint8_nchw(frames: np.ndarray | torch.Tensor, layout: Layout = "NHWC") ->
     return frames.permute(0, 3, 1, 2) if layout == "NHWC" else frames
 
 
-def resize_center_crop(x: torch.Tensor, size: int) -> torch.Tensor:
-    """VIP's Resize(round(size*256/224)) (shorter side, antialiased bilinear) + CenterCrop(size) on float NCHW."""
+def resize_center_crop(x: torch.Tensor, size: int, ratio: float = RESIZE_RATIO) -> torch.Tensor:
+    """VIP's Resize(round(size*ratio)) (shorter side, antialiased bilinear) + CenterCrop(size) on float NCHW.
+
+    ratio 256/224 is VIP's own; ratio 1.0 is a plain resize of square frames (in-domain encoders use it so that
+    224 px demos and 84 px env frames show the same field of view)."""
     h, w = x.shape[-2:]
     if (h, w) == (size, size):
         return x
-    short = round(size * RESIZE_RATIO)
+    if ratio < 1.0:
+        raise ValueError(f"resize ratio must be >= 1 (resize then crop), got {ratio}.")
+    short = round(size * ratio)
     if h <= w:
         new_h, new_w = short, max(short, round(w * short / h))
     else:
@@ -85,16 +91,19 @@ def preprocess(
     input_size: int = 224,
     layout: Layout = "NHWC",
     device: torch.device | str = "cpu",
+    resize_ratio: float = RESIZE_RATIO,
 ) -> torch.Tensor:
     """uint8 frames (see the module contract) -> normalised float32 NCHW input of a VIP encoder."""
     x = uint8_to_float(as_uint8_nchw(frames, layout), device)
-    return imagenet_normalize(resize_center_crop(x, input_size))
+    return imagenet_normalize(resize_center_crop(x, input_size, resize_ratio))
 
 
-def resize_uint8(frames: np.ndarray | torch.Tensor, size: int, layout: Layout = "NHWC") -> torch.Tensor:
+def resize_uint8(
+    frames: np.ndarray | torch.Tensor, size: int, layout: Layout = "NHWC", resize_ratio: float = RESIZE_RATIO
+) -> torch.Tensor:
     """Frames brought to size x size by the same resize + centre crop, kept as uint8 NCHW (for training buffers)."""
     x = as_uint8_nchw(frames, layout)
     if tuple(x.shape[-2:]) == (size, size):
         return x.contiguous()
-    y = resize_center_crop(x.to(torch.float32), size)
+    y = resize_center_crop(x.to(torch.float32), size, resize_ratio)
     return y.round_().clamp_(0, 255).to(torch.uint8).contiguous()

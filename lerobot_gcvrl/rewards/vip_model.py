@@ -27,7 +27,7 @@ import torch
 import torchvision
 from torch import nn
 
-from lerobot_gcvrl.rewards.preprocessing import Layout, preprocess
+from lerobot_gcvrl.rewards.preprocessing import RESIZE_RATIO, Layout, preprocess
 
 OFFICIAL_MODEL_URL = "https://pytorch.s3.amazonaws.com/models/rl/vip/model.pt"
 OFFICIAL_CONFIG_URL = "https://pytorch.s3.amazonaws.com/models/rl/vip/config.yaml"
@@ -49,6 +49,9 @@ class VIPEncoderConfig:
     hidden_dim: int = 1024
     # Side of the square input the encoder sees; frames of another size are resized + centre-cropped to it.
     input_size: int = 224
+    # Resize-then-centre-crop ratio for frames that are not input_size x input_size: VIP's 256/224, or 1.0 for a
+    # plain resize (in-domain encoders: 224 px demos and 84 px env frames then keep the same field of view).
+    resize_ratio: float = RESIZE_RATIO
     # Free-form provenance (training config, data) kept with in-domain checkpoints.
     extra: dict = field(default_factory=dict)
 
@@ -73,6 +76,10 @@ class VIPEncoder(nn.Module):
     def device(self) -> torch.device:
         return next(self.parameters()).device
 
+    def preprocess(self, frames: np.ndarray | torch.Tensor, layout: Layout = "NHWC") -> torch.Tensor:
+        """uint8 frames -> this encoder's normalised float input (see preprocessing.py for the contract)."""
+        return preprocess(frames, self.config.input_size, layout, self.device, self.config.resize_ratio)
+
     def forward(self, x: torch.Tensor) -> torch.Tensor:
         return self.convnet(x)
 
@@ -82,19 +89,19 @@ class VIPEncoder(nn.Module):
         """Embeddings (N, hidden_dim) of uint8 frames, in batches of `batch_size`, under inference mode, eval mode."""
         if batch_size < 1:
             raise ValueError(f"batch_size must be >= 1, got {batch_size}.")
+        if len(frames) == 0:
+            raise ValueError("No frames to embed.")
         was_training = self.training
         self.eval()
         try:
             with torch.inference_mode():
                 out = [
-                    self(preprocess(frames[i : i + batch_size], self.config.input_size, layout, self.device))
+                    self(self.preprocess(frames[i : i + batch_size], layout))
                     for i in range(0, len(frames), batch_size)
                 ]
+                return torch.cat(out)
         finally:
             self.train(was_training)
-        if not out:
-            raise ValueError("No frames to embed.")
-        return torch.cat(out)
 
 
 # ----------------------------------------------------------------------------------------------- saving
@@ -170,20 +177,24 @@ def _load_safetensors_file(model_path: Path, device) -> VIPEncoder:
     raw = json.loads(config_path.read_text())
     if raw.get("format") != FORMAT_NAME:
         raise ValueError(f"{config_path} is not a {FORMAT_NAME} config (format={raw.get('format')!r}).")
-    names = {"size", "hidden_dim", "input_size", "extra"}
+    names = {"size", "hidden_dim", "input_size", "resize_ratio", "extra"}
     encoder = VIPEncoder(VIPEncoderConfig(**{k: v for k, v in raw.items() if k in names}))
     _load_state(encoder, _strip_prefix(load_file(model_path)), model_path)
     return encoder.to(device)
 
 
 def _load_state(encoder: VIPEncoder, state: dict, where: Path) -> None:
-    missing, unexpected = encoder.load_state_dict(state, strict=False)
-    if missing or unexpected:
+    expected = encoder.state_dict()
+    missing = [k for k in expected if k not in state]
+    unexpected = [k for k in state if k not in expected]
+    mismatched = [k for k in expected if k in state and tuple(state[k].shape) != tuple(expected[k].shape)]
+    if missing or unexpected or mismatched:
         raise ValueError(
             f"{where}: weights do not match a VIP ResNet-{encoder.config.size} / {encoder.config.hidden_dim}-d "
             f"encoder: {len(missing)} missing (e.g. {missing[:3]}), {len(unexpected)} unexpected "
-            f"(e.g. {unexpected[:3]})."
+            f"(e.g. {unexpected[:3]}), {len(mismatched)} with other shapes (e.g. {mismatched[:3]})."
         )
+    encoder.load_state_dict(state)
 
 
 def _load_local(path: Path, device) -> VIPEncoder:

@@ -1,0 +1,100 @@
+"""lerobot-gcvrl-train-vip: train an in-domain VIP encoder (Eq. 3) on demo datasets and/or env-made episodes.
+
+Examples
+    # on the door demos (LeRobotDataset), holding out episodes 3 and 4:
+    lerobot-gcvrl-train-vip --dataset datasets/gcvrl_adroit_door --train-episodes 0 1 2 --output-dir outputs/vip_door
+    # with no demos: goal-reaching door episodes made by state interpolation + random-policy episodes
+    lerobot-gcvrl-train-vip --synthetic-door 24 --random-episodes 8 --output-dir outputs/vip_door_synth
+Writes model.safetensors + config.json (load with load_vip_encoder(output_dir)), history.json, loss_curve.png.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+from pathlib import Path
+
+from lerobot_gcvrl.rewards.vip_training import VIPTrainingConfig, save_training_run, train_vip
+
+SYNTH_TRAIN_SEED0 = 0  # seeds 0.. for training episodes; eval_vip_reward uses seeds from 1000 on (held out)
+
+
+def build_parser() -> argparse.ArgumentParser:
+    p = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    p.add_argument("--dataset", action="append", default=[], help="LeRobotDataset root folder (repeatable)")
+    p.add_argument("--repo-id", default=None, help="repo id of --dataset (default: local/<folder name>)")
+    p.add_argument("--train-episodes", type=int, nargs="*", default=None, help="dataset episodes to train on")
+    p.add_argument("--image-key", default="observation.images.image")
+    p.add_argument("--synthetic-door", type=int, default=0, help="number of state-interpolated door episodes")
+    p.add_argument("--random-episodes", type=int, default=0, help="number of random-policy episodes (env task)")
+    p.add_argument("--task", default="door", help="env task for --random-episodes")
+    p.add_argument("--env-image-size", type=int, default=84)
+    p.add_argument("--output-dir", type=Path, required=True)
+    defaults = VIPTrainingConfig()
+    for name in ("size", "hidden_dim", "image_size", "steps", "batch_size", "num_negatives", "seed", "log_every"):
+        p.add_argument(f"--{name.replace('_', '-')}", type=int, default=getattr(defaults, name))
+    for name in ("lr", "gamma", "l1weight", "l2weight", "resize_ratio"):
+        p.add_argument(f"--{name.replace('_', '-')}", type=float, default=getattr(defaults, name))
+    p.add_argument("--crop-scale", type=float, nargs=2, default=defaults.crop_scale, help="'0 0' = no augmentation")
+    p.add_argument("--device", default="cpu")
+    p.add_argument("--num-threads", type=int, default=None)
+    return p
+
+
+def collect_videos(args) -> tuple[list, list[str]]:
+    videos, sources = [], []
+    for root in args.dataset:
+        from lerobot.datasets.lerobot_dataset import LeRobotDataset
+
+        from lerobot_gcvrl.rewards.eval_episodes import dataset_episodes
+
+        root = Path(root)
+        ds = LeRobotDataset(args.repo_id or f"local/{root.name}", root=root)
+        for ep in dataset_episodes(ds, args.train_episodes, image_key=args.image_key):
+            videos.append(ep.frames)
+            sources.append(ep.source)
+    if args.synthetic_door or args.random_episodes:
+        import lerobot_gcvrl  # noqa: F401  (sets MUJOCO_GL before mujoco loads)
+        from lerobot_gcvrl.envs.adroit import GoalImageAdroitEnv
+        from lerobot_gcvrl.rewards.eval_episodes import interpolated_door_episode, random_policy_episode
+
+        if args.synthetic_door:
+            env = GoalImageAdroitEnv(task="door", image_size=args.env_image_size)
+            for i in range(args.synthetic_door):
+                ep = interpolated_door_episode(env, SYNTH_TRAIN_SEED0 + i)
+                videos.append(ep.frames)
+                sources.append(ep.source)
+            env.close()
+        if args.random_episodes:
+            env = GoalImageAdroitEnv(task=args.task, image_size=args.env_image_size)
+            for i in range(args.random_episodes):
+                ep = random_policy_episode(env, SYNTH_TRAIN_SEED0 + i)
+                videos.append(ep.frames)
+                sources.append(ep.source)
+            env.close()
+    if not videos:
+        raise SystemExit("No training data: pass --dataset and/or --synthetic-door / --random-episodes.")
+    return videos, sources
+
+
+def main(argv: list[str] | None = None) -> None:
+    args = build_parser().parse_args(argv)
+    crop = None if args.crop_scale is None or args.crop_scale[0] <= 0 else tuple(args.crop_scale)
+    config = VIPTrainingConfig(
+        size=args.size, hidden_dim=args.hidden_dim, image_size=args.image_size, resize_ratio=args.resize_ratio,
+        steps=args.steps, batch_size=args.batch_size, lr=args.lr, gamma=args.gamma,
+        num_negatives=args.num_negatives, l1weight=args.l1weight, l2weight=args.l2weight, crop_scale=crop,
+        seed=args.seed, device=args.device, num_threads=args.num_threads, log_every=args.log_every,
+    )
+    videos, sources = collect_videos(args)
+    config.extra = {"videos": sources}
+    print(f"Training VIP ResNet-{config.size} at {config.image_size} px on {len(videos)} videos "
+          f"({sum(len(v) for v in videos)} frames) for {config.steps} steps.")
+    result = train_vip(videos, config)
+    folder = save_training_run(result, config, args.output_dir)
+    print(json.dumps({"output_dir": str(folder), "seconds": round(result.seconds, 1),
+                      "loss_first": result.history["loss"][0], "loss_last": result.history["loss"][-1]}))
+
+
+if __name__ == "__main__":
+    main()
