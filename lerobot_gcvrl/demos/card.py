@@ -54,7 +54,7 @@ def dataset_description(meta: dict) -> str:
     eps = meta["episodes"]
     lines = [
         f"Goal-conditioned Adroit **{task}** demonstrations for lerobot_gcvrl ({len(eps)} episodes, "
-        f"{sum(e['length'] for e in eps)} frames at {meta['fps']} fps = control rate, action repeat 2).",
+        f"{sum(e['length'] for e in eps)} frames at {meta['fps']} fps = control rate).",
         "",
         f"Task string: \"{meta['task_description']}\"",
         "",
@@ -68,6 +68,8 @@ def dataset_description(meta: dict) -> str:
             f"Imported from {source} demonstration files ({meta.get('import_source', '')}); every frame was "
             "re-rendered from the stored simulator state with lerobot_gcvrl's camera. Rewards and success flags "
             "were recomputed from the restored states with the env's success test."
+            + (" Minari's episodes run at action repeat 1: every "
+               f"{round(100 / meta['fps'])}th state and the first action of each group were kept." if source == "minari" else "")
         )
     lines += [
         "",

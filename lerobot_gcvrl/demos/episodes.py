@@ -79,6 +79,7 @@ def write_dataset(
     task_description: str,
     metadata: dict,
     vcodec: str = "libsvtav1",
+    fps: int = FPS,
 ):
     """Write `episodes` as a LeRobotDataset v3 at `root` (replaced if it exists, only once the new one is complete)."""
     from lerobot.datasets.lerobot_dataset import LeRobotDataset
@@ -100,7 +101,7 @@ def write_dataset(
     if RGBEncoderConfig is not None:
         kwargs["rgb_encoder"] = RGBEncoderConfig(vcodec=vcodec)
     ds = LeRobotDataset.create(
-        repo_id, fps=FPS, features=features, root=tmp_root, robot_type=ROBOT_TYPE, use_videos=True, **kwargs
+        repo_id, fps=fps, features=features, root=tmp_root, robot_type=ROBOT_TYPE, use_videos=True, **kwargs
     )
     for ep in episodes:
         n = len(ep)

@@ -1,0 +1,39 @@
+"""Convert MoDem (.pt) or Minari D4RL (hdf5) Adroit demos into our LeRobotDataset layout, re-rendering each frame.
+
+    lerobot-gcvrl-import-demos --format modem --task door --source path/to/demonstrations/door --root datasets/modem_door
+    lerobot-gcvrl-import-demos --format minari --task pen --source main_data.hdf5 --root datasets/minari_pen --max-episodes 5
+"""
+
+from __future__ import annotations
+
+import argparse
+import logging
+from pathlib import Path
+
+from lerobot_gcvrl.demos.importers import ImportConfig, import_demos
+
+
+def parse_args(argv: list[str] | None = None) -> ImportConfig:
+    p = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    p.add_argument("--format", choices=["modem", "minari"], required=True)
+    p.add_argument("--task", choices=["door", "hammer", "pen"], required=True)
+    p.add_argument("--source", type=Path, required=True, help="modem: folder of .pt files; minari: the hdf5 file")
+    p.add_argument("--root", type=Path, required=True, help="output dataset folder")
+    p.add_argument("--repo-id", default=None)
+    p.add_argument("--image-size", type=int, default=224)
+    p.add_argument("--camera", default="view_1")
+    p.add_argument("--success-threshold", choices=["modem", "gymnasium"], default="modem")
+    p.add_argument("--max-episodes", type=int, default=None)
+    p.add_argument("--frame-step", type=int, default=2, help="minari: env steps per agent step (action repeat)")
+    p.add_argument("--vcodec", default="libsvtav1")
+    a = p.parse_args(argv)
+    return ImportConfig(**vars(a))
+
+
+def main(argv: list[str] | None = None) -> None:
+    logging.basicConfig(level=logging.INFO, format="%(asctime)s %(levelname)s %(message)s")
+    print(f"Dataset written to {import_demos(parse_args(argv))}")
+
+
+if __name__ == "__main__":
+    main()
