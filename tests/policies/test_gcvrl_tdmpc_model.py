@@ -214,7 +214,7 @@ def test_bc_cuts_action_mse(tiny_dataset_root):
         errs = []
         with torch.no_grad():
             for b in batches:
-                obs, state = policy._stack_window(b)
+                obs, state = policy._stack_window(b)  # pad 0: no augmentation
                 errs.append(((policy.model.pi(policy.model.encode(obs[:, 0], state[:, 0])) - b["action"][:, 0]) ** 2).mean())
         policy.train()
         return float(torch.stack(errs).mean())
@@ -223,3 +223,21 @@ def test_bc_cuts_action_mse(tiny_dataset_root):
     _train(policy, batches, 80, lr=3e-3)
     after = action_mse()
     assert after < 0.5 * before, (before, after)
+
+
+def test_shifted_stacks_match_pad_and_crop():
+    """The gather-based shift equals DrQ's replicate-pad + crop, and stacks are oldest frame first."""
+    import torch.nn.functional as F  # noqa: N812
+
+    from lerobot_gcvrl.policies.gcvrl_tdmpc.world_model import shifted_stacks
+
+    frames = torch.rand(2, 4, 3, 8, 8)
+    plain = shifted_stacks(frames, 2, 0)
+    assert plain.shape == (2, 3, 6, 8, 8)
+    assert torch.equal(plain[:, 1, :3], frames[:, 1]) and torch.equal(plain[:, 1, 3:], frames[:, 2])
+    torch.manual_seed(3)
+    shifted = shifted_stacks(frames, 2, 2)
+    padded = F.pad(plain.flatten(0, 1), (2, 2, 2, 2), mode="replicate")
+    crops = {tuple(padded[i, :, y : y + 8, x : x + 8].flatten().tolist()) for i in range(6) for y in range(5) for x in range(5)}
+    for i, img in enumerate(shifted.flatten(0, 1)):
+        assert tuple(img.flatten().tolist()) in crops

@@ -94,7 +94,7 @@ class GCVRLTDMPCConfig(PreTrainedConfig):
 
     # --- CPU speed (not MoDem settings; results are unchanged up to precision) ------------------------------
     bf16_autocast: bool = False  # run convs/matmuls in bfloat16 (fast on AMX CPUs / GPUs); losses stay fp32
-    channels_last: bool = True  # channels_last memory format for the image encoder
+    channels_last: bool = False  # channels_last memory format for the encoder (slower in fp32 on CPU here)
 
     def __post_init__(self):
         super().__post_init__()

@@ -1,7 +1,7 @@
 """Losses: Eq. 2 of TD-MPC (consistency, reward, TD value), the policy loss, and MoDem's BC loss.
 
-Inputs (already stacked/encoded by the policy glue):
-  obs (B, H+1, C, h, w) frame stacks o_0..o_H; state (B, H+1, S) or None; actions (B, H, A); rewards (B, H);
+Inputs (stacked and augmented by the policy glue):
+  obs (B, H+1, C, h, w) randomly shifted frame stacks aug(o_0)..aug(o_H), one shift per sample and step; state (B, H+1, S) or None; actions (B, H, A); rewards (B, H);
   mask (B, H) with 1 where step t (a_t, r_t, o_{t+1}) is real data; weights (B,) PER importance weights.
 Per-sample model loss = sum_t rho^t mask_t (c_coef ||d(z_t,a_t) - h_tgt(aug o_{t+1})||^2_mean
                                             + r_coef (R(z_t,a_t) - r_t)^2 + v_coef sum_i (Q_i(z_t,a_t) - y_t)^2),
@@ -16,16 +16,16 @@ import torch
 import torch.nn.functional as F  # noqa: N812
 from torch import Tensor
 
-from lerobot_gcvrl.policies.gcvrl_tdmpc.world_model import TargetModel, WorldModel, random_shift
+from lerobot_gcvrl.policies.gcvrl_tdmpc.world_model import TargetModel, WorldModel
 
 
 def _flat(x: Tensor | None) -> Tensor | None:
     return None if x is None else x.reshape(-1, *x.shape[2:])
 
 
-def bc_loss(model: WorldModel, obs0: Tensor, state0: Tensor | None, action0: Tensor, pad: int) -> Tensor:
-    """MoDem phase 1: MSE(pi(h(aug(o_0))), a_0); gradient into encoder and pi."""
-    z = model.encode(random_shift(obs0, pad), state0)
+def bc_loss(model: WorldModel, obs0: Tensor, state0: Tensor | None, action0: Tensor) -> Tensor:
+    """MoDem phase 1: MSE(pi(h(aug(o_0))), a_0) with obs0 already augmented; gradient into encoder and pi."""
+    z = model.encode(obs0, state0)
     return F.mse_loss(model.pi(z).float(), action0)
 
 
@@ -38,7 +38,6 @@ def tdmpc_loss(
     rewards: Tensor,
     mask: Tensor,
     cfg,
-    pad: int,
     weights: Tensor | None = None,
 ) -> tuple[Tensor, dict[str, Tensor], Tensor]:
     """Returns (loss to backprop, dict of detached terms, per-sample priorities (B,) = sum_t rho^t |TD error|)."""
@@ -46,10 +45,9 @@ def tdmpc_loss(
     mask = mask.float()
     rho = cfg.rho ** torch.arange(horizon + 1, device=actions.device, dtype=torch.float32)  # (H+1,)
 
-    obs0 = random_shift(obs[:, 0], pad)
-    z = model.encode(obs0, None if state is None else state[:, 0])
+    z = model.encode(obs[:, 0], None if state is None else state[:, 0])
     with torch.no_grad():
-        next_obs = random_shift(_flat(obs[:, 1:]), pad)  # (B*H, C, h, w), one shift per sample and step
+        next_obs = _flat(obs[:, 1:])  # (B*H, C, h, w); the same augmented o_{t+1} for online and target encoders
         next_state = _flat(None if state is None else state[:, 1:])
         z_next_tgt = target.encoder(next_obs, next_state).float().view(b, horizon, -1)
         z_next = model.encode(next_obs, next_state).view(b, horizon, -1)

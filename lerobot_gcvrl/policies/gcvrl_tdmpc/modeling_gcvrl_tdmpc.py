@@ -29,6 +29,7 @@ from lerobot_gcvrl.policies.gcvrl_tdmpc.world_model import (
     WorldModel,
     linear_schedule,
     shift_pad,
+    shifted_stacks,
 )
 
 
@@ -106,26 +107,32 @@ class GCVRLTDMPCPolicy(PreTrainedPolicy):
         """Concatenate the cameras of one time step: (..., 3 * n_cameras, h, w)."""
         return torch.cat([batch[k] for k in self.camera_keys], dim=-3)
 
-    def _stack_window(self, batch: dict[str, Tensor]) -> tuple[Tensor, Tensor | None]:
-        """(B, T, ...) windows -> frame stacks (B, T - fs + 1, C, h, w) and states (B, T - fs + 1, S)."""
+    def _stack_window(
+        self, batch: dict[str, Tensor], pad: int = 0, n_stacks: int | None = None
+    ) -> tuple[Tensor, Tensor | None]:
+        """(B, T, ...) windows -> frame stacks (B, n, C, h, w), randomly shifted by up to `pad` px (one shift per
+        sample and stack), and states (B, n, S); n = T - frame_stack + 1 unless given."""
         fs = self.config.frame_stack
         frames = self._frame(batch)
         if frames.ndim == 4:
             frames = frames[:, None]
-        b, t = frames.shape[:2]
-        if t < fs:
-            raise ValueError(f"Observation window of {t} frames is shorter than frame_stack={fs}.")
-        stacks = frames.unfold(1, fs, 1)  # (B, T-fs+1, C, h, w, fs)
-        stacks = stacks.permute(0, 1, 5, 2, 3, 4).reshape(b, t - fs + 1, -1, *frames.shape[-2:])
+        if frames.shape[1] < fs:
+            raise ValueError(f"Observation window of {frames.shape[1]} frames is shorter than frame_stack={fs}.")
+        available = frames.shape[1] - fs + 1
+        n_stacks = available if n_stacks is None else min(n_stacks, available)
+        goal = None
         if self.config.use_goal_image:
             goal = batch[self.config.goal_image_key]
             goal = goal[:, None] if goal.ndim == 4 else goal
-            stacks = torch.cat([stacks, goal[:, fs - 1 :]], dim=2)
+        if self.config.bf16_autocast:  # halve the memory traffic of stacking and shifting
+            frames = frames.to(torch.bfloat16)
+            goal = None if goal is None else goal.to(torch.bfloat16)
+        stacks = shifted_stacks(frames, fs, pad, goal=goal, n_stacks=n_stacks)
         state = None
         if self.state_key is not None:
             state = batch[self.state_key]
             state = state[:, None] if state.ndim == 2 else state
-            state = state[:, fs - 1 :]
+            state = state[:, fs - 1 : fs - 1 + stacks.shape[1]]
         return stacks, state
 
     def _encode_single(self, batch: dict[str, Tensor]) -> Tensor:
@@ -186,13 +193,14 @@ class GCVRLTDMPCPolicy(PreTrainedPolicy):
         actions = batch[ACTION]
         actions = actions[:, None] if actions.ndim == 2 else actions
         with self._autocast():
-            obs, state = self._stack_window(batch)
             if cfg.phase == "bc":
+                obs, state = self._stack_window(batch, pad, n_stacks=1)
                 loss = losses.bc_loss(
-                    self.model, obs[:, 0], None if state is None else state[:, 0], actions[:, 0].float(), pad
+                    self.model, obs[:, 0], None if state is None else state[:, 0], actions[:, 0].float()
                 )
                 return loss, {"bc": loss.item(), "total": loss.item()}
 
+            obs, state = self._stack_window(batch, pad, n_stacks=actions.shape[1] + 1)
             horizon = min(actions.shape[1], obs.shape[1] - 1)
             if horizon < 1:
                 raise ValueError("The tdmpc phase needs observation windows of frame_stack + H frames, H >= 1.")
@@ -208,7 +216,6 @@ class GCVRLTDMPCPolicy(PreTrainedPolicy):
                 rewards[:, :horizon].float(),
                 mask,
                 cfg,
-                pad,
                 weights=batch.get("weights"),
             )
         self.last_priorities = priorities

@@ -185,20 +185,43 @@ class TargetModel(nn.Module):
         self.q.load_state_dict(model.q.state_dict())
 
 
-def random_shift(image: Tensor, pad: int) -> Tensor:
-    """DrQ random shift: replicate-pad by `pad` and crop back at a random integer offset, one per sample.
+def _shift_index(n: int, h: int, w: int, pad: int, device) -> Tensor:
+    """(n, 1, h*w) flat pixel indices of a random integer shift in [-pad, pad] with edge clamping: the same as DrQ's
+    replicate-pad by `pad` + random crop, without materialising the padded image."""
+    shift = torch.randint(-pad, pad + 1, (n, 2), device=device)
+    rows = (torch.arange(h, device=device)[None] + shift[:, :1]).clamp_(0, h - 1)
+    cols = (torch.arange(w, device=device)[None] + shift[:, 1:]).clamp_(0, w - 1)
+    return (rows[:, :, None] * w + cols[:, None, :]).view(n, 1, h * w)
 
-    image (N, C, H, W) -> same shape. All channels of a sample (its stacked frames) share the shift.
-    """
+
+def random_shift(image: Tensor, pad: int) -> Tensor:
+    """DrQ random shift of (N, C, H, W); all channels of a sample (its stacked frames) share the shift."""
     if pad <= 0:
         return image
     n, c, h, w = image.shape
-    padded = F.pad(image, (pad, pad, pad, pad), mode="replicate")
-    shift = torch.randint(0, 2 * pad + 1, (n, 2), device=image.device)
-    rows = (torch.arange(h, device=image.device)[None] + shift[:, :1])[:, :, None]  # (N, H, 1)
-    cols = (torch.arange(w, device=image.device)[None] + shift[:, 1:])[:, None, :]  # (N, 1, W)
-    idx = (rows * (w + 2 * pad) + cols).view(n, 1, h * w).expand(n, c, h * w)
-    return padded.flatten(2).gather(2, idx).view(n, c, h, w)
+    idx = _shift_index(n, h, w, pad, image.device).expand(n, c, h * w)
+    return image.reshape(n, c, h * w).gather(2, idx).view(n, c, h, w)
+
+
+def shifted_stacks(
+    frames: Tensor, frame_stack: int, pad: int, goal: Tensor | None = None, n_stacks: int | None = None
+) -> Tensor:
+    """Frame stacks straight from a window, each randomly shifted (pad 0: no augmentation).
+
+    frames (B, T, C, h, w) -> (B, n, frame_stack*C (+ C_goal), h, w): stack j = frames j .. j+fs-1 (oldest first),
+    plus goal[:, j+fs-1] if given; each (sample, stack) gets its own shift. One gather per stack, no padded copy.
+    """
+    b, t, c, h, w = frames.shape
+    n = t - frame_stack + 1 if n_stacks is None else n_stacks
+    out = []
+    idx = _shift_index(b * n, h, w, pad, frames.device).view(b, n, 1, h * w) if pad > 0 else None
+    for j in range(n):
+        parts = [frames[:, j : j + frame_stack].reshape(b, frame_stack * c, h * w)]
+        if goal is not None:
+            parts.append(goal[:, j + frame_stack - 1].reshape(b, -1, h * w))
+        src = parts[0] if len(parts) == 1 else torch.cat(parts, dim=1)
+        out.append(src.gather(2, idx[:, j].expand(b, src.shape[1], h * w)) if idx is not None else src)
+    return torch.stack(out, dim=1).view(b, n, -1, h, w)
 
 
 def linear_schedule(schedule: tuple[float, float, float], step: int) -> float:
