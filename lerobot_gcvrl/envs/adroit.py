@@ -166,6 +166,10 @@ class GoalImageAdroitEnv(gym.Env):
         info = {"is_success": success, "success_sticky": self._sticky, "dense_reward": dense, **progress}
         return self._observation(), reward, False, truncated, info
 
+    def camera_frame(self) -> np.ndarray:
+        """The policy camera's view of the current sim state (image_size), rendered now."""
+        return self._camera.render(self.data)
+
     def render(self) -> np.ndarray:
         if self._video_camera is self._camera and self._frame is not None:
             return self._frame.copy()

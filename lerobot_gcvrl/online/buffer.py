@@ -67,6 +67,7 @@ class SequenceBuffer:
         self.vip_rewards = np.zeros(capacity, np.float32)
         self.successes = np.zeros(capacity, bool)
         self.episode_of = np.full(capacity, -1, np.int64)  # episode number of each ring slot
+        self.steps_to_end = np.zeros(capacity, np.int64)  # T - 1 - t of each slot's frame
         # Per episode (absolute frame counters, never wrapped): first frame and length; goal image.
         self.episode_starts: list[int] = []
         self.episode_lengths: list[int] = []
@@ -132,6 +133,7 @@ class SequenceBuffer:
         self.vip_rewards[slots] = 0.0 if vip_rewards is None else vip_rewards
         self.successes[slots] = False if successes is None else successes
         self.episode_of[slots] = ep
+        self.steps_to_end[slots] = T - 1 - np.arange(T)
         self.episode_starts.append(self.total_frames)
         self.episode_lengths.append(T)
         self.goals.append(goal if self.store_goal else np.zeros((0,), np.uint8))
@@ -153,11 +155,21 @@ class SequenceBuffer:
         return np.arange(start, start + self.episode_lengths[ep])
 
     # ----------------------------------------------------------------------------------------- sampling
-    def sample(self, batch_size: int, spec: WindowSpec, rng: np.random.Generator) -> dict[str, torch.Tensor]:
-        """B windows starting at uniformly drawn live frames; images as float32 in [0, 1] (as lerobot-train)."""
+    def sample(self, batch_size: int, spec: WindowSpec, rng: np.random.Generator,
+               drop_n_last_frames: int = 0) -> dict[str, torch.Tensor]:
+        """B windows starting at uniformly drawn live frames, never in the last `drop_n_last_frames` of an episode
+        (as LeRobot's EpisodeAwareSampler; MoDem gives them priority 0). Images as float32 in [0, 1]."""
         if len(self) == 0:
             raise RuntimeError("Cannot sample from an empty buffer.")
         starts = rng.integers(self.oldest_frame, self.total_frames, size=batch_size)
+        if drop_n_last_frames > 0:
+            ok = self.steps_to_end[self._slot(self.live_frames())] >= drop_n_last_frames
+            if not ok.any():  # episodes shorter than the drop: fall back to every frame
+                return self.windows(starts, spec)
+            bad = self.steps_to_end[self._slot(starts)] < drop_n_last_frames
+            while bad.any():  # rejection sampling keeps the draw uniform over the allowed frames
+                starts[bad] = rng.integers(self.oldest_frame, self.total_frames, size=int(bad.sum()))
+                bad = self.steps_to_end[self._slot(starts)] < drop_n_last_frames
         return self.windows(starts, spec)
 
     def windows(self, starts: np.ndarray, spec: WindowSpec) -> dict[str, torch.Tensor]:
@@ -201,6 +213,7 @@ class SequenceBuffer:
         arrays.update(states=self.states[live], actions=self.actions[live], rewards=self.rewards[live],
                       sparse_rewards=self.sparse_rewards[live], vip_rewards=self.vip_rewards[live],
                       successes=self.successes[live], episode_of=self.episode_of[live],
+                      steps_to_end=self.steps_to_end[live],
                       episode_starts=np.asarray(self.episode_starts, np.int64),
                       episode_lengths=np.asarray(self.episode_lengths, np.int64),
                       meta=np.asarray([self.capacity, self.total_frames, self.state_dim, self.action_dim,
@@ -224,7 +237,8 @@ class SequenceBuffer:
             live = buf._slot(buf.live_frames())
             for k in keys:
                 buf.images[k][live] = z[f"img::{k}"]
-            for name in ("states", "actions", "rewards", "sparse_rewards", "vip_rewards", "successes", "episode_of"):
+            for name in ("states", "actions", "rewards", "sparse_rewards", "vip_rewards", "successes", "episode_of",
+                         "steps_to_end"):
                 getattr(buf, name)[live] = z[name]
             buf.episode_starts = z["episode_starts"].tolist()
             buf.episode_lengths = z["episode_lengths"].tolist()

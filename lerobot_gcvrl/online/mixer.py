@@ -50,11 +50,12 @@ class BalancedMixer(DataMixer):
     """Draws TD-MPC windows from a demo and an online `SequenceBuffer` with a scheduled demo share."""
 
     def __init__(self, online: SequenceBuffer, demo: SequenceBuffer | None, schedule: DemoShareSchedule,
-                 spec: WindowSpec, seed: int = 0):
+                 spec: WindowSpec, seed: int = 0, drop_n_last_frames: int = 0):
         if schedule.kind != "none" and demo is None:
             raise ValueError(f"Demo schedule {schedule.kind!r} needs a demo buffer.")
         self.online, self.demo, self.schedule, self.spec = online, demo, schedule, spec
         self.rng = np.random.default_rng(seed)
+        self.drop_n_last_frames = drop_n_last_frames
         self.step = 0  # agent step driving the schedule; the loop sets it
         self.last_demo_count = 0
 
@@ -74,9 +75,9 @@ class BalancedMixer(DataMixer):
         self.last_demo_count = n_demo
         parts = []
         if n_demo > 0:
-            parts.append(self.demo.sample(n_demo, self.spec, self.rng))
+            parts.append(self.demo.sample(n_demo, self.spec, self.rng, self.drop_n_last_frames))
         if batch_size - n_demo > 0:
-            parts.append(self.online.sample(batch_size - n_demo, self.spec, self.rng))
+            parts.append(self.online.sample(batch_size - n_demo, self.spec, self.rng, self.drop_n_last_frames))
         if len(parts) == 1:
             batch = parts[0]
         else:

@@ -117,3 +117,12 @@ def test_mixer_without_demos_and_before_interaction():
     empty_online = SequenceBuffer(10, [IMG], (3, 4, 4), 2, 3)
     mixer = BalancedMixer(empty_online, make_buffer(), DemoShareSchedule("linear"), SPEC)
     assert mixer.sample(8)["is_demo"].all()  # phase 1 / seeding: demos only
+
+
+def test_sampling_skips_the_last_frames_of_each_episode():
+    buf = make_buffer(lengths=(10, 7, 12))
+    batch = buf.sample(500, SPEC, np.random.default_rng(0), drop_n_last_frames=3)
+    step_in_episode = batch["observation.state"][:, 1, 0].long() % 100
+    lengths = torch.tensor([10, 7, 12])[batch["episode_index"]]
+    assert (step_in_episode <= lengths - 4).all()
+    assert (step_in_episode == 0).any()

@@ -1,0 +1,91 @@
+"""Config of `lerobot-gcvrl-train`: LeRobot's TrainPipelineConfig plus the online phase (`--online.*`).
+
+Defaults are the paper scale (100K agent steps, MoDem's Adroit settings) of configuration (d): BC pre-training,
+VIP + sparse rewards, balanced sampling. The five configurations of Fig. 3 are JSON files in configs/.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+from lerobot.configs.train import TrainPipelineConfig
+
+from lerobot_gcvrl.online.mixer import SCHEDULES, DemoShareSchedule
+
+VIP_MODES = ("value", "delta")
+
+
+@dataclass
+class OnlineConfig:
+    agent_steps: int = 100_000  # interaction budget in agent steps (after action repeat 2), as the paper's 100K
+    # --- Phase 1: BC pre-training on the demos -------------------------------------------------------------
+    bc_pretrain: bool = True  # (a) is the only configuration without it
+    bc_steps: int | None = None  # gradient steps; None = 2 x demos x episode length (MoDem: door 1000)
+    # --- Seeding ----------------------------------------------------------------------------------------------
+    seed_steps: int = 5_000  # first agent steps act with the BC prior + noise (random actions without BC) ...
+    seed_noise_std: float = 0.05  # ... pi(z) + N(0, std), MoDem's min_std; then seed_steps updates at once
+    # --- Phase 2: interactive TD-MPC -------------------------------------------------------------------------
+    utd: float = 1.0  # updates per agent step, done after each episode (MoDem: episode_length per episode)
+    # --- Rewards of every transition: r = vip_weight * r_vip + sparse_weight * r_sparse ----------------------
+    use_vip_reward: bool = True
+    vip_weight: float = 1.0
+    use_sparse_reward: bool = True
+    sparse_weight: float = 1.0
+    vip_path: str | None = None  # VIP weights: local checkpoint (official .pt or ours), official URL or hub repo id
+    vip_mode: str = "value"  # "value": V(s_t+1; g); "delta": V(s_t+1; g) - V(s_t; g)
+    # Scale of r_vip. None = automatic: 1 / (range of V over the demo frames), so VIP rewards are O(1) like the
+    # sparse reward whatever the embedding's scale.
+    vip_scale: float | None = None
+    vip_batch_size: int = 64  # frames per embedding call
+    # --- Balanced sampling ------------------------------------------------------------------------------------
+    demo_schedule: str = "linear"  # none (a-c) | fixed (RLPD 0.5) | linear (MoDem 0.75 -> 0.25 over 50K)
+    demo_share_start: float = 0.75
+    demo_share_end: float = 0.25
+    demo_share_steps: int = 50_000
+    # --- Buffer ----------------------------------------------------------------------------------------------
+    buffer_capacity: int | None = None  # agent steps; None = agent_steps (nothing is ever evicted)
+    # --- Eval, logs, checkpoints (all in agent steps; eval and checkpoints happen at episode ends) ----------
+    eval_freq: int = 5_000
+    eval_episodes: int = 10
+    eval_videos: int = 2  # mp4s per eval (policy view | goal image)
+    eval_seed: int = 100_000  # eval episodes use seeds eval_seed + i, never seen in training
+    save_freq: int = 10_000
+    save_buffer: bool = True  # keep the online buffer in checkpoints, so --resume continues with it
+
+    def __post_init__(self):
+        if self.demo_schedule not in SCHEDULES:
+            raise ValueError(f"Unknown online.demo_schedule {self.demo_schedule!r}; choose one of {list(SCHEDULES)}.")
+        if self.vip_mode not in VIP_MODES:
+            raise ValueError(f"Unknown online.vip_mode {self.vip_mode!r}; choose one of {list(VIP_MODES)}.")
+        for name in ("agent_steps", "eval_freq", "save_freq", "eval_episodes", "vip_batch_size"):
+            if getattr(self, name) < 1:
+                raise ValueError(f"online.{name} must be >= 1, got {getattr(self, name)}.")
+        if self.seed_steps < 0 or self.utd < 0:
+            raise ValueError("online.seed_steps and online.utd must be >= 0.")
+        if not (self.use_vip_reward or self.use_sparse_reward):
+            raise ValueError("At least one of online.use_vip_reward and online.use_sparse_reward must be on.")
+        self.schedule()  # validates the shares
+
+    def schedule(self) -> DemoShareSchedule:
+        return DemoShareSchedule(self.demo_schedule, self.demo_share_start, self.demo_share_end,
+                                 self.demo_share_steps)
+
+    @property
+    def uses_demos_online(self) -> bool:
+        return self.demo_schedule != "none"
+
+
+@dataclass(kw_only=True)
+class GCVRLTrainConfig(TrainPipelineConfig):
+    online: OnlineConfig = field(default_factory=OnlineConfig)
+    num_threads: int = 1  # torch intra-op threads (1 per process is fastest on a 2-core machine)
+
+    def validate(self) -> None:
+        super().validate()
+        if self.env is None or self.env.type != "gcvrl_adroit":
+            raise ValueError("lerobot-gcvrl-train needs --env.type=gcvrl_adroit (the env it interacts with).")
+        if self.policy is None or self.policy.type != "gcvrl_tdmpc":
+            raise ValueError("lerobot-gcvrl-train trains --policy.type=gcvrl_tdmpc.")
+        if self.online.use_vip_reward and not self.online.vip_path:
+            raise ValueError("online.use_vip_reward=true needs online.vip_path (VIP weights; see "
+                             "`lerobot-gcvrl-train-vip` to train in-domain weights offline).")

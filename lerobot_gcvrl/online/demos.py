@@ -1,0 +1,80 @@
+"""The demonstrations as the online loop uses them: episodes re-rendered in the learner's own view.
+
+Demo datasets are recorded at 224 px; the policy sees e.g. 84 px frames from the env's camera. Down-sampling the
+videos would give frames that look different from what the env renders online (antialiasing, codec artefacts), so
+when the dataset stores the sim state per frame we re-render every frame and the goal with the env itself: demo and
+online frames are then pixel-identical renderings. Without sim states, the videos are decoded and resized.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+import torch
+from tqdm import tqdm
+
+SIM_STATE_KEY = "sim_state"
+IMAGE_KEY = "observation.images.image"
+GOAL_KEY = "observation.images.goal"
+
+
+@dataclass
+class DemoEpisode:
+    frames: np.ndarray  # (T, H, W, 3) uint8: o_0 .. o_{T-1}
+    goal: np.ndarray  # (H, W, 3) uint8
+    states: np.ndarray  # (T, D) float32
+    actions: np.ndarray  # (T, A) float32
+    sparse_rewards: np.ndarray  # (T,) float32
+    successes: np.ndarray  # (T,) bool
+
+    def __len__(self) -> int:
+        return len(self.actions)
+
+
+def _resize(frames: torch.Tensor, size: int) -> np.ndarray:
+    """(N, 3, h, w) uint8 -> (N, size, size, 3) uint8, area-averaged."""
+    x = frames.float() * (255.0 if frames.is_floating_point() else 1.0)
+    if x.shape[-1] != size or x.shape[-2] != size:
+        x = torch.nn.functional.interpolate(x, size=(size, size), mode="area")
+    return x.round().clamp(0, 255).to(torch.uint8).permute(0, 2, 3, 1).numpy()
+
+
+def load_demo_episodes(dataset, env=None, max_episodes: int | None = None) -> list[DemoEpisode]:
+    """Episodes of a LeRobotDataset (uint8 items) in `env`'s view when sim states are stored, else resized videos.
+
+    `env`: a GoalImageAdroitEnv with the learner's task, camera and image size (required for re-rendering).
+    """
+    hf = dataset.hf_dataset
+    ep_index = np.asarray(hf["episode_index"])
+    episodes = sorted(set(ep_index.tolist()))[:max_episodes]
+    has_sim_state = SIM_STATE_KEY in dataset.meta.features and env is not None
+    out = []
+    for ep in tqdm(episodes, desc="loading demos", leave=False):
+        rows = np.flatnonzero(ep_index == ep)
+        cols = hf.select(rows.tolist()).with_format("numpy")
+        states = np.asarray(cols["observation.state"], np.float32)
+        actions = np.asarray(cols["action"], np.float32)
+        rewards = np.asarray(cols["next.reward"], np.float32).reshape(-1)
+        success = np.asarray(cols["next.success"], bool).reshape(-1)
+        if has_sim_state:
+            sim = np.asarray(cols[SIM_STATE_KEY], np.float64)
+            frames = []
+            for s in sim:
+                env.set_sim_state(s)
+                frames.append(env.camera_frame())
+            env.set_sim_state(sim[0])
+            goal = env.render_goal_state()
+            frames = np.stack(frames)
+        else:
+            items = [dataset[int(i)] for i in rows]
+            frames = _resize(torch.stack([it[IMAGE_KEY] for it in items]), _size(env, items))
+            goal = _resize(items[0][GOAL_KEY][None], frames.shape[1])[0]
+        out.append(DemoEpisode(frames, goal, states, actions, rewards, success))
+    if not out:
+        raise ValueError(f"Dataset {dataset.repo_id} has no episodes.")
+    return out
+
+
+def _size(env, items) -> int:
+    return env.image_size if env is not None else int(items[0][IMAGE_KEY].shape[-1])

@@ -1,0 +1,66 @@
+"""Rewards of every transition, online and demo (Algorithm 1, "fill in reward"): r = w_vip r_vip + w_sparse r_sparse.
+
+r_vip comes from the goal image and the VIP model (lerobot_gcvrl.rewards): V(s; g) = -||phi(s) - phi(g)||, in the
+"value" (V(s_t+1; g)) or "delta" (V(s_t+1; g) - V(s_t; g)) form, times a scale. r_sparse is the env's MoDem reward
+success - 1. Each episode is embedded in batches once, with its own goal image.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+
+@dataclass
+class LabelledRewards:
+    reward: np.ndarray  # what the learner trains on
+    vip: np.ndarray  # r_vip (scaled), 0 when VIP is off
+    sparse: np.ndarray  # r_sparse
+
+
+class TransitionRewards:
+    def __init__(self, online_cfg, device: str = "cpu"):
+        self.cfg = online_cfg
+        self.vip = None
+        self.scale = 1.0 if online_cfg.vip_scale is None else float(online_cfg.vip_scale)
+        self.needs_calibration = online_cfg.use_vip_reward and online_cfg.vip_scale is None
+        if online_cfg.use_vip_reward:
+            from lerobot_gcvrl.rewards.vip_model import load_vip_encoder
+            from lerobot_gcvrl.rewards.vip_reward import VIPReward
+
+            encoder = load_vip_encoder(online_cfg.vip_path, device=device)
+            self.vip = VIPReward(encoder, mode=online_cfg.vip_mode, scale=1.0,
+                                 batch_size=online_cfg.vip_batch_size, layout="NHWC")
+
+    def calibrate(self, demos) -> float:
+        """Automatic VIP scale: 1 / (range of V(s; g) over the demo frames, each with its own goal)."""
+        if self.needs_calibration:
+            values = np.concatenate([self.vip.values(d.frames, d.goal) for d in demos])
+            spread = float(values.max() - values.min())
+            self.scale = 1.0 / spread if spread > 1e-8 else 1.0
+            self.needs_calibration = False
+        return self.scale
+
+    def vip_rewards(self, frames: np.ndarray, goal: np.ndarray) -> np.ndarray:
+        """Scaled r_vip of the T transitions of an episode observed as frames o_0 .. o_T (T+1, H, W, 3)."""
+        if self.vip is None:
+            return np.zeros(len(frames) - 1, np.float32)
+        return (self.vip.episode_rewards(frames, goal) * self.scale).astype(np.float32)
+
+    def label(self, frames: np.ndarray, goal: np.ndarray, sparse: np.ndarray) -> LabelledRewards:
+        sparse = np.asarray(sparse, np.float32)
+        if len(frames) != len(sparse) + 1:
+            raise ValueError(f"{len(sparse)} transitions need {len(sparse) + 1} frames, got {len(frames)}.")
+        vip = self.vip_rewards(frames, goal)
+        reward = np.zeros_like(sparse)
+        if self.cfg.use_vip_reward:
+            reward += self.cfg.vip_weight * vip
+        if self.cfg.use_sparse_reward:
+            reward += self.cfg.sparse_weight * sparse
+        return LabelledRewards(reward.astype(np.float32), vip, sparse)
+
+    def label_demo(self, demo) -> LabelledRewards:
+        """A demo stores o_0 .. o_{T-1}: its last transition reuses o_{T-1} as the next frame."""
+        frames = np.concatenate([demo.frames, demo.frames[-1:]])
+        return self.label(frames, demo.goal, demo.sparse_rewards)

@@ -1,0 +1,152 @@
+"""The whole loop (Algorithm 1) through the real CLI: tiny images, tiny model, few steps."""
+
+from __future__ import annotations
+
+import csv
+import json
+import os
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from tests.online.conftest import EPISODE_LENGTH, IMAGE_SIZE
+
+TINY_POLICY = [
+    "--policy.type=gcvrl_tdmpc", "--policy.device=cpu", "--policy.push_to_hub=false",
+    "--policy.latent_dim=8", "--policy.mlp_dim=32", "--policy.enc_dim=32", "--policy.num_channels=8",
+    "--policy.num_samples=16", "--policy.num_elites=4", "--policy.num_pi_trajs=4", "--policy.iterations=2",
+    "--policy.horizon=2", "--policy.drop_n_last_frames=1",
+]
+
+
+def cli_args(dataset, out, vip, **online):
+    args = [
+        f"--dataset.repo_id=local/tiny_door", f"--dataset.root={dataset}",
+        "--env.type=gcvrl_adroit", "--env.task=door", f"--env.image_size={IMAGE_SIZE}",
+        f"--env.episode_length={EPISODE_LENGTH}", f"--output_dir={out}", "--batch_size=4", "--seed=1",
+        *TINY_POLICY,
+        f"--online.vip_path={vip}",
+    ]
+    defaults = dict(agent_steps=4 * EPISODE_LENGTH, seed_steps=EPISODE_LENGTH, bc_steps=3, eval_freq=2 * EPISODE_LENGTH,
+                    eval_episodes=1, eval_videos=1, save_freq=EPISODE_LENGTH, demo_schedule="linear",
+                    demo_share_steps=20)
+    defaults.update(online)
+    args += [f"--online.{k}={str(v).lower() if isinstance(v, bool) else v}" for k, v in defaults.items()]
+    return args
+
+
+def run_cli(args, timeout=600):
+    env = {**os.environ, "OMP_NUM_THREADS": "1", "HF_HUB_OFFLINE": "1"}
+    return subprocess.run([sys.executable, "-m", "lerobot_gcvrl.scripts.train", *args], capture_output=True,
+                          text=True, timeout=timeout, env=env)
+
+
+def test_end_to_end_run_through_the_cli(tiny_door_dataset, tiny_vip, tmp_path):
+    out = tmp_path / "run"
+    res = run_cli(cli_args(tiny_door_dataset, out, tiny_vip))
+    assert res.returncode == 0, res.stderr[-4000:]
+    summary = json.loads((out / "summary.json").read_text())
+    assert summary["agent_steps"] == 4 * EPISODE_LENGTH and summary["buffer_frames"] == 4 * EPISODE_LENGTH
+    assert summary["updates"] == 4 * EPISODE_LENGTH  # seed_steps at once, then one per agent step
+    assert 0.0 <= summary["bc_success"] <= 1.0
+    assert set(summary["time_split_s"]) >= {"env", "act", "vip", "update", "bc", "eval"}
+    evals = list(csv.DictReader(open(out / "eval_log.csv")))
+    assert [int(r["step"]) for r in evals] == [0, 12, 24]
+    assert (out / "learning_curve.png").stat().st_size > 1000
+    assert (out / "eval" / "step_000024" / "videos" / "eval_episode_0.mp4").stat().st_size > 0
+    last = out / "checkpoints" / "last"
+    assert (last / "pretrained_model" / "model.safetensors").is_file()
+    assert (last / "training_state" / "online_buffer.npz").is_file()
+    train_rows = list(csv.DictReader(open(out / "train_log.csv")))
+    assert [float(r["demo_share"]) for r in train_rows] == pytest.approx([0.75 - 0.5 * min(s / 20, 1)
+                                                                          for s in (6, 12, 18, 24)])
+
+
+def test_checkpoint_loads_in_lerobot_eval(tiny_door_dataset, tiny_vip, tmp_path):
+    """The checkpoint's pretrained_model/ is a LeRobot policy: lerobot-eval rolls it out in our env."""
+    out = tmp_path / "run"
+    res = run_cli(cli_args(tiny_door_dataset, out, tiny_vip, agent_steps=EPISODE_LENGTH, seed_steps=0,
+                           use_vip_reward=False, bc_pretrain=False, demo_schedule="none"))
+    assert res.returncode == 0, res.stderr[-4000:]
+    eval_out = tmp_path / "eval"
+    bin_dir = Path(sys.executable).parent
+    r = subprocess.run([str(bin_dir / "lerobot-eval"), f"--policy.path={out}/checkpoints/last/pretrained_model",
+                        "--env.type=gcvrl_adroit", "--env.task=door", f"--env.image_size={IMAGE_SIZE}",
+                        f"--env.episode_length={EPISODE_LENGTH}", "--eval.n_episodes=1", "--eval.batch_size=1",
+                        f"--output_dir={eval_out}"], capture_output=True, text=True, timeout=600,
+                       env={**os.environ, "OMP_NUM_THREADS": "1"})
+    assert r.returncode == 0, r.stderr[-4000:]
+    info = json.loads((eval_out / "eval_info.json").read_text())
+    assert "pc_success" in json.dumps(info)
+
+
+@pytest.mark.parametrize("flags,expect", [
+    (dict(use_vip_reward=True, use_sparse_reward=True), "both"),
+    (dict(use_vip_reward=False, use_sparse_reward=True), "sparse"),
+    (dict(use_vip_reward=True, use_sparse_reward=False), "vip"),
+])
+def test_reward_flags_change_what_is_stored(tiny_door_dataset, tiny_vip, tmp_path, flags, expect):
+    from lerobot_gcvrl.online.buffer import SequenceBuffer
+
+    out = tmp_path / "run"
+    res = run_cli(cli_args(tiny_door_dataset, out, tiny_vip, agent_steps=EPISODE_LENGTH, seed_steps=0, bc_steps=1,
+                           eval_freq=100, **flags))
+    assert res.returncode == 0, res.stderr[-4000:]
+    buf = SequenceBuffer.load(out / "checkpoints" / "last" / "training_state" / "online_buffer.npz")
+    n = len(buf)
+    r, vip, sparse = buf.rewards[:n], buf.vip_rewards[:n], buf.sparse_rewards[:n]
+    assert np.all(sparse == -1.0)  # random-ish tiny policy never opens the door
+    if flags["use_vip_reward"]:
+        assert np.all(vip < 0) and np.ptp(vip) > 0  # VIP values V(s_t+1; g) < 0 and differ from frame to frame
+    else:
+        assert np.all(vip == 0)  # no VIP model is even loaded
+    expected = {"both": vip + sparse, "sparse": sparse, "vip": vip}[expect]
+    np.testing.assert_allclose(r, expected, rtol=1e-6)
+
+
+def test_resume_after_kill_continues_with_the_buffer(tiny_door_dataset, tiny_vip, tmp_path):
+    out = tmp_path / "run"
+    total = 30 * EPISODE_LENGTH
+    args = cli_args(tiny_door_dataset, out, tiny_vip, agent_steps=total, seed_steps=0, bc_steps=1, eval_freq=10_000,
+                    save_freq=EPISODE_LENGTH)
+    env = {**os.environ, "OMP_NUM_THREADS": "1", "HF_HUB_OFFLINE": "1"}
+    proc = subprocess.Popen([sys.executable, "-m", "lerobot_gcvrl.scripts.train", *args],
+                            stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL, env=env)
+    ckpts = out / "checkpoints"
+    deadline = time.time() + 400
+    try:
+        while time.time() < deadline:
+            done = [p for p in ckpts.glob("[0-9]*") if p.is_dir()] if ckpts.exists() else []
+            if len(done) >= 2:
+                break
+            assert proc.poll() is None, "training ended before it could be killed"
+            time.sleep(0.2)
+        proc.send_signal(signal.SIGKILL)  # kill -9, mid-run
+        proc.wait()
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+    last = (ckpts / "last").resolve()
+    state = json.loads((last / "training_state" / "online_state.json").read_text())
+    killed_at = state["step"]
+    assert 0 < killed_at < total
+    from lerobot_gcvrl.online.buffer import SequenceBuffer
+
+    assert len(SequenceBuffer.load(last / "training_state" / "online_buffer.npz")) == killed_at
+
+    # Resume for two more episodes; the buffer continues from the checkpoint's size and step.
+    resume_total = killed_at + 2 * EPISODE_LENGTH
+    res = run_cli([f"--config_path={last}/pretrained_model/train_config.json", "--resume=true",
+                   f"--online.agent_steps={resume_total}"])
+    assert res.returncode == 0, res.stderr[-4000:]
+    summary = json.loads((out / "summary.json").read_text())
+    assert summary["agent_steps"] == resume_total
+    assert summary["buffer_frames"] == resume_total
+    rows = list(csv.DictReader(open(out / "train_log.csv")))
+    steps = [int(r["step"]) for r in rows]
+    assert steps[-2:] == [killed_at + EPISODE_LENGTH, resume_total]
