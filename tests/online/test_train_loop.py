@@ -150,3 +150,27 @@ def test_resume_after_kill_continues_with_the_buffer(tiny_door_dataset, tiny_vip
     rows = list(csv.DictReader(open(out / "train_log.csv")))
     steps = [int(r["step"]) for r in rows]
     assert steps[-2:] == [killed_at + EPISODE_LENGTH, resume_total]
+
+
+def test_gcvrl_eval_cli_writes_success_json_and_videos(tiny_door_dataset, tiny_vip, tmp_path):
+    out = tmp_path / "run"
+    res = run_cli(cli_args(tiny_door_dataset, out, tiny_vip, agent_steps=EPISODE_LENGTH, seed_steps=0,
+                           use_vip_reward=False, bc_pretrain=False, demo_schedule="none"))
+    assert res.returncode == 0, res.stderr[-4000:]
+    ev = tmp_path / "eval"
+    common = ["--env.task=door", f"--env.episode_length={EPISODE_LENGTH}", "--episodes=2", "--videos=1",
+              f"--output_dir={ev}"]
+    r = subprocess.run([sys.executable, "-m", "lerobot_gcvrl.scripts.eval",
+                        f"--policy.path={out}/checkpoints/last/pretrained_model", f"--env.image_size={IMAGE_SIZE}",
+                        *common], capture_output=True, text=True, timeout=600)
+    assert r.returncode == 0, r.stderr[-4000:]
+    info = json.loads((ev / "eval_info.json").read_text())
+    assert info["n_episodes"] == 2 and len(info["episodes"]) == 2 and 0 <= info["success_rate"] <= 1
+    assert (ev / "videos" / "eval_episode_0.mp4").stat().st_size > 0
+    assert not (ev / "videos" / "eval_episode_1.mp4").exists()
+    # A mismatched env (another image size) is one clear error.
+    r = subprocess.run([sys.executable, "-m", "lerobot_gcvrl.scripts.eval",
+                        f"--policy.path={out}/checkpoints/last/pretrained_model", "--env.image_size=48",
+                        *common[:-1], f"--output_dir={tmp_path / 'eval2'}"], capture_output=True, text=True,
+                       timeout=600)
+    assert r.returncode != 0 and "image_size" in r.stderr

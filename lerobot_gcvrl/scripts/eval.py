@@ -1,0 +1,83 @@
+"""`lerobot-gcvrl-eval`: success rate, per-episode JSON and videos (policy view | goal image) of a checkpoint.
+
+    lerobot-gcvrl-eval --policy.path=<run>/checkpoints/last/pretrained_model --env.task=door --episodes=20
+
+Writes <output_dir>/eval_info.json ({success_rate, avg_return, episodes: [{seed, success, return, length,
+first_success_step, video}]}) and <output_dir>/videos/eval_episode_<i>.mp4. The env options are the
+`gcvrl_adroit` ones (`--env.image_size`, `--env.camera`, ...); they must match what the policy was trained on.
+`lerobot-eval --policy.path=... --env.type=gcvrl_adroit --env.task=door` works on the same checkpoints too
+(LeRobot's metrics and camera-only videos).
+"""
+
+import datetime as dt
+import json
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import gymnasium as gym
+import torch
+from lerobot.configs import parser
+from lerobot.configs.policies import PreTrainedConfig
+from lerobot.envs.utils import env_to_policy_features
+from lerobot.policies import make_policy, make_pre_post_processors
+from lerobot.utils.utils import init_logging
+
+import lerobot_gcvrl  # noqa: F401
+from lerobot_gcvrl.envs.configs import GCVRLAdroitEnvConfig
+from lerobot_gcvrl.online.rollout import PolicyActor, evaluate
+
+
+@dataclass
+class GCVRLEvalConfig:
+    env: GCVRLAdroitEnvConfig = field(default_factory=GCVRLAdroitEnvConfig)
+    policy: PreTrainedConfig | None = None  # from --policy.path
+    episodes: int = 10
+    seed: int = 100_000  # episode i uses seed + i (the training loop's eval seeds)
+    videos: int = 3  # episodes recorded as mp4
+    output_dir: Path | None = None
+    num_threads: int = 1
+
+    def __post_init__(self):
+        policy_path = parser.get_path_arg("policy")
+        if not policy_path:
+            raise ValueError("Give the checkpoint to evaluate with --policy.path=<...>/pretrained_model.")
+        if not Path(policy_path).exists():
+            raise FileNotFoundError(f"--policy.path {policy_path} does not exist.")
+        overrides = parser.get_cli_overrides("policy") or []
+        self.policy = PreTrainedConfig.from_pretrained(policy_path, cli_overrides=overrides)
+        self.policy.pretrained_path = Path(policy_path)
+        if self.episodes < 1:
+            raise ValueError(f"--episodes must be >= 1, got {self.episodes}.")
+        if self.output_dir is None:
+            self.output_dir = Path("outputs/eval") / f"{dt.datetime.now():%Y-%m-%d/%H-%M-%S}_{self.env.task}"
+
+    @classmethod
+    def __get_path_fields__(cls) -> list[str]:
+        return ["policy"]
+
+
+@parser.wrap()
+def eval_cli(cfg: GCVRLEvalConfig) -> dict:
+    torch.set_num_threads(cfg.num_threads)
+    expected = {k: v.shape for k, v in env_to_policy_features(cfg.env).items() if k in cfg.policy.input_features}
+    trained = {k: tuple(cfg.policy.input_features[k].shape) for k in expected}
+    if trained != expected:
+        raise ValueError(f"The policy was trained on inputs {trained} but this env gives {expected}: "
+                         "pass the env options it was trained with (e.g. --env.image_size).")
+    policy = make_policy(cfg.policy, env_cfg=cfg.env)
+    pre, post = make_pre_post_processors(cfg.policy, pretrained_path=cfg.policy.pretrained_path)
+    env = gym.make(cfg.env.gym_id, disable_env_checker=True, **cfg.env.gym_kwargs)
+    result = evaluate(env, PolicyActor(policy, pre, post), cfg.episodes, cfg.seed, cfg.output_dir, cfg.videos)
+    env.close()
+    print(json.dumps({k: result[k] for k in ("success_rate", "avg_return", "n_episodes", "videos")}, indent=2))
+    print(f"eval_info.json and videos in {cfg.output_dir}")
+    return result
+
+
+def main() -> None:
+    init_logging()
+    eval_cli()
+
+
+if __name__ == "__main__":
+    main()
