@@ -1,0 +1,62 @@
+"""Writes configs/<task>/<config>.json: the five configurations of the paper's Fig. 3 at paper scale (GPU), plus
+a CPU scale of (d). Run `python configs/make_configs.py` after changing a default here; the JSONs are committed.
+
+    lerobot-gcvrl-train --config_path configs/door/d_balanced.json --seed 1 --output_dir outputs/door_d_s1
+"""
+
+import json
+from pathlib import Path
+
+TASKS = ("door", "hammer", "pen")
+
+# (a) sparse TD-MPC, (b) + BC pre-training, (c) + VIP reward, (d) + balanced sampling, (e) = (d) - sparse reward.
+CONFIGS = {
+    "a_sparse": dict(bc_pretrain=False, use_vip_reward=False, use_sparse_reward=True, demo_schedule="none"),
+    "b_bc": dict(bc_pretrain=True, use_vip_reward=False, use_sparse_reward=True, demo_schedule="none"),
+    "c_vip": dict(bc_pretrain=True, use_vip_reward=True, use_sparse_reward=True, demo_schedule="none"),
+    "d_balanced": dict(bc_pretrain=True, use_vip_reward=True, use_sparse_reward=True, demo_schedule="linear"),
+    "e_vip_only": dict(bc_pretrain=True, use_vip_reward=True, use_sparse_reward=False, demo_schedule="linear"),
+}
+
+
+def paper_scale(task: str, name: str) -> dict:
+    """100K agent steps, MoDem's Adroit settings (224 px view_1, B=256, 512x8 MPPI); a GPU run."""
+    online = dict(agent_steps=100_000, seed_steps=5_000, utd=1.0, eval_freq=5_000, eval_episodes=20, eval_videos=2,
+                  save_freq=10_000, demo_share_start=0.75, demo_share_end=0.25, demo_share_steps=50_000,
+                  vip_path=f"outputs/vip/{task}", vip_mode="value", **CONFIGS[name])
+    if not online["use_vip_reward"]:
+        online["vip_path"] = None
+    return {
+        "job_name": f"{task}_{name}",
+        "seed": 1,
+        "batch_size": 256,
+        "dataset": {"repo_id": f"lerobot_gcvrl/gcvrl_adroit_{task}", "root": f"datasets/gcvrl_adroit_{task}"},
+        "env": {"type": "gcvrl_adroit", "task": task, "image_size": 224, "camera": "view_1"},
+        "policy": {"type": "gcvrl_tdmpc", "device": "cuda", "push_to_hub": False},
+        "online": online,
+    }
+
+
+def cpu_scale(task: str) -> dict:
+    """(d) sized for ~2 hours on 2 CPU cores: 84 px, smaller batch and planner, 10K agent steps."""
+    cfg = paper_scale(task, "d_balanced")
+    cfg["job_name"] = f"{task}_d_balanced_cpu"
+    cfg["batch_size"] = 64
+    cfg["env"]["image_size"] = 84
+    cfg["policy"].update(device="cpu", num_samples=128, num_elites=16, num_pi_trajs=8, iterations=4)
+    cfg["online"].update(agent_steps=10_000, seed_steps=1_000, eval_freq=1_000, eval_episodes=10, save_freq=2_000,
+                         demo_share_steps=5_000, utd=0.5)
+    return cfg
+
+
+def main() -> None:
+    root = Path(__file__).parent
+    for task in TASKS:
+        (root / task).mkdir(exist_ok=True)
+        for name in CONFIGS:
+            (root / task / f"{name}.json").write_text(json.dumps(paper_scale(task, name), indent=2) + "\n")
+    (root / "door" / "d_balanced_cpu.json").write_text(json.dumps(cpu_scale("door"), indent=2) + "\n")
+
+
+if __name__ == "__main__":
+    main()
