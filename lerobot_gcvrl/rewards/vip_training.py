@@ -8,8 +8,10 @@ s1 = min(s0+1, goal);  reward r = -1 (s0 never equals the goal).  With S(x, g) =
     L = L_VIP + l1weight * mean ||e||_1 + l2weight * mean ||e||_2      (over all 4 embeddings of every sample)
 
 Augmentation "rctraj": one random resized crop per sample, the same for its 4 frames. Everything is a knob of
-VIPTrainingConfig; the defaults are the official ones except the backbone, input size, batch and step count,
-which are sized for a CPU (ResNet-18 at 84 px); `size=50, image_size=224, batch_size=32` is the official model.
+VIPTrainingConfig; the defaults are the official ones except the backbone, input size, batch, step count,
+learning rate and crop range, which are sized for minutes on a CPU (ResNet-18 at 64 px, lr 1e-3);
+`size=50, image_size=224, batch_size=32, lr=1e-4, crop_scale=(0.2, 1.0), resize_ratio=256/224` is the official
+recipe (use a GPU).
 """
 
 from __future__ import annotations
@@ -37,15 +39,17 @@ class VIPTrainingConfig:
     size: int = 18
     # Embedding dimension (official 1024).
     hidden_dim: int = 1024
-    # Square input side the encoder is trained and used at (official 224; 84 = the env's observation size).
-    image_size: int = 84
+    # Square input side the encoder is trained and used at (official 224; 64 keeps CPU training to minutes and
+    # still shows the door, latch and hand clearly).
+    image_size: int = 64
     # Resize ratio for frames of another size (1.0 = plain resize; VIP's 256/224 resizes then centre-crops).
     resize_ratio: float = 1.0
     # Optimiser steps and samples per step (official: 2,000,000 steps of batch 32; each sample = 4 frames).
     steps: int = 300
     batch_size: int = 16
-    # Adam learning rate (official 1e-4).
-    lr: float = 1e-4
+    # Adam learning rate. Official 1e-4 (over 2M steps); 1e-3 for the few hundred steps a CPU affords (measured on
+    # door: held-out rho 0.52 after 100 steps at 1e-4, 0.91 after 50 steps at 1e-3).
+    lr: float = 1e-3
     # Discount of the implicit value function (official 0.98; VIP's load_vip never overrides it).
     gamma: float = 0.98
     # Extra shuffled (s0, s1) pairings per batch in the contrastive term (official 3).
@@ -53,9 +57,9 @@ class VIPTrainingConfig:
     # Weights of the L1 / L2 norm penalties on the embeddings (official 0.001 each).
     l1weight: float = 0.001
     l2weight: float = 0.001
-    # Random resized crop scale range applied identically to a sample's 4 frames (official (0.2, 1.0));
-    # None turns augmentation off.
-    crop_scale: tuple[float, float] | None = (0.2, 1.0)
+    # Random resized crop scale range applied identically to a sample's 4 frames (official (0.2, 1.0); the milder
+    # (0.5, 1.0) is what the measured CPU runs used); None turns augmentation off.
+    crop_scale: tuple[float, float] | None = (0.5, 1.0)
     seed: int = 0
     # Torch device ("cpu", "cuda"); threads for CPU torch (None = leave torch's setting).
     device: str = "cpu"

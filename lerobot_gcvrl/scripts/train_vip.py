@@ -29,6 +29,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--random-episodes", type=int, default=0, help="number of random-policy episodes (env task)")
     p.add_argument("--task", default="door", help="env task for --random-episodes")
     p.add_argument("--env-image-size", type=int, default=84)
+    p.add_argument("--episode-length", type=int, default=None, help="env-made episodes' length (default: task's)")
     p.add_argument("--output-dir", type=Path, required=True)
     defaults = VIPTrainingConfig()
     for name in ("size", "hidden_dim", "image_size", "steps", "batch_size", "num_negatives", "seed", "log_every"):
@@ -61,14 +62,14 @@ def collect_videos(args) -> tuple[list, list[str]]:
         if args.synthetic_door:
             env = GoalImageAdroitEnv(task="door", image_size=args.env_image_size)
             for i in range(args.synthetic_door):
-                ep = interpolated_door_episode(env, SYNTH_TRAIN_SEED0 + i)
+                ep = interpolated_door_episode(env, SYNTH_TRAIN_SEED0 + i, args.episode_length)
                 videos.append(ep.frames)
                 sources.append(ep.source)
             env.close()
         if args.random_episodes:
             env = GoalImageAdroitEnv(task=args.task, image_size=args.env_image_size)
             for i in range(args.random_episodes):
-                ep = random_policy_episode(env, SYNTH_TRAIN_SEED0 + i)
+                ep = random_policy_episode(env, SYNTH_TRAIN_SEED0 + i, args.episode_length)
                 videos.append(ep.frames)
                 sources.append(ep.source)
             env.close()

@@ -1,0 +1,51 @@
+import numpy as np
+import pytest
+
+from lerobot_gcvrl.rewards.reward_quality import (
+    Episode,
+    evaluate_reward_quality,
+    format_table,
+    plot_value_curves,
+    rankdata,
+    spearman_rho,
+    value_order_rho,
+)
+from lerobot_gcvrl.rewards.vip_reward import VIPReward
+from tests.rewards.test_vip_reward import MeanColourEncoder, _grey
+
+
+def test_rankdata_averages_ties():
+    np.testing.assert_allclose(rankdata([10, 20, 20, 5, 30]), [2, 3.5, 3.5, 1, 5])
+    np.testing.assert_allclose(rankdata([1, 1, 1]), [2, 2, 2])
+
+
+def test_spearman_matches_pearson_of_ranks_and_known_values():
+    assert spearman_rho([1, 2, 3, 4], [10, 20, 25, 100]) == pytest.approx(1.0)
+    assert spearman_rho([1, 2, 3, 4], [4, 3, 2, 1]) == pytest.approx(-1.0)
+    # d = rank differences (0, 0, 1, -1, 0): rho = 1 - 6 * 2 / (5 * 24) = 0.9
+    assert spearman_rho([1, 2, 3, 4, 5], [1, 2, 4, 3, 5]) == pytest.approx(0.9)
+    rng = np.random.default_rng(0)
+    x, y = rng.normal(size=50), rng.normal(size=50)
+    y[::5] = y[0]  # ties
+    expected = np.corrcoef(rankdata(x), rankdata(y))[0, 1]
+    assert spearman_rho(x, y) == pytest.approx(expected)
+    assert np.isnan(spearman_rho([1, 1, 1], [1, 2, 3]))
+    assert value_order_rho(np.array([-5.0, -4.0, -4.5, -1.0])) == pytest.approx(0.8)
+    with pytest.raises(ValueError, match="equal length"):
+        spearman_rho([1, 2], [1, 2, 3])
+
+
+def test_quality_of_a_reward_that_tracks_progress(tmp_path):
+    goal = np.full((16, 16, 3), 255, np.uint8)
+    successful = [Episode(_grey([0, 60, 120, 200, 250]), goal, np.array([0, 0, 0, 1, 1], bool))]
+    random_policy = [Episode(_grey([10, 30, 20, 0]), goal)]
+    q = evaluate_reward_quality(VIPReward(MeanColourEncoder()), successful, random_policy)
+    assert q.rho_mean == pytest.approx(1.0)
+    assert q.gap > 0 and q.gap_z > 1
+    assert q.success_value_mean > q.random_value_mean
+    table = format_table({"mean colour": q.row()}, "synthetic")
+    assert "| mean colour | synthetic | 1.000" in table
+    path = plot_value_curves({"a": q.success_curves[0], "b": -q.success_curves[0]}, tmp_path / "v.png", successful[0].success)
+    assert path.stat().st_size > 1000
+    with pytest.raises(ValueError, match="no success frame"):
+        evaluate_reward_quality(VIPReward(MeanColourEncoder()), [Episode(_grey([0, 1]), goal, np.zeros(2, bool))], [])

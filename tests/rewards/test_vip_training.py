@@ -1,0 +1,108 @@
+import json
+
+import numpy as np
+import pytest
+import torch
+
+from lerobot_gcvrl.rewards.reward_quality import value_order_rho
+from lerobot_gcvrl.rewards.vip_model import load_vip_encoder
+from lerobot_gcvrl.rewards.vip_reward import VIPReward
+from lerobot_gcvrl.rewards.vip_training import (
+    VIPTrainingConfig,
+    random_resized_crop_same,
+    sample_vip_indices,
+    save_training_run,
+    train_vip,
+    vip_loss,
+)
+
+
+def _reference_loss(emb, gamma, perms, l1w, l2w):
+    """Eq. 3 as VIP's trainer computes it, written out term by term for a check."""
+    e0, eg, es0, es1 = emb[:, 0], emb[:, 1], emb[:, 2], emb[:, 3]
+    sim = lambda a, b: -np.linalg.norm(a - b, axis=-1)  # noqa: E731
+    loss = (1 - gamma) * np.mean(-sim(e0, eg)) + np.log(1e-8 + np.mean(np.exp(-(-1 + gamma * sim(es1, eg) - sim(es0, eg)))))
+    if perms:
+        v = np.concatenate([sim(es0[p], eg) for p in perms])
+        vn = np.concatenate([sim(es1[p], eg) for p in perms])
+        loss += np.log(1e-8 + np.mean(np.exp(-(-1 + gamma * vn - v))))
+    flat = emb.reshape(-1, emb.shape[-1])
+    return loss + l1w * np.abs(flat).sum(-1).mean() + l2w * np.linalg.norm(flat, axis=-1).mean()
+
+
+@pytest.mark.parametrize("num_negatives", [0, 3])
+def test_vip_loss_matches_the_official_formula(num_negatives):
+    emb = torch.randn(6, 4, 5, dtype=torch.float64, generator=torch.Generator().manual_seed(0))
+    gen = torch.Generator().manual_seed(7)
+    loss, metrics = vip_loss(emb, 0.98, num_negatives, 0.001, 0.001, generator=gen)
+    gen = torch.Generator().manual_seed(7)
+    perms = [torch.randperm(6, generator=gen).numpy() for _ in range(num_negatives)]
+    assert loss.item() == pytest.approx(_reference_loss(emb.numpy(), 0.98, perms, 0.001, 0.001), rel=1e-9)
+    assert set(metrics) >= {"loss", "vip_loss", "start_term", "td_term", "negatives_term", "l1", "l2"}
+    with pytest.raises(ValueError, match="start, goal, s0, s1"):
+        vip_loss(emb[:, :3])
+
+
+def test_vip_loss_gradient_pulls_start_towards_goal():
+    emb = torch.randn(8, 4, 3, requires_grad=True)
+    loss, _ = vip_loss(emb, num_negatives=0, l1weight=0, l2weight=0)
+    loss.backward()
+    assert torch.isfinite(emb.grad).all() and emb.grad.abs().sum() > 0
+
+
+def test_sampling_follows_the_official_buffer():
+    rng = np.random.default_rng(0)
+    idx = sample_vip_indices([5, 40, 3], 4000, rng)
+    video, start, goal, s0, s1 = idx.T
+    n = np.array([5, 40, 3])[video]
+    assert set(np.unique(video)) == {0, 1, 2}
+    assert np.all(start >= 0) and np.all(start <= n - 3)
+    assert np.all(goal > start) and np.all(goal <= n - 1)
+    assert np.all(s0 >= start) and np.all(s0 < goal)
+    assert np.all(s1 == np.minimum(s0 + 1, goal))
+    with pytest.raises(ValueError, match=">= 3 frames"):
+        sample_vip_indices([2, 10], 4, rng)
+
+
+def test_random_resized_crop_is_shared_by_a_samples_frames():
+    frame = torch.rand(1, 1, 3, 16, 16).expand(2, 4, 3, 16, 16).contiguous()
+    out = random_resized_crop_same(frame, (0.2, 0.5), np.random.default_rng(0))
+    assert out.shape == frame.shape
+    for k in range(1, 4):
+        torch.testing.assert_close(out[:, k], out[:, 0])
+    assert not torch.allclose(out, frame)
+
+
+def _mean_rho(encoder, videos):
+    reward = VIPReward(encoder, batch_size=64)
+    return float(np.mean([value_order_rho(reward.values(v, v[-1])) for v in videos]))
+
+
+def test_training_on_tiny_videos_lowers_loss_and_raises_rho(square_videos, tmp_path):
+    train, held_out = square_videos[:6], square_videos[6:]
+    config = VIPTrainingConfig(
+        size=18, hidden_dim=32, image_size=32, steps=30, batch_size=8, lr=1e-3, crop_scale=None, log_every=10,
+        eval_every=30, num_threads=1,
+    )
+    result = train_vip(train, config, eval_fn=lambda enc: {"rho": _mean_rho(enc, held_out)}, progress=False)
+    loss = result.history["loss"]
+    assert len(loss) == 3 and loss[-1] < loss[0]
+    rho0, rho1 = result.evals[0]["rho"], result.evals[-1]["rho"]
+    print("rho", rho0, rho1, "loss", loss)
+    assert rho1 > rho0 and rho1 > 0.8, (rho0, rho1)
+    folder = save_training_run(result, config, tmp_path / "run")
+    assert (folder / "loss_curve.png").stat().st_size > 1000
+    assert json.loads((folder / "history.json").read_text())["history"]["step"][-1] == 30
+    loaded = load_vip_encoder(folder)
+    assert loaded.config.extra["training"]["steps"] == 30
+    frames = held_out[0]
+    torch.testing.assert_close(loaded.embed(frames), result.encoder.embed(frames))
+
+
+def test_config_validation():
+    with pytest.raises(ValueError, match="gamma"):
+        VIPTrainingConfig(gamma=1.0)
+    with pytest.raises(ValueError, match="crop_scale"):
+        VIPTrainingConfig(crop_scale=(0.0, 1.0))
+    with pytest.raises(ValueError, match="batch_size"):
+        VIPTrainingConfig(batch_size=1)
