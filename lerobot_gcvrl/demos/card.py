@@ -75,7 +75,8 @@ def dataset_description(meta: dict) -> str:
         "",
         f"- env: `lerobot_gcvrl.envs.adroit.GoalImageAdroitEnv(task={task!r}, image_size={meta['image_size']}, "
         f"camera={meta['camera']!r}, success_threshold={meta['success_threshold']!r})`, episode length "
-        f"{meta['episode_length']} agent steps",
+        f"{meta['episode_length']} agent steps; success as in MoDem's mj_envs v0 when success_threshold is 'modem' "
+        "(door hinge >= 1.0 rad, nail within 0.02 m; pen within 0.075 m and axis dot > 0.95)",
     ]
     if "failed_seeds" in meta:
         lines.append(f"- failed (skipped) seeds: {meta['failed_seeds'] or 'none'}")
@@ -104,7 +105,8 @@ def dataset_description(meta: dict) -> str:
         "not an `observation.*` key: LeRobot feeds every `observation.*` vector to policies as state, and this is "
         "privileged. Layout: " + ", ".join(offsets) + ". `physics` is MuJoCo's `mjSTATE_INTEGRATION` state "
         "(`mj_getState`); " + _SIM_STATE_TEXT[task] + " Restore with `GoalImageAdroitEnv.set_sim_state(vec)` to "
-        "re-render a frame at any camera or size.",
+        "re-render a frame at any camera or size. Stored as float64 in the parquet files (read them "
+        "with `lerobot_gcvrl.demos.episodes.read_sim_states(root)` for full precision); `LeRobotDataset` items return it as a float32 tensor.",
         "",
         "## Loading",
         "",
@@ -130,3 +132,16 @@ def dataset_card(repo_id: str, meta: dict, info: dict | None = None) -> str:
         structure = f"[meta/info.json](meta/info.json):\n```json\n{json.dumps(info, indent=4)}\n```\n"
         text = text.replace("## Dataset Structure\n\n[More Information Needed]", f"## Dataset Structure\n\n{structure}")
     return text
+
+
+def refresh_card(root) -> None:
+    """Rewrite a dataset's README.md from its meta/gcvrl_demos.json and meta/info.json (no re-encoding)."""
+    from pathlib import Path
+
+    from lerobot_gcvrl.demos.features import META_FILE
+
+    root = Path(root)
+    meta = json.loads((root / META_FILE).read_text())
+    info = json.loads((root / "meta" / "info.json").read_text())
+    repo_id = meta.get("repo_id") or f"lerobot_gcvrl/{root.name}"
+    (root / "README.md").write_text(dataset_card(repo_id, meta, info))

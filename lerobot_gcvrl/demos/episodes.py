@@ -124,10 +124,26 @@ def write_dataset(
     images_dir = tmp_root / "images"  # per-frame PNG scratch space of the video encoder, empty by now
     if images_dir.exists() and not any(p.is_file() for p in images_dir.rglob("*")):
         shutil.rmtree(images_dir)
-    meta = {**metadata, "episodes": [ep.summary() for ep in episodes]}
+    meta = {**metadata, "repo_id": repo_id, "episodes": [ep.summary() for ep in episodes]}
     (tmp_root / META_FILE).write_text(json.dumps(meta, indent=2) + "\n")
     (tmp_root / "README.md").write_text(dataset_card(repo_id, meta, ds.meta.info))
     if root.exists():
         shutil.rmtree(root)
     tmp_root.rename(root)
     return root
+
+
+def read_sim_states(root: str | Path) -> tuple[np.ndarray, np.ndarray]:
+    """All frames' sim states at full float64 precision, in dataset index order, and their episode indices.
+
+    LeRobotDataset items (and `hf_dataset`) return float features as float32; the parquet files keep float64.
+    """
+    import pyarrow.parquet as pq
+
+    tables = [pq.read_table(p, columns=["index", "episode_index", SIM_STATE_KEY])
+              for p in sorted(Path(root).glob("data/chunk-*/file-*.parquet"))]
+    index = np.concatenate([t.column("index").to_numpy() for t in tables])
+    episode = np.concatenate([t.column("episode_index").to_numpy() for t in tables])
+    states = np.concatenate([np.stack(t.column(SIM_STATE_KEY).to_numpy(zero_copy_only=False)) for t in tables])
+    order = np.argsort(index)
+    return states[order].astype(np.float64), episode[order]

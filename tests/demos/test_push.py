@@ -50,26 +50,41 @@ def test_push_uses_lerobot_client_path(tiny_dataset, fake_hub, tmp_path):
     assert _tree_hash(tiny_dataset) == before
 
 
-def test_push_unauthenticated_is_one_clear_error(tiny_dataset, rejecting_hub, tmp_path):
+def _push_in_process(monkeypatch, endpoint: str, offline: bool, *args) -> int:
+    """The CLI in this process (no slow interpreter start); the hub client reads its endpoint from constants."""
+    from huggingface_hub import constants
+
+    from lerobot_gcvrl.scripts.push_dataset import main
+
+    monkeypatch.setattr(constants, "ENDPOINT", endpoint)
+    monkeypatch.setattr(constants, "HF_HUB_OFFLINE", offline)
+    monkeypatch.setenv("HF_TOKEN", "hf_fake_token_for_tests")
+    return main([str(a) for a in args])
+
+
+def test_push_unauthenticated_is_one_clear_error(tiny_dataset, rejecting_hub, monkeypatch, capsys):
     before = _tree_hash(tiny_dataset)
-    r = _run([str(tiny_dataset), "--repo-id", "tester/gcvrl_tiny"], rejecting_hub.url, tmp_path)
-    assert r.returncode == 1
-    assert "Traceback" not in r.stderr
-    assert "error: Cannot push tester/gcvrl_tiny" in r.stderr and "HF_TOKEN" in r.stderr
+    assert _push_in_process(monkeypatch, rejecting_hub.url, False, tiny_dataset, "--repo-id", "tester/gcvrl_tiny") == 1
+    err = capsys.readouterr().err
+    assert err.count("error:") == 1 and "Cannot push tester/gcvrl_tiny" in err and "HF_TOKEN" in err, err
+    assert "HTTP 401" in err
     assert not any("/commit/" in q["path"] for q in rejecting_hub.requests)
     assert _tree_hash(tiny_dataset) == before
 
 
-def test_push_offline_is_one_clear_error(tiny_dataset, tmp_path):
+def test_push_offline_is_one_clear_error(tiny_dataset, monkeypatch, capsys):
     before = _tree_hash(tiny_dataset)
-    r = _run([str(tiny_dataset), "--repo-id", "tester/gcvrl_tiny"], "http://127.0.0.1:9", tmp_path,
-             HF_HUB_OFFLINE="1")
-    assert r.returncode == 1 and "Traceback" not in r.stderr and "HF_HUB_OFFLINE" in r.stderr
-    r = _run([str(tiny_dataset), "--repo-id", "tester/gcvrl_tiny"], "http://127.0.0.1:9", tmp_path)
-    assert r.returncode == 1 and "Traceback" not in r.stderr and "cannot be reached" in r.stderr
+    args = (tiny_dataset, "--repo-id", "tester/gcvrl_tiny")
+    assert _push_in_process(monkeypatch, "http://127.0.0.1:9", True, *args) == 1
+    err = capsys.readouterr().err
+    assert err.count("error:") == 1 and "HF_HUB_OFFLINE" in err, err
+    # No network: the hub cannot be reached (port 9 on loopback refuses connections).
+    assert _push_in_process(monkeypatch, "http://127.0.0.1:9", False, *args) == 1
+    err = capsys.readouterr().err
+    assert err.count("error:") == 1 and "cannot be reached" in err, err
     assert _tree_hash(tiny_dataset) == before
 
 
-def test_push_rejects_bad_input(tmp_path):
-    r = _run([str(tmp_path), "--repo-id", "tester/x"], "http://127.0.0.1:9", tmp_path)
-    assert r.returncode == 1 and "not a LeRobotDataset" in r.stderr
+def test_push_rejects_bad_input(tmp_path, monkeypatch, capsys):
+    assert _push_in_process(monkeypatch, "http://127.0.0.1:9", False, tmp_path, "--repo-id", "tester/x") == 1
+    assert "not a LeRobotDataset" in capsys.readouterr().err

@@ -1,0 +1,96 @@
+"""Recording end to end: one short expert episode into a temporary LeRobotDataset, read back; resume; card."""
+
+from __future__ import annotations
+
+import json
+
+import numpy as np
+import pytest
+
+from lerobot_gcvrl.demos import record as record_mod
+from lerobot_gcvrl.demos.episodes import read_sim_states
+from lerobot_gcvrl.demos.features import GOAL_KEY, IMAGE_KEY, META_FILE, SIM_STATE_KEY, STATE_KEY
+from lerobot_gcvrl.demos.record import RecordConfig, record_demos
+
+SIZE, STEPS = 32, 4
+
+
+@pytest.fixture(scope="module")
+def recorded(tmp_path_factory):
+    base = tmp_path_factory.mktemp("rec")
+    cfg = RecordConfig(task="door", num_episodes=1, root=base / "gcvrl_adroit_door", staging_dir=base / "staging",
+                       image_size=SIZE, episode_length=STEPS, require_success=False, progress=False,
+                       expert={"num_samples": 4, "horizon": 2})
+    return cfg, record_demos(cfg)
+
+
+def test_recorded_dataset_reads_back(recorded):
+    from lerobot.datasets.lerobot_dataset import LeRobotDataset
+
+    cfg, root = recorded
+    ds = LeRobotDataset("lerobot_gcvrl/gcvrl_adroit_door", root=root, video_backend="pyav",
+                        delta_timestamps={"action": [0.0, 0.02, 0.04], IMAGE_KEY: [0.0, 0.02]})
+    assert ds.meta.total_episodes == 1 and len(ds) == STEPS and ds.fps == 50
+    item = ds[STEPS - 1]
+    assert item[IMAGE_KEY].shape == (2, 3, SIZE, SIZE) and item[GOAL_KEY].shape == (3, SIZE, SIZE)
+    assert item["action"].shape == (3, 28) and item["action_is_pad"].tolist() == [False, True, True]
+    assert item[STATE_KEY].shape == (30,) and item[STATE_KEY].dtype.is_floating_point
+    assert int(item["episode_index"]) == 0 and bool(item["next.done"])
+    assert not bool(ds[0]["next.done"])
+    assert item["task"] == "Undo the latch and swing the door open."
+    feats = ds.meta.features
+    assert feats[SIM_STATE_KEY]["dtype"] == "float64" and feats["next.success"]["dtype"] == "bool"
+    table = ds.hf_dataset.with_format("numpy")
+    sims, episodes = read_sim_states(root)
+    assert sims.dtype == np.float64 and sims.shape == (STEPS, 345) and episodes.tolist() == [0] * STEPS
+    staged = np.load(cfg.resolved().staging_dir / "seed_00000.npz")
+    np.testing.assert_array_equal(sims, staged["sim_state"])  # bit-exact float64 round trip
+    rewards = np.asarray(table["next.reward"]).reshape(-1)
+    success = np.asarray(table["next.success"]).reshape(-1)
+    np.testing.assert_array_equal(rewards, success.astype(np.float32) - 1.0)
+    # The privileged sim state is not a policy input.
+    from lerobot.utils.feature_utils import dataset_to_policy_features
+
+    assert SIM_STATE_KEY not in dataset_to_policy_features(feats)
+
+
+def test_metadata_and_card(recorded):
+    cfg, root = recorded
+    meta = json.loads((root / META_FILE).read_text())
+    assert meta["episodes"][0]["seed"] == 0 and meta["episodes"][0]["length"] == STEPS
+    assert meta["expert"]["num_samples"] == 4 and meta["sim_state_layout"][0][0] == "physics"
+    card = (root / "README.md").read_text()
+    assert card.startswith("---") and "MPPI" in card and "`frame.body_pos` [342:345]" in card
+    assert not (root / "images").exists()
+
+
+def test_rerender_matches_stored_frames(recorded):
+    from lerobot.datasets.lerobot_dataset import LeRobotDataset
+
+    from lerobot_gcvrl.envs.adroit import GoalImageAdroitEnv
+
+    _, root = recorded
+    ds = LeRobotDataset("lerobot_gcvrl/gcvrl_adroit_door", root=root, video_backend="pyav")
+    sims, _ = read_sim_states(root)
+    env = GoalImageAdroitEnv(task="door", image_size=SIZE)
+    env.reset(seed=0)
+    for t in range(STEPS):
+        env.set_sim_state(sims[t])
+        frame = env._camera.render(env.data).astype(np.float32)
+        stored = ds[t][IMAGE_KEY].numpy().transpose(1, 2, 0) * 255
+        assert np.abs(frame - stored).mean() < 12.0
+    env.close()
+
+
+def test_resume_skips_staged_episodes(recorded, monkeypatch):
+    cfg, _ = recorded
+
+    def boom(*a, **k):
+        raise AssertionError("a staged episode was recorded again")
+
+    monkeypatch.setattr(record_mod, "run_episode", boom)
+    root = record_demos(cfg)  # everything is staged: only the dataset is rewritten
+    assert (root / "meta" / "info.json").is_file()
+    bad = RecordConfig(**{**cfg.__dict__, "expert": {"num_samples": 8, "horizon": 2}})
+    with pytest.raises(ValueError, match="other settings"):
+        record_demos(bad)
