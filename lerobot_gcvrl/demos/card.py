@@ -82,12 +82,18 @@ def dataset_description(meta: dict) -> str:
         lines.append(f"- failed (skipped) seeds: {meta['failed_seeds'] or 'none'}")
     if task == "pen" and source == "mppi_expert":
         lines += ["", PEN_BIAS]
+    start = all("initial_progress" in e for e in eps)
     lines += ["", "## Episodes", "",
-              "| episode | seed | length | first success (agent step) | success steps | final success | wall time (s) |",
-              "|---|---|---|---|---|---|---|"]
+              "| episode | seed | length | first success (agent step) | success steps | final success | wall time (s) |"
+              + (" initial progress |" if start else ""),
+              "|---|---|---|---|---|---|---|" + ("---|" if start else "")]
     for i, e in enumerate(eps):
         lines.append(f"| {i} | {e.get('seed', '-')} | {e['length']} | {e['first_success']} | {e['success_steps']} | "
-                     f"{e['final_success']} | {e.get('wall_time_s', '-')} |")
+                     f"{e['final_success']} | {e.get('wall_time_s', '-')} |"
+                     + (" " + ", ".join(f"{k} {v}" for k, v in e["initial_progress"].items()) + " |" if start else ""))
+    if start:
+        lines += ["", "Wall time: one episode of the expert on a shared 2-core CPU (rendering included). Initial progress: "
+                  "the task measurement at reset (pen_orien: dot of the pen axis with the target axis)."]
     layout = meta["sim_state_layout"]
     offsets, n = [], 0
     for name, size in layout:

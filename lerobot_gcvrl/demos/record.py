@@ -60,6 +60,7 @@ def run_episode(env, expert, seed: int, abort_on_drop: bool = True) -> Episode:
     obs, _ = env.reset(seed=seed)
     expert.reset(env, seed=seed)
     goal = env.goal_image.copy()
+    start = {k: round(v, 4) for k, v in env.task_progress().items()}  # e.g. the pen's initial axis dot with the target
     images, states, actions, rewards, successes, sims = [], [], [], [], [], []
     aborted = False
     for _ in range(env.episode_length):
@@ -79,7 +80,7 @@ def run_episode(env, expert, seed: int, abort_on_drop: bool = True) -> Episode:
         action=np.stack(actions).astype(np.float32), reward=np.asarray(rewards, np.float32),
         success=np.asarray(successes, bool), sim_state=np.stack(sims),
         info={"seed": int(seed), "wall_time_s": round(time.perf_counter() - t0, 1), "aborted": aborted,
-              "source": "mppi_expert"},
+              "source": "mppi_expert", "initial_progress": start},
     )
 
 
