@@ -37,15 +37,18 @@ def paper_scale(task: str, name: str) -> dict:
     }
 
 
-def cpu_scale(task: str) -> dict:
-    """(d) sized for ~2 hours on 2 CPU cores: 84 px, smaller batch and planner, 10K agent steps."""
-    cfg = paper_scale(task, "d_balanced")
-    cfg["job_name"] = f"{task}_d_balanced_cpu"
+def cpu_scale(task: str, name: str) -> dict:
+    """Sized for about an hour per run on one CPU core (two runs side by side on a 2-core machine): 64 px, batch
+    64, training horizon 3, bf16 autocast (AMX), a 128 x 4 planner, 6K agent steps, VIP weights trained on this
+    machine by `lerobot-gcvrl-train-vip` (outputs/vip/<task>)."""
+    cfg = paper_scale(task, name)
+    cfg["job_name"] = f"{task}_{name}_cpu"
     cfg["batch_size"] = 64
-    cfg["env"]["image_size"] = 84
-    cfg["policy"].update(device="cpu", num_samples=128, num_elites=16, num_pi_trajs=8, iterations=4)
-    cfg["online"].update(agent_steps=10_000, seed_steps=1_000, eval_freq=1_000, eval_episodes=10, save_freq=2_000,
-                         demo_share_steps=5_000, utd=0.5)
+    cfg["env"]["image_size"] = 64
+    cfg["policy"].update(device="cpu", horizon=3, bf16_autocast=True, num_samples=128, num_elites=16,
+                         num_pi_trajs=8, iterations=4, drop_n_last_frames=3)
+    cfg["online"].update(agent_steps=6_000, seed_steps=500, eval_freq=500, eval_episodes=10, save_freq=1_000,
+                         demo_share_steps=3_000, utd=1.0)
     return cfg
 
 
@@ -55,7 +58,8 @@ def main() -> None:
         (root / task).mkdir(exist_ok=True)
         for name in CONFIGS:
             (root / task / f"{name}.json").write_text(json.dumps(paper_scale(task, name), indent=2) + "\n")
-    (root / "door" / "d_balanced_cpu.json").write_text(json.dumps(cpu_scale("door"), indent=2) + "\n")
+    for name in ("a_sparse", "d_balanced"):
+        (root / "door" / f"{name}_cpu.json").write_text(json.dumps(cpu_scale("door", name), indent=2) + "\n")
 
 
 if __name__ == "__main__":
