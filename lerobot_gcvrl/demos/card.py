@@ -26,9 +26,11 @@ PEN_BIAS = (
 def _expert_text(meta: dict) -> str:
     e = meta["expert"]
     planning = {
-        "door": "D4RL's dense door reward with the palm-to-handle sign fixed (gymnasium-robotics 1.4.2 has +0.1 |palm - handle|; "
+        "door": "D4RL's dense door reward with the palm-to-handle sign fixed "
+                "(gymnasium-robotics 1.4.2 has +0.1 |palm - handle|; "
                 "D4RL and gymnasium-robotics >= 1.4.3 use -0.1)",
-        "hammer": "D4RL's dense hammer reward (palm sign fixed) plus shaping -1.0 |palm - hammer| + 2 min(hammer_z, 0.08) "
+        "hammer": "D4RL's dense hammer reward (palm sign fixed) plus shaping "
+                  "-1.0 |palm - hammer| + 2 min(hammer_z, 0.08) "
                   "- 3 |head - nail| - 40 |nail - goal|",
         "pen": "gymnasium's dense pen reward plus shaping -10 dist - 200 max(dist - 0.06, 0) + dot - 0.2 |v_pen| "
                "- 20 [pen_z < 0.15]; an episode is abandoned as soon as the pen is dropped",
@@ -69,7 +71,8 @@ def dataset_description(meta: dict) -> str:
             "re-rendered from the stored simulator state with lerobot_gcvrl's camera. Rewards and success flags "
             "were recomputed from the restored states with the env's success test."
             + (" Minari's episodes run at action repeat 1: every "
-               f"{round(100 / meta['fps'])}th state and the first action of each group were kept." if source == "minari" else "")
+               f"{round(100 / meta['fps'])}th state and the first action of each group were kept."
+               if source == "minari" else "")
         )
     lines += [
         "",
@@ -92,7 +95,8 @@ def dataset_description(meta: dict) -> str:
                      f"{e['final_success']} | {e.get('wall_time_s', '-')} |"
                      + (" " + ", ".join(f"{k} {v}" for k, v in e["initial_progress"].items()) + " |" if start else ""))
     if start:
-        lines += ["", "Wall time: one episode of the expert on a shared 2-core CPU (rendering included). Initial progress: "
+        lines += ["", "Wall time: one episode of the expert on a shared 2-core CPU (rendering included). "
+                  "Initial progress: "
                   "the task measurement at reset (pen_orien: dot of the pen axis with the target axis)."]
     layout = meta["sim_state_layout"]
     offsets, n = [], 0
@@ -112,7 +116,8 @@ def dataset_description(meta: dict) -> str:
         "privileged. Layout: " + ", ".join(offsets) + ". `physics` is MuJoCo's `mjSTATE_INTEGRATION` state "
         "(`mj_getState`); " + _SIM_STATE_TEXT[task] + " Restore with `GoalImageAdroitEnv.set_sim_state(vec)` to "
         "re-render a frame at any camera or size. Stored as float64 in the parquet files (read them "
-        "with `lerobot_gcvrl.demos.episodes.read_sim_states(root)` for full precision); `LeRobotDataset` items return it as a float32 tensor.",
+        "with `lerobot_gcvrl.demos.episodes.read_sim_states(root)` for full precision); `LeRobotDataset` items "
+        "return it as a float32 tensor.",
         "",
         "## Loading",
         "",

@@ -92,7 +92,8 @@ def write_dataset(
     if not episodes:
         raise ValueError("No episodes to write.")
     first = episodes[0]
-    features = demo_features(first.images.shape[1], first.state.shape[1], first.action.shape[1], first.sim_state.shape[1])
+    features = demo_features(first.images.shape[1], first.state.shape[1], first.action.shape[1],
+                             first.sim_state.shape[1])
     root = Path(root)
     tmp_root = root.with_name(root.name + ".writing")
     if tmp_root.exists():

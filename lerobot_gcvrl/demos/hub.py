@@ -35,7 +35,8 @@ def _check_hub_access(repo_id: str) -> str:
         if status in (401, 403):
             raise HubPushError(f"Cannot push {repo_id}: the hub at {constants.ENDPOINT} rejected the token "
                                f"(HTTP {status}). Run `hf auth login` or set HF_TOKEN to a write token.") from exc
-        raise HubPushError(f"Cannot push {repo_id}: the hub at {constants.ENDPOINT} answered HTTP {status}: {exc}") from exc
+        raise HubPushError(f"Cannot push {repo_id}: the hub at {constants.ENDPOINT} answered HTTP {status}: "
+                           f"{exc}") from exc
     except Exception as exc:  # connection refused, DNS, timeouts: the client raises httpx/requests/OS errors
         raise HubPushError(f"Cannot push {repo_id}: the hub at {constants.ENDPOINT} cannot be reached "
                            f"({type(exc).__name__}: {exc}). Check the network or HF_ENDPOINT.") from exc

@@ -79,7 +79,8 @@ def pen_reward(model: mujoco.MjModel) -> Callable[[mujoco.MjData], float]:
         target = data.site_xpos[tar_t] - data.site_xpos[tar_b]
         dot = float(np.dot(axis, target) / (np.linalg.norm(axis) * np.linalg.norm(target)))
         # gymnasium's dense reward.
-        r = -dist + dot + 10.0 * (dist < 0.075 and dot > 0.9) + 50.0 * (dist < 0.075 and dot > 0.95) - 5.0 * (pos[2] < 0.075)
+        near = dist < 0.075
+        r = -dist + dot + 10.0 * (near and dot > 0.9) + 50.0 * (near and dot > 0.95) - 5.0 * (pos[2] < 0.075)
         # Shaping (probe): stay at the palm, turn, don't fling or drop the pen.
         r += -10.0 * dist - 200.0 * max(dist - 0.06, 0.0) + dot
         r += -0.2 * np.linalg.norm(data.qvel[obj_vel]) - 20.0 * (pos[2] < 0.15)

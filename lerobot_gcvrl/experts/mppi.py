@@ -1,4 +1,4 @@
-"""True-simulator MPPI expert for the goal-image Adroit envs (it makes the demonstrations; the learner never plans here).
+"""True-simulator MPPI expert for the goal-image Adroit envs (it makes the demos; the learner never plans here).
 
 Each agent step: save the env's full MuJoCo state, sample K action sequences around the current mean (Gaussian
 noise at a few knots, linearly interpolated over the H agent steps; the unperturbed mean is one of the K), roll

@@ -1,7 +1,8 @@
 """Convert MoDem (.pt) or Minari D4RL (hdf5) Adroit demos into our LeRobotDataset layout, re-rendering each frame.
 
-    lerobot-gcvrl-import-demos --format modem --task door --source path/to/demonstrations/door --root datasets/modem_door
-    lerobot-gcvrl-import-demos --format minari --task pen --source main_data.hdf5 --root datasets/minari_pen --max-episodes 5
+    lerobot-gcvrl-import-demos --format modem --task door --source demonstrations/door --root outputs/modem_door
+    lerobot-gcvrl-import-demos --format minari --task pen --source main_data.hdf5 --root outputs/minari_pen \
+        --max-episodes 5
 """
 
 from __future__ import annotations
