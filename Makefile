@@ -13,7 +13,7 @@ export MUJOCO_GL ?= egl
 export HF_HUB_OFFLINE ?= 1
 export TOKENIZERS_PARALLELISM := false
 
-.PHONY: setup system-deps demo test test-all bench clean
+.PHONY: setup system-deps demo render test test-all bench clean
 
 setup: system-deps $(VENV)/.installed
 
@@ -32,10 +32,24 @@ $(VENV)/.installed: pyproject.toml
 	$(PY) -m pip install -q -e ".[test]"
 	touch $@
 
-# Main job. Until the online training loop lands this renders one random-policy episode per task
-# (mp4 of the policy view beside the goal image, plus the goal PNG) into outputs/demo/.
-demo: setup
-	$(PY) -m lerobot_gcvrl.scripts.render_episodes --output-dir outputs/demo
+# Main job: a short real run of configuration (d) on door (BC pre-training, VIP + sparse rewards, balanced
+# sampling) at CPU scale, ending with eval videos (policy view | goal image) and a learning-curve PNG.
+# The in-domain VIP encoder is trained first on the shipped door demos (a few minutes on 2 cores).
+DEMO_OUT ?= outputs/demo/door_d_balanced
+DEMO_STEPS ?= 1000
+demo: setup outputs/vip/door/model.safetensors
+	rm -rf $(DEMO_OUT)
+	$(VENV)/bin/lerobot-gcvrl-train --config_path configs/door/d_balanced_cpu.json --output_dir $(DEMO_OUT) \
+	  --online.agent_steps=$(DEMO_STEPS) --online.eval_freq=500 --online.eval_episodes=5
+	@echo "learning curve: $(DEMO_OUT)/learning_curve.png"; ls $(DEMO_OUT)/eval/*/videos/*.mp4
+
+outputs/vip/door/model.safetensors: | setup
+	$(VENV)/bin/lerobot-gcvrl-train-vip --dataset datasets/gcvrl_adroit_door --repo-id lerobot_gcvrl/gcvrl_adroit_door \
+	  --output-dir outputs/vip/door
+
+# Random-policy episodes of each task (mp4 of the policy view beside the goal image + the goal PNG).
+render: setup
+	$(PY) -m lerobot_gcvrl.scripts.render_episodes --output-dir outputs/render
 
 test: setup
 	@$(PY) -m pytest -q; rc=$$?; \

@@ -43,6 +43,9 @@ from lerobot_gcvrl.online.rollout import PolicyActor, Timer, evaluate, run_episo
 
 log = logging.getLogger(__name__)
 EVAL_FIELDS = ["step", "wall_s", "phase", "success_rate", "avg_return", "n_episodes"]
+TRAIN_FIELDS = ["step", "episode", "wall_s", "phase", "return", "vip_return", "success", "demo_share", "updates",
+                *(f"loss_{k}" for k in ("total", "consistency", "reward", "value", "model", "pi", "q_mean", "bc")),
+                *(f"s_{k}" for k in ("env", "act", "vip", "update", "bc", "eval"))]
 
 
 def _append_csv(path: Path, row: dict, fields: list[str]) -> None:
@@ -228,7 +231,7 @@ def train(cfg: GCVRLTrainConfig) -> dict:
                "demo_share": mixer.schedule(state["step"]) if oc.uses_demos_online else 0.0,
                "updates": state["updates"], **{f"loss_{k}": v for k, v in last_losses.items()},
                **{f"s_{k}": round(v, 2) for k, v in timer.seconds.items()}}
-        _append_csv(out / "train_log.csv", row, list(row))
+        _append_csv(out / "train_log.csv", row, TRAIN_FIELDS)
         if state["step"] >= state["next_eval"] or state["step"] >= oc.agent_steps:
             eval_success = run_eval(f"step_{state['step']:06d}")["success_rate"]
             while state["next_eval"] <= state["step"]:

@@ -174,3 +174,14 @@ def test_gcvrl_eval_cli_writes_success_json_and_videos(tiny_door_dataset, tiny_v
                         *common[:-1], f"--output_dir={tmp_path / 'eval2'}"], capture_output=True, text=True,
                        timeout=600)
     assert r.returncode != 0 and "image_size" in r.stderr
+
+
+def test_train_log_columns_stay_aligned(tiny_door_dataset, tiny_vip, tmp_path):
+    out = tmp_path / "run"
+    res = run_cli(cli_args(tiny_door_dataset, out, tiny_vip, agent_steps=3 * EPISODE_LENGTH,
+                           seed_steps=EPISODE_LENGTH, eval_freq=100))
+    assert res.returncode == 0, res.stderr[-4000:]
+    rows = list(csv.DictReader(open(out / "train_log.csv")))
+    assert [r["phase"] for r in rows] == ["seed", "tdmpc", "tdmpc"]
+    assert all(None not in r for r in rows)  # no value without a column
+    assert float(rows[-1]["loss_consistency"]) >= 0 and float(rows[-1]["s_update"]) > 0
