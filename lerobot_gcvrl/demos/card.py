@@ -85,6 +85,8 @@ def dataset_description(meta: dict) -> str:
         lines.append(f"- failed (skipped) seeds: {meta['failed_seeds'] or 'none'}")
     if task == "pen" and source == "mppi_expert":
         lines += ["", PEN_BIAS]
+    for note in meta.get("notes", []):
+        lines += ["", note]
     start = all("initial_progress" in e for e in eps)
     lines += ["", "## Episodes", "",
               "| episode | seed | length | first success (agent step) | success steps | final success | wall time (s) |"
