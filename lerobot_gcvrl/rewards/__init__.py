@@ -13,12 +13,20 @@ from lerobot_gcvrl.rewards.vip_model import (
     save_official_format,
     save_vip_encoder,
 )
-from lerobot_gcvrl.rewards.vip_reward import RelabelResult, VIPReward, relabel_dataset, rewards_from_values, vip_value
+from lerobot_gcvrl.rewards.vip_reward import (
+    RelabelResult,
+    VIPReward,
+    VIPRewardConfig,
+    make_vip_reward,
+    relabel_dataset,
+    rewards_from_values,
+    vip_value,
+)
 from lerobot_gcvrl.rewards.vip_training import VIPTrainingConfig, train_vip, vip_loss
 
 __all__ = [
     "OFFICIAL_CONFIG_URL", "OFFICIAL_MODEL_URL", "Episode", "RelabelResult", "VIPEncoder", "VIPEncoderConfig",
-    "VIPReward", "VIPTrainingConfig", "VIPWeightsUnavailableError", "evaluate_reward_quality", "load_vip_encoder",
+    "VIPReward", "VIPRewardConfig", "VIPTrainingConfig", "make_vip_reward", "VIPWeightsUnavailableError", "evaluate_reward_quality", "load_vip_encoder",
     "preprocess", "relabel_dataset", "rewards_from_values", "save_official_format", "save_vip_encoder",
     "spearman_rho", "train_vip", "value_order_rho", "vip_loss", "vip_value",
 ]

@@ -69,9 +69,15 @@ class RewardQuality:
     success_value_mean: float
     random_value_mean: float
     success_curves: list[np.ndarray]  # V(s_t; g) along each successful episode
+    # rho over the approach only (frames up to the first success frame): free of the plateau after success, where
+    # the scene barely changes and rank order is mostly noise.
+    rho_until_success: float = float("nan")
 
     def row(self) -> dict[str, float]:
-        return {"rho": self.rho_mean, "rho_std": self.rho_std, "gap": self.gap, "gap_z": self.gap_z}
+        return {
+            "rho": self.rho_mean, "rho_std": self.rho_std, "rho_until_success": self.rho_until_success,
+            "gap": self.gap, "gap_z": self.gap_z,
+        }
 
 
 def evaluate_reward_quality(
@@ -80,7 +86,7 @@ def evaluate_reward_quality(
     """rho along successful episodes and the success-vs-random value gap for one reward model."""
     if not successful:
         raise ValueError("Need at least one successful episode.")
-    curves, rhos, success_values = [], [], []
+    curves, rhos, rhos_approach, success_values = [], [], [], []
     for ep in successful:
         v = reward.values(ep.frames, ep.goal)
         curves.append(v)
@@ -88,6 +94,9 @@ def evaluate_reward_quality(
         mask = np.ones(len(v), bool) if ep.success is None else np.asarray(ep.success, bool)
         if not mask.any():
             raise ValueError(f"Episode {ep.source!r} is listed as successful but has no success frame.")
+        first = int(np.argmax(mask))
+        if first >= 2:
+            rhos_approach.append(value_order_rho(v[: first + 1]))
         success_values.append(v[mask])
     random_values = [reward.values(ep.frames, ep.goal) for ep in random_policy]
     s = np.concatenate(success_values)
@@ -99,6 +108,7 @@ def evaluate_reward_quality(
         rho_mean=float(np.nanmean(rhos)), rho_std=float(np.nanstd(rhos)), rho_per_episode=[float(x) for x in rhos],
         gap=gap, gap_z=gap / std if std > 0 else float("nan"),
         success_value_mean=float(s.mean()), random_value_mean=float(r.mean()), success_curves=curves,
+        rho_until_success=float(np.mean(rhos_approach)) if rhos_approach else float("nan"),
     )
 
 
@@ -134,11 +144,12 @@ def plot_value_curves(
 def format_table(rows: dict[str, dict[str, float]], data_source: str) -> str:
     """Markdown table of reward-quality rows (model -> {rho, rho_std, gap, gap_z})."""
     lines = [
-        "| reward model | data | rho (mean ± std) | gap | gap / std(V) |",
-        "|---|---|---|---|---|",
+        "| reward model | data | rho (mean ± std) | rho until first success | gap | gap / std(V) |",
+        "|---|---|---|---|---|---|",
     ]
     for name, r in rows.items():
         lines.append(
-            f"| {name} | {data_source} | {r['rho']:.3f} ± {r['rho_std']:.3f} | {r['gap']:.4g} | {r['gap_z']:.2f} |"
+            f"| {name} | {data_source} | {r['rho']:.3f} ± {r['rho_std']:.3f} | {r.get('rho_until_success', float('nan')):.3f} "
+            f"| {r['gap']:.4g} | {r['gap_z']:.2f} |"
         )
     return "\n".join(lines)

@@ -299,14 +299,19 @@ def load_vip_encoder(
     - "official" / "resnet50": the released weights from `url`, found in (or downloaded to) torch.hub's cache
       (<torch hub dir>/checkpoints/vip_resnet50/) or VIP's own ~/.vip/resnet50/;
     - "owner/name": a Hugging Face Hub repo holding either format (HF_HUB_OFFLINE=1: cached files only);
-    - "random50" / "random18": randomly initialised encoders (baselines, tests; seeded by torch's RNG).
+    - "random50" / "random18" / "random18@64": randomly initialised encoders (baselines, tests; seeded by torch's
+      RNG); "@N" sets the input size with a plain resize, as in-domain encoders use.
 
     Raises VIPWeightsUnavailableError, naming the local-path option, when weights would have to be downloaded and
     cannot be (offline mode, unreachable host).
     """
     text = str(source)
     if text.startswith("random"):
-        return VIPEncoder(VIPEncoderConfig(size=int(text[len("random") :] or 50))).to(device).eval()
+        depth, _, px = text[len("random") :].partition("@")
+        config = VIPEncoderConfig(size=int(depth or 50))
+        if px:  # "random18@64": an untrained in-domain architecture (plain resize to 64 px)
+            config = VIPEncoderConfig(size=config.size, input_size=int(px), resize_ratio=1.0)
+        return VIPEncoder(config).to(device).eval()
     path = Path(text).expanduser()
     if path.exists():
         encoder = _load_local(path, device)

@@ -117,6 +117,27 @@ class VIPReward:
         return rewards_from_values(vip_value(embeddings, goal_embedding).numpy(), self.mode, self.scale).astype(np.float32)
 
 
+@dataclass
+class VIPRewardConfig:
+    # Where phi comes from (any load_vip_encoder source): a local model.pt / in-domain folder, "official",
+    # a hub repo id, or "random50" for a random-init baseline.
+    weights: str = "official"
+    # "delta": r_t = V(s_{t+1}; g) - V(s_t; g) (VIP / TorchRL RL form); "value": r_t = V(s_{t+1}; g).
+    mode: str = "delta"
+    # Multiplies every reward.
+    scale: float = 1.0
+    # Frames per encoder call.
+    batch_size: int = 64
+    device: str = "cpu"
+
+
+def make_vip_reward(config: VIPRewardConfig) -> VIPReward:
+    from lerobot_gcvrl.rewards.vip_model import load_vip_encoder
+
+    encoder = load_vip_encoder(config.weights, device=config.device)
+    return VIPReward(encoder, mode=config.mode, scale=config.scale, batch_size=config.batch_size)
+
+
 # ----------------------------------------------------------------------------------------------- datasets
 def episode_frames(dataset, episode_index: int, key: str) -> torch.Tensor:
     """All frames of one episode of a LeRobotDataset for camera `key`, uint8 NCHW, decoded in one pass."""

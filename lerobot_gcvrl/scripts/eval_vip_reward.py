@@ -78,6 +78,8 @@ def collect_episodes(args):
     if args.goal == "last_frame":
         for ep in successful:
             ep.goal = ep.frames[-1].copy()
+        for i, ep in enumerate(random_policy):  # random frames are judged against a successful episode's goal
+            ep.goal = successful[i % len(successful)].goal
     return successful, random_policy, "; ".join(sources)
 
 

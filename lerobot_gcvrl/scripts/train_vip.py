@@ -30,6 +30,9 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--task", default="door", help="env task for --random-episodes")
     p.add_argument("--env-image-size", type=int, default=84)
     p.add_argument("--episode-length", type=int, default=None, help="env-made episodes' length (default: task's)")
+    p.add_argument("--append-goal", type=int, default=0,
+                   help="append N copies of each successful episode's goal image as its last frames, so VIP learns "
+                        "to approach the goal image itself (random-policy episodes get none)")
     p.add_argument("--output-dir", type=Path, required=True)
     defaults = VIPTrainingConfig()
     for name in ("size", "hidden_dim", "image_size", "steps", "batch_size", "num_negatives", "seed", "log_every"):
@@ -42,6 +45,16 @@ def build_parser() -> argparse.ArgumentParser:
     return p
 
 
+def _with_goal(ep, copies: int):
+    import numpy as np
+
+    if copies <= 0:
+        return ep.frames
+    if ep.goal.shape != ep.frames.shape[1:]:
+        raise ValueError(f"{ep.source}: goal image {ep.goal.shape} and frames {ep.frames.shape[1:]} differ in size.")
+    return np.concatenate([ep.frames, np.repeat(ep.goal[None], copies, axis=0)])
+
+
 def collect_videos(args) -> tuple[list, list[str]]:
     videos, sources = [], []
     for root in args.dataset:
@@ -52,7 +65,7 @@ def collect_videos(args) -> tuple[list, list[str]]:
         root = Path(root)
         ds = LeRobotDataset(args.repo_id or f"local/{root.name}", root=root)
         for ep in dataset_episodes(ds, args.train_episodes, image_key=args.image_key):
-            videos.append(ep.frames)
+            videos.append(_with_goal(ep, args.append_goal))
             sources.append(ep.source)
     if args.synthetic_door or args.random_episodes:
         import lerobot_gcvrl  # noqa: F401  (sets MUJOCO_GL before mujoco loads)
@@ -63,7 +76,7 @@ def collect_videos(args) -> tuple[list, list[str]]:
             env = GoalImageAdroitEnv(task="door", image_size=args.env_image_size)
             for i in range(args.synthetic_door):
                 ep = interpolated_door_episode(env, SYNTH_TRAIN_SEED0 + i, args.episode_length)
-                videos.append(ep.frames)
+                videos.append(_with_goal(ep, args.append_goal))
                 sources.append(ep.source)
             env.close()
         if args.random_episodes:

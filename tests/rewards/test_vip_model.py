@@ -175,3 +175,11 @@ def test_embed_batches_under_inference_mode():
     assert calls == [4, 4, 2]
     assert emb.shape == (10, 16) and emb.is_inference()
     torch.testing.assert_close(emb[:4], enc.embed(frames[:4]))
+
+
+def test_random_init_sources():
+    r50 = load_vip_encoder("random50")
+    assert r50.config.size == 50 and r50.config.input_size == 224 and not r50.training
+    small = load_vip_encoder("random18@64")
+    assert small.config.size == 18 and small.config.input_size == 64 and small.config.resize_ratio == 1.0
+    assert small.embed(np.zeros((2, 224, 224, 3), np.uint8)).shape == (2, 1024)
