@@ -152,7 +152,7 @@ def episode_frames(dataset, episode_index: int, key: str) -> torch.Tensor:
             dataset.root / meta.get_video_file_path(episode_index, key),
             timestamps,
             dataset.tolerance_s,
-            dataset._video_backend,
+            getattr(dataset, "_video_backend", None),
             return_uint8=True,
         )
         return frames.reshape(stop - start, *frames.shape[-3:])
