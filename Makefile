@@ -45,7 +45,7 @@ demo: setup outputs/vip/door/model.safetensors
 
 outputs/vip/door/model.safetensors: | setup
 	$(VENV)/bin/lerobot-gcvrl-train-vip --dataset datasets/gcvrl_adroit_door --repo-id lerobot_gcvrl/gcvrl_adroit_door \
-	  --output-dir outputs/vip/door
+	  --synthetic-door 16 --append-goal 5 --steps 250 --output-dir outputs/vip/door
 
 # Random-policy episodes of each task (mp4 of the policy view beside the goal image + the goal PNG).
 render: setup
