@@ -19,10 +19,6 @@ from torch import Tensor
 from lerobot_gcvrl.policies.gcvrl_tdmpc.world_model import TargetModel, WorldModel
 
 
-def _flat(x: Tensor | None) -> Tensor | None:
-    return None if x is None else x.reshape(-1, *x.shape[2:])
-
-
 def bc_loss(model: WorldModel, obs0: Tensor, state0: Tensor | None, action0: Tensor) -> Tensor:
     """MoDem phase 1: MSE(pi(h(aug(o_0))), a_0) with obs0 already augmented; gradient into encoder and pi."""
     z = model.encode(obs0, state0)
@@ -47,10 +43,13 @@ def tdmpc_loss(
 
     z = model.encode(obs[:, 0], None if state is None else state[:, 0])
     with torch.no_grad():
-        next_obs = _flat(obs[:, 1:])  # (B*H, C, h, w); the same augmented o_{t+1} for online and target encoders
-        next_state = _flat(None if state is None else state[:, 1:])
-        z_next_tgt = target.encoder(next_obs, next_state).float().view(b, horizon, -1)
-        z_next = model.encode(next_obs, next_state).view(b, horizon, -1)
+        # (H*B, C, h, w) step-major: a view (no copy) of the policy's step-major stacks; the same augmented o_{t+1}
+        # feed the online and the target encoder.
+        next_obs = obs[:, 1:].transpose(0, 1).flatten(0, 1)
+        next_state = None if state is None else state[:, 1:].transpose(0, 1).flatten(0, 1)
+        z_next_tgt = target.encoder(next_obs, next_state).float().view(horizon, b, -1).transpose(0, 1)
+        # (B, H, L) contiguous, so pi's noise is drawn in the same order as before
+        z_next = model.encode(next_obs, next_state).view(horizon, b, -1).transpose(0, 1).contiguous()
         a_next = model.pi(z_next, cfg.min_std, cfg.prior_noise_clip)
         q_next = target.Q(z_next, a_next).float().min(dim=0).values  # (B, H)
         td_target = rewards + cfg.discount * q_next

@@ -105,6 +105,8 @@ class GCVRLTDMPCPolicy(PreTrainedPolicy):
     # ---------------------------------------------------------------- observations
     def _frame(self, batch: dict[str, Tensor]) -> Tensor:
         """Concatenate the cameras of one time step: (..., 3 * n_cameras, h, w)."""
+        if len(self.camera_keys) == 1:
+            return batch[self.camera_keys[0]]  # no copy
         return torch.cat([batch[k] for k in self.camera_keys], dim=-3)
 
     def _stack_window(
@@ -124,10 +126,17 @@ class GCVRLTDMPCPolicy(PreTrainedPolicy):
         if self.config.use_goal_image:
             goal = batch[self.config.goal_image_key]
             goal = goal[:, None] if goal.ndim == 4 else goal
-        if self.config.bf16_autocast:  # halve the memory traffic of stacking and shifting
-            frames = frames.to(torch.bfloat16)
-            goal = None if goal is None else goal.to(torch.bfloat16)
-        stacks = shifted_stacks(frames, fs, pad, goal=goal, n_stacks=n_stacks)
+        # bf16: cast while padding (halves the memory traffic of stacking and shifting); channels_last: build the
+        # stacks NHWC right away instead of converting each encoder input.
+        stacks = shifted_stacks(
+            frames,
+            fs,
+            pad,
+            goal=goal,
+            n_stacks=n_stacks,
+            dtype=torch.bfloat16 if self.config.bf16_autocast else None,
+            channels_last=self.config.channels_last,
+        )
         state = None
         if self.state_key is not None:
             state = batch[self.state_key]

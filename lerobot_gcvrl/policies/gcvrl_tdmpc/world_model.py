@@ -66,7 +66,9 @@ class Encoder(nn.Module):
         convs: list[nn.Module] = []
         channels, size = in_channels, image_size
         for kernel, stride in conv_layout(image_size, cfg.num_3x3_convs):
-            convs += [nn.Conv2d(channels, cfg.num_channels, kernel, stride), nn.ReLU()]
+            # In-place ReLU: no second activation-sized allocation per conv (the conv's backward does not need its
+            # output), which on CPU costs as much as the ReLU itself (page faults of a fresh buffer).
+            convs += [nn.Conv2d(channels, cfg.num_channels, kernel, stride), nn.ReLU(inplace=True)]
             channels, size = cfg.num_channels, conv_out_size(size, kernel, stride)
         self.convs = nn.Sequential(*convs)
         self.image_proj = nn.Linear(channels * size * size, cfg.latent_dim)
@@ -203,25 +205,79 @@ def random_shift(image: Tensor, pad: int) -> Tensor:
     return image.reshape(n, c, h * w).gather(2, idx).view(n, c, h, w)
 
 
+def _replicate_padded(frames: Tensor, pad: int, dtype: torch.dtype, channels_last: bool) -> Tensor:
+    """(B, T, C, h, w) -> logical (B, T, C, h+2p, w+2p) replicate-padded copy in `dtype`, stored (B, h+2p, w+2p, T, C)
+    if channels_last. One pass over the frames that also casts and changes the layout."""
+    b, t, c, h, w = frames.shape
+    hp, wp = h + 2 * pad, w + 2 * pad
+    if channels_last:
+        out = torch.empty(b, hp, wp, t, c, dtype=dtype, device=frames.device).permute(0, 3, 4, 1, 2)
+    else:
+        out = torch.empty(b, t, c, hp, wp, dtype=dtype, device=frames.device)
+    out[..., pad : pad + h, pad : pad + w].copy_(frames)
+    if pad > 0:  # edge rows (interior columns), then edge columns (all rows, so corners are right)
+        out[..., :pad, pad : pad + w].copy_(out[..., pad : pad + 1, pad : pad + w].expand(b, t, c, pad, w))
+        out[..., pad + h :, pad : pad + w].copy_(out[..., pad + h - 1 : pad + h, pad : pad + w].expand(b, t, c, pad, w))
+        out[..., :pad].copy_(out[..., pad : pad + 1].expand(b, t, c, hp, pad))
+        out[..., pad + w :].copy_(out[..., pad + w - 1 : pad + w].expand(b, t, c, hp, pad))
+    return out
+
+
+def _crops(
+    padded: Tensor, sample: Tensor, frame: Tensor, top: Tensor, left: Tensor, length: int, h: int, w: int, cl: bool
+) -> Tensor:
+    """(N, length*C, h, w) crops of a _replicate_padded tensor: crop i = frames frame[i] .. frame[i]+length-1 of sample
+    sample[i], rows top[i] .. top[i]+h-1, cols left[i] .. left[i]+w-1 (all (N,) long); NHWC-strided if cl. One
+    index_select over an overlapping as_strided view whose dim 0 is the start element: no per-pixel index tensor."""
+    s_b, s_t, s_c, s_r, s_w = padded.stride()
+    k = length * padded.shape[2]  # frames and channels merge into one channel dim (s_t == C * s_c in both layouts)
+    n_start = padded.numel() - ((k - 1) * s_c + (h - 1) * s_r + (w - 1) * s_w)  # last valid start + 1
+    offsets = sample * s_b + frame * s_t + top * s_r + left * s_w
+    if cl:  # select (h, w, k) blocks -> contiguous NHWC crops
+        view = padded.as_strided((n_start, h, w, k), (1, s_r, s_w, s_c))
+        return view.index_select(0, offsets).permute(0, 3, 1, 2)
+    view = padded.as_strided((n_start, k, h, w), (1, s_c, s_r, s_w))
+    return view.index_select(0, offsets)
+
+
 def shifted_stacks(
-    frames: Tensor, frame_stack: int, pad: int, goal: Tensor | None = None, n_stacks: int | None = None
+    frames: Tensor,
+    frame_stack: int,
+    pad: int,
+    goal: Tensor | None = None,
+    n_stacks: int | None = None,
+    dtype: torch.dtype | None = None,
+    channels_last: bool = False,
 ) -> Tensor:
     """Frame stacks straight from a window, each randomly shifted (pad 0: no augmentation).
 
     frames (B, T, C, h, w) -> (B, n, frame_stack*C (+ C_goal), h, w): stack j = frames j .. j+fs-1 (oldest first),
-    plus goal[:, j+fs-1] if given; each (sample, stack) gets its own shift. One gather per stack, no padded copy.
+    plus goal[:, j+fs-1] if given; each (sample, stack) gets its own shift (DrQ replicate-pad + crop).
+    The result is a (B, n) view of a step-major (n, B, ...) buffer, so stacks[:, 1:] flattens to (n-1)*B images
+    without a copy; with channels_last each image is NHWC (what oneDNN's fast bf16 convs want), and `dtype` casts
+    on the way. One padded copy + one crop copy per call.
     """
     b, t, c, h, w = frames.shape
     n = t - frame_stack + 1 if n_stacks is None else n_stacks
-    out = []
-    idx = _shift_index(b * n, h, w, pad, frames.device).view(b, n, 1, h * w) if pad > 0 else None
-    for j in range(n):
-        parts = [frames[:, j : j + frame_stack].reshape(b, frame_stack * c, h * w)]
-        if goal is not None:
-            parts.append(goal[:, j + frame_stack - 1].reshape(b, -1, h * w))
-        src = parts[0] if len(parts) == 1 else torch.cat(parts, dim=1)
-        out.append(src.gather(2, idx[:, j].expand(b, src.shape[1], h * w)) if idx is not None else src)
-    return torch.stack(out, dim=1).view(b, n, -1, h, w)
+    frames = frames[:, : n + frame_stack - 1]  # don't pad frames no stack uses (e.g. the BC phase's n = 1)
+    dtype = frames.dtype if dtype is None else dtype
+    dev = frames.device
+    if pad > 0:  # same draws, same order as a (B*n, 2) randint: (row, col) shift of each (sample, stack)
+        shift = torch.randint(-pad, pad + 1, (b * n, 2), device=dev).view(b, n, 2).transpose(0, 1) + pad
+        top, left = shift[..., 0].reshape(-1), shift[..., 1].reshape(-1)
+    else:
+        top = left = torch.zeros(n * b, dtype=torch.long, device=dev)
+    step = torch.arange(n, device=dev).repeat_interleave(b)  # step-major order of the crops
+    sample = torch.arange(b, device=dev).repeat(n)
+
+    def crops(x: Tensor, frame0: int, length: int) -> Tensor:
+        padded = _replicate_padded(x, pad, dtype, channels_last)
+        return _crops(padded, sample, step + frame0, top, left, length, h, w, channels_last)
+
+    out = crops(frames, 0, frame_stack)  # (n*B, fs*C, h, w), step-major
+    if goal is not None:
+        out = torch.cat([out, crops(goal, frame_stack - 1, 1)], dim=1)
+    return out.view(n, b, *out.shape[1:]).transpose(0, 1)
 
 
 def linear_schedule(schedule: tuple[float, float, float], step: int) -> float:
