@@ -6,6 +6,7 @@ a fraction of its FLOP floor: FLOPs (counted with torch.utils.flop_counter: matm
 divided by the matmul rate measured here with the same threads (fp32, or bf16 for the bf16 rows).
 
     .venv/bin/python benchmarks/bench_tdmpc.py --threads 1 --iters 3
+    .venv/bin/python benchmarks/bench_tdmpc.py --threads 1 --iters 3 --skip-mppi --malloc-tuned
 """
 
 from __future__ import annotations
@@ -13,6 +14,7 @@ from __future__ import annotations
 import argparse
 import os
 import platform
+import sys
 import time
 from datetime import date
 
@@ -172,7 +174,17 @@ def main():
     parser.add_argument("--iters", type=int, default=3)
     parser.add_argument("--skip-lerobot", action="store_true")
     parser.add_argument("--compile", action="store_true", help="also try torch.compile on our MPPI rollout")
+    parser.add_argument("--skip-mppi", action="store_true", help="train updates only")
+    parser.add_argument(
+        "--malloc-tuned",
+        action="store_true",
+        help="re-run with glibc malloc keeping freed memory (no mmap/trim of big blocks): on this VM page faults of "
+        "fresh 100 MB activations cost ~30-45%% of an update, for every policy alike",
+    )
     args = parser.parse_args()
+    if args.malloc_tuned and "MALLOC_MMAP_THRESHOLD_" not in os.environ:
+        env = dict(os.environ, MALLOC_MMAP_THRESHOLD_=str(2**32), MALLOC_TRIM_THRESHOLD_=str(2**36))
+        os.execve(sys.executable, [sys.executable, *sys.argv], env)
     torch.set_num_threads(args.threads)
     torch.manual_seed(0)
     import lerobot_gcvrl  # noqa: F401
@@ -210,17 +222,18 @@ def main():
 
     # --- one MPPI action (512 + 25 samples x 8 iterations, H=5)
     n_mppi = max(args.iters, 5)
-    for name, kw in (
+    for name, kw in () if args.skip_mppi else (
         ("ours MPPI fp32", {}),
         ("ours MPPI bf16 autocast", dict(bf16_autocast=True)),
     ):
         pol = ours_policy(**kw)
         fn = act_fn(pol, ours_obs)
         add(name, fn, fn, rate16 if kw else rate32, iters=n_mppi)
-    pol = ours_policy()
-    fn4 = act_fn(pol, lambda: ours_obs(4))
-    add("ours MPPI fp32, 4 envs batched (total)", fn4, fn4, rate32, iters=n_mppi)
-    if args.compile:
+    if not args.skip_mppi:
+        pol = ours_policy()
+        fn4 = act_fn(pol, lambda: ours_obs(4))
+        add("ours MPPI fp32, 4 envs batched (total)", fn4, fn4, rate32, iters=n_mppi)
+    if args.compile and not args.skip_mppi:
         from lerobot_gcvrl.policies.gcvrl_tdmpc import planner
 
         pol = ours_policy()
@@ -230,7 +243,7 @@ def main():
         fn()
         print(f"  compile warmup {time.perf_counter() - t0:.1f} s")
         add("ours MPPI fp32, torch.compile(estimate_value)", fn, fn, rate32, iters=n_mppi)
-    if not args.skip_lerobot:
+    if not args.skip_lerobot and not args.skip_mppi:
         for name, kw in (
             ("LeRobot select_action, defaults (6 x 563, 5 Qs)", {}),
             (
@@ -251,6 +264,7 @@ def main():
     print(
         f"{date.today()} | {platform.processor() or platform.machine()} | torch {torch.__version__} | "
         f"threads {args.threads} | load avg {load:.2f} (machine shared with other jobs) | "
+        f"malloc {'tuned' if 'MALLOC_MMAP_THRESHOLD_' in os.environ else 'default'} | "
         f"matmul fp32 {rate32 / 1e9:.0f} GFLOP/s, bf16 {rate16 / 1e9:.0f} GFLOP/s"
     )
     print()
@@ -261,14 +275,18 @@ def main():
     times = {r[0]: r[1] for r in rows}
     if not args.skip_lerobot:
         lr_up = times["LeRobot update, defaults (5 Qs + V)"]
-        lr_act = times["LeRobot select_action, equal budget (8 x 537, 5 Qs)"]
-        best_up = min(v for k, v in times.items() if k.startswith("ours update"))
-        best_act = min(v for k, v in times.items() if k.startswith("ours MPPI") and "4 envs" not in k)
         print()
-        print(f"update speed-up vs LeRobot defaults: fp32 {lr_up / times['ours update fp32, NCHW']:.2f}x, "
-              f"best {lr_up / best_up:.2f}x (bar 2x)")
-        print(f"MPPI speed-up vs LeRobot at equal budget: fp32 {lr_act / times['ours MPPI fp32']:.2f}x, "
-              f"best {lr_act / best_act:.2f}x (bar 4x)")
+        print(
+            f"update speed-up vs LeRobot defaults: fp32 {lr_up / times['ours update fp32, channels_last']:.2f}x "
+            f"(NCHW {lr_up / times['ours update fp32, NCHW']:.2f}x), "
+            f"bf16 {lr_up / times['ours update bf16 autocast, channels_last']:.2f}x "
+            f"(NCHW {lr_up / times['ours update bf16 autocast, NCHW']:.2f}x) (bar 2x; channels_last is the default)"
+        )
+        if not args.skip_mppi:
+            lr_act = times["LeRobot select_action, equal budget (8 x 537, 5 Qs)"]
+            best_act = min(v for k, v in times.items() if k.startswith("ours MPPI") and "4 envs" not in k)
+            print(f"MPPI speed-up vs LeRobot at equal budget: fp32 {lr_act / times['ours MPPI fp32']:.2f}x, "
+                  f"best {lr_act / best_act:.2f}x (bar 4x)")
 
 
 if __name__ == "__main__":

@@ -241,3 +241,19 @@ def test_shifted_stacks_match_pad_and_crop():
     crops = {tuple(padded[i, :, y : y + 8, x : x + 8].flatten().tolist()) for i in range(6) for y in range(5) for x in range(5)}
     for i, img in enumerate(shifted.flatten(0, 1)):
         assert tuple(img.flatten().tolist()) in crops
+
+
+@pytest.mark.parametrize("dtype", [torch.float32, torch.bfloat16])
+def test_shifted_stacks_layouts_agree(dtype):
+    """channels_last / bf16 stacks hold the same values (same shifts) as the NCHW fp32 ones, with and without a goal."""
+    from lerobot_gcvrl.policies.gcvrl_tdmpc.world_model import shifted_stacks
+
+    frames, goal = torch.rand(3, 5, 3, 10, 10), torch.rand(3, 5, 3, 10, 10)
+    for g in (None, goal):
+        torch.manual_seed(0)
+        ref = shifted_stacks(frames, 2, 2, goal=g)
+        torch.manual_seed(0)
+        out = shifted_stacks(frames, 2, 2, goal=g, dtype=dtype, channels_last=True)
+        assert out.shape == ref.shape and out.dtype == dtype
+        assert out[:, 1:].transpose(0, 1).flatten(0, 1).is_contiguous(memory_format=torch.channels_last)
+        torch.testing.assert_close(out.float(), ref.to(dtype).float(), rtol=0, atol=0)

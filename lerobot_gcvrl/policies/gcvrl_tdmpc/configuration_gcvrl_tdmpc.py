@@ -94,7 +94,9 @@ class GCVRLTDMPCConfig(PreTrainedConfig):
 
     # --- CPU speed (not MoDem settings; results are unchanged up to precision) ------------------------------
     bf16_autocast: bool = False  # run convs/matmuls in bfloat16 (fast on AMX CPUs / GPUs); losses stay fp32
-    channels_last: bool = False  # channels_last memory format for the encoder (slower in fp32 on CPU here)
+    # NHWC frame stacks and convs: oneDNN's fast conv layout on CPU (bf16 update ~2x faster than NCHW, fp32 ~1.2x,
+    # benchmarks/bench_tdmpc.py); the stacks are built NHWC directly, so there is no conversion cost.
+    channels_last: bool = True
 
     def __post_init__(self):
         super().__post_init__()

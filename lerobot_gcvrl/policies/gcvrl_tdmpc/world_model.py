@@ -81,10 +81,29 @@ class Encoder(nn.Module):
     def forward(self, image: Tensor, state: Tensor | None) -> Tensor:
         if self.channels_last:
             image = image.contiguous(memory_format=torch.channels_last)
-        z = self.image_proj(self.convs(image).flatten(1))
+        z = self.image_proj(self._conv_features(image).flatten(1))
         if self.state_dim > 0:
             z = self.fuse(z + self.state_enc(state))
         return z
+
+
+    def _conv_features(self, image: Tensor) -> Tensor:
+        """Conv stack. Without autograd on CPU (the target encoder and the no-grad next-step encodes: ~90% of the
+        update's conv work), bf16 convs run as oneDNN's conv with a fused ReLU post-op: the same numbers without a
+        separate pass over the activations (slow in bf16, ~10% of the bf16 update). With autograd, in fp32, or
+        where the op is missing: the plain nn.Sequential."""
+        dtype = torch.get_autocast_dtype("cpu") if torch.is_autocast_enabled("cpu") else image.dtype
+        if torch.is_grad_enabled() or image.device.type != "cpu" or dtype != torch.bfloat16 or _FUSED_CONV is None:
+            return self.convs(image)  # fp32: the separate in-place ReLU is cheap, keep the exact eager path
+        x = image.to(dtype)
+        for conv in self.convs[::2]:
+            w, b = conv.weight.to(dtype), conv.bias.to(dtype)
+            x = _FUSED_CONV(x, w, b, conv.padding, conv.stride, conv.dilation, conv.groups, "relu", [None], "")
+        return x
+
+
+# oneDNN conv + pointwise post-op (what torch.compile uses on CPU); None in builds without mkldnn.
+_FUSED_CONV = getattr(torch.ops.mkldnn, "_convolution_pointwise", None) if torch.backends.mkldnn.is_available() else None
 
 
 class TwinQ(nn.Module):
