@@ -1,7 +1,10 @@
 # Two entry points for a fresh machine: `make demo` (the main job) and `make test` (the test suite).
 # Both create the Python 3.12 venv and install what is missing, Debian packages for headless rendering included.
 SHELL := /bin/bash
-PYTHON312 ?= $(shell command -v python3.12 2>/dev/null || ls /root/.pyenv/versions/3.12*/bin/python3.12 2>/dev/null | tail -n 1)
+# The first Python 3.12 that really runs (a pyenv shim can exist without the version being selected).
+PYTHON312 ?= $(shell for p in $$(ls -d $${PYENV_ROOT:-$$HOME/.pyenv}/versions/3.12*/bin/python3.12 2>/dev/null) \
+  $$(command -v python3.12) /usr/bin/python3.12 /usr/local/bin/python3.12; do \
+  "$$p" -c 'import sys; assert sys.version_info[:2] == (3, 12)' 2>/dev/null && { echo "$$p"; break; }; done)
 VENV := .venv
 PY := $(VENV)/bin/python
 # Headless MuJoCo: EGL (Mesa) first, OSMesa as fallback; FFmpeg libs let torchcodec decode the dataset videos.
