@@ -58,6 +58,7 @@ class GCVRLTDMPCPolicy(PreTrainedPolicy):
         self.register_buffer("training_step", torch.zeros((), dtype=torch.long))
         self.register_buffer("num_updates", torch.zeros((), dtype=torch.long))
         self.last_priorities: Tensor | None = None
+        self._stack_workspace: dict[str, Tensor] = {}  # padded-frame buffers reused across training batches
         self.reset()
 
     # ---------------------------------------------------------------- LeRobot API
@@ -136,6 +137,7 @@ class GCVRLTDMPCPolicy(PreTrainedPolicy):
             n_stacks=n_stacks,
             dtype=torch.bfloat16 if self.config.bf16_autocast else None,
             channels_last=self.config.channels_last,
+            workspace=self._stack_workspace,
         )
         state = None
         if self.state_key is not None:

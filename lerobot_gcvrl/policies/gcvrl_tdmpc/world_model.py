@@ -224,22 +224,27 @@ def random_shift(image: Tensor, pad: int) -> Tensor:
     return image.reshape(n, c, h * w).gather(2, idx).view(n, c, h, w)
 
 
-def _replicate_padded(frames: Tensor, pad: int, dtype: torch.dtype, channels_last: bool) -> Tensor:
+def _replicate_padded(
+    frames: Tensor, pad: int, dtype: torch.dtype, channels_last: bool, reuse: Tensor | None = None
+) -> Tensor:
     """(B, T, C, h, w) -> logical (B, T, C, h+2p, w+2p) replicate-padded copy in `dtype`, stored (B, h+2p, w+2p, T, C)
-    if channels_last. One pass over the frames that also casts and changes the layout."""
+    if channels_last. One pass over the frames that also casts and changes the layout. `reuse`: a previous result
+    to overwrite if it has the same shape, dtype and device (saves page-faulting ~100 MB of fresh memory per call)."""
     b, t, c, h, w = frames.shape
     hp, wp = h + 2 * pad, w + 2 * pad
-    if channels_last:
-        out = torch.empty(b, hp, wp, t, c, dtype=dtype, device=frames.device).permute(0, 3, 4, 1, 2)
+    shape = (b, hp, wp, t, c) if channels_last else (b, t, c, hp, wp)
+    if reuse is not None and reuse.is_contiguous() and reuse.shape == shape and reuse.dtype == dtype and reuse.device == frames.device:
+        buf = reuse
     else:
-        out = torch.empty(b, t, c, hp, wp, dtype=dtype, device=frames.device)
+        buf = torch.empty(shape, dtype=dtype, device=frames.device)
+    out = buf.permute(0, 3, 4, 1, 2) if channels_last else buf
     out[..., pad : pad + h, pad : pad + w].copy_(frames)
     if pad > 0:  # edge rows (interior columns), then edge columns (all rows, so corners are right)
         out[..., :pad, pad : pad + w].copy_(out[..., pad : pad + 1, pad : pad + w].expand(b, t, c, pad, w))
         out[..., pad + h :, pad : pad + w].copy_(out[..., pad + h - 1 : pad + h, pad : pad + w].expand(b, t, c, pad, w))
         out[..., :pad].copy_(out[..., pad : pad + 1].expand(b, t, c, hp, pad))
         out[..., pad + w :].copy_(out[..., pad + w - 1 : pad + w].expand(b, t, c, hp, pad))
-    return out
+    return out, buf
 
 
 def _crops(
@@ -267,6 +272,7 @@ def shifted_stacks(
     n_stacks: int | None = None,
     dtype: torch.dtype | None = None,
     channels_last: bool = False,
+    workspace: dict[str, Tensor] | None = None,
 ) -> Tensor:
     """Frame stacks straight from a window, each randomly shifted (pad 0: no augmentation).
 
@@ -274,7 +280,8 @@ def shifted_stacks(
     plus goal[:, j+fs-1] if given; each (sample, stack) gets its own shift (DrQ replicate-pad + crop).
     The result is a (B, n) view of a step-major (n, B, ...) buffer, so stacks[:, 1:] flattens to (n-1)*B images
     without a copy; with channels_last each image is NHWC (what oneDNN's fast bf16 convs want), and `dtype` casts
-    on the way. One padded copy + one crop copy per call.
+    on the way. One padded copy + one crop copy per call; `workspace` (a dict the caller keeps) holds the padded
+    copies between calls so their memory is not faulted in afresh each time.
     """
     b, t, c, h, w = frames.shape
     n = t - frame_stack + 1 if n_stacks is None else n_stacks
@@ -289,13 +296,16 @@ def shifted_stacks(
     step = torch.arange(n, device=dev).repeat_interleave(b)  # step-major order of the crops
     sample = torch.arange(b, device=dev).repeat(n)
 
-    def crops(x: Tensor, frame0: int, length: int) -> Tensor:
-        padded = _replicate_padded(x, pad, dtype, channels_last)
+    def crops(name: str, x: Tensor, frame0: int, length: int) -> Tensor:
+        reuse = None if workspace is None else workspace.get(name)
+        padded, buf = _replicate_padded(x, pad, dtype, channels_last, reuse)
+        if workspace is not None:
+            workspace[name] = buf
         return _crops(padded, sample, step + frame0, top, left, length, h, w, channels_last)
 
-    out = crops(frames, 0, frame_stack)  # (n*B, fs*C, h, w), step-major
+    out = crops("frames", frames, 0, frame_stack)  # (n*B, fs*C, h, w), step-major
     if goal is not None:
-        out = torch.cat([out, crops(goal, frame_stack - 1, 1)], dim=1)
+        out = torch.cat([out, crops("goal", goal, frame_stack - 1, 1)], dim=1)
     return out.view(n, b, *out.shape[1:]).transpose(0, 1)
 
 
