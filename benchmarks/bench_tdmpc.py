@@ -192,8 +192,8 @@ def main():
     rate32, rate16 = matmul_rate(torch.float32), matmul_rate(torch.bfloat16)
     rows = []
 
-    def add(name, fn, flop_fn, rate, iters=args.iters):
-        flops = count_flops(flop_fn)
+    def add(name, fn, flop_fn, rate, iters=args.iters, flops=None):
+        flops = count_flops(flop_fn) if flops is None else flops
         sec = timed(fn, iters)
         rows.append((name, sec, flops, flops / rate / sec))
         print(f"  {name}: {sec:.3f} s", flush=True)
@@ -207,7 +207,12 @@ def main():
     ):
         pol = ours_policy(**kw)
         step, fl = update_fn(pol, ours_batch, list(pol.get_optim_params()))
-        add(name, step, fl, rate16 if kw.get("bf16_autocast") else rate32)
+        flops = None
+        if kw.get("bf16_autocast"):  # same computation as fp32; count there (the counter misses fused oneDNN convs)
+            twin = ours_policy(**dict(kw, bf16_autocast=False))
+            flops = count_flops(update_fn(twin, ours_batch, list(twin.get_optim_params()))[1])
+            del twin
+        add(name, step, fl, rate16 if kw.get("bf16_autocast") else rate32, flops=flops)
         del pol
     if not args.skip_lerobot:
         for name, kw in (
