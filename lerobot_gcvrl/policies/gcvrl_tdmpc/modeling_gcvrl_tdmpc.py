@@ -104,10 +104,11 @@ class GCVRLTDMPCPolicy(PreTrainedPolicy):
         return torch.autocast(device_type=device, dtype=torch.bfloat16, enabled=self.config.bf16_autocast)
 
     # ---------------------------------------------------------------- observations
-    def _frame(self, batch: dict[str, Tensor]) -> Tensor:
-        """Concatenate the cameras of one time step: (..., 3 * n_cameras, h, w)."""
-        if len(self.camera_keys) == 1:
-            return batch[self.camera_keys[0]]  # no copy
+    def _frame(self, batch: dict[str, Tensor], copy: bool = True) -> Tensor:
+        """Concatenate the cameras of one time step: (..., 3 * n_cameras, h, w). copy=False may return the batch's
+        own tensor (training windows, read once by the stacking); the acting frame queue keeps copies."""
+        if not copy and len(self.camera_keys) == 1:
+            return batch[self.camera_keys[0]]
         return torch.cat([batch[k] for k in self.camera_keys], dim=-3)
 
     def _stack_window(
@@ -116,7 +117,7 @@ class GCVRLTDMPCPolicy(PreTrainedPolicy):
         """(B, T, ...) windows -> frame stacks (B, n, C, h, w), randomly shifted by up to `pad` px (one shift per
         sample and stack), and states (B, n, S); n = T - frame_stack + 1 unless given."""
         fs = self.config.frame_stack
-        frames = self._frame(batch)
+        frames = self._frame(batch, copy=False)
         if frames.ndim == 4:
             frames = frames[:, None]
         if frames.shape[1] < fs:
