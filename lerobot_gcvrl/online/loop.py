@@ -147,6 +147,11 @@ def train(cfg: GCVRLTrainConfig) -> dict:
                                scheduler)
     trainer = RLTrainer(algorithm, mixer, cfg.batch_size)
     actor = PolicyActor(policy, pre, post)
+    wandb_logger = None
+    if cfg.wandb.enable:  # LeRobot's own logger; --wandb.mode=offline writes the run under output_dir/wandb
+        from lerobot.common.wandb_utils import WandBLogger
+
+        wandb_logger = WandBLogger(cfg)
     t_run = time.perf_counter() - state["wall_s"]
     last_losses: dict[str, float] = {}
 
@@ -162,6 +167,10 @@ def train(cfg: GCVRLTrainConfig) -> dict:
         row = {"step": state["step"], "wall_s": round(wall(), 1), "phase": tag.split("_")[0],
                "success_rate": res["success_rate"], "avg_return": res["avg_return"], "n_episodes": oc.eval_episodes}
         _append_csv(out / "eval_log.csv", row, EVAL_FIELDS)
+        if wandb_logger is not None:
+            wandb_logger.log_dict({k: v for k, v in row.items() if k != "phase"}, step=state["step"], mode="eval")
+            for video in res["videos"][:1]:
+                wandb_logger.log_video(video, state["step"], mode="eval")
         plot_learning_curves({cfg.job_name or "run": out / "eval_log.csv"}, out / "learning_curve.png",
                              title=f"{cfg.env.task}: {cfg.job_name}", bc_reference=state["bc_success"])
         return res
@@ -232,6 +241,8 @@ def train(cfg: GCVRLTrainConfig) -> dict:
                "updates": state["updates"], **{f"loss_{k}": v for k, v in last_losses.items()},
                **{f"s_{k}": round(v, 2) for k, v in timer.seconds.items()}}
         _append_csv(out / "train_log.csv", row, TRAIN_FIELDS)
+        if wandb_logger is not None:
+            wandb_logger.log_dict({k: float(v) for k, v in row.items() if k != "phase"}, step=state["step"])
         if state["step"] >= state["next_eval"] or state["step"] >= oc.agent_steps:
             eval_success = run_eval(f"step_{state['step']:06d}")["success_rate"]
             while state["next_eval"] <= state["step"]:

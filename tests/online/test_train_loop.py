@@ -185,3 +185,13 @@ def test_train_log_columns_stay_aligned(tiny_door_dataset, tiny_vip, tmp_path):
     assert [r["phase"] for r in rows] == ["seed", "tdmpc", "tdmpc"]
     assert all(None not in r for r in rows)  # no value without a column
     assert float(rows[-1]["loss_consistency"]) >= 0 and float(rows[-1]["s_update"]) > 0
+
+
+def test_wandb_offline_logging(tiny_door_dataset, tiny_vip, tmp_path):
+    out = tmp_path / "run"
+    res = run_cli(cli_args(tiny_door_dataset, out, tiny_vip, agent_steps=EPISODE_LENGTH, seed_steps=0,
+                           use_vip_reward=False, bc_pretrain=False, demo_schedule="none", eval_freq=EPISODE_LENGTH)
+                  + ["--wandb.enable=true", "--wandb.mode=offline", "--wandb.disable_artifact=true"])
+    assert res.returncode == 0, res.stderr[-4000:]
+    runs = list((out / "wandb").glob("offline-run-*"))
+    assert runs and any(p.suffix == ".wandb" for p in runs[0].iterdir())
