@@ -12,6 +12,7 @@ only (gymnasium-robotics 1.4.2 has a sign bug in its door/hammer palm terms; not
 
 from __future__ import annotations
 
+from contextlib import contextmanager
 from pathlib import Path
 from typing import Any
 
@@ -193,23 +194,26 @@ class GoalImageAdroitEnv(gym.Env):
         if self._t is not None:
             self._goal = self._fixed_goal if self._fixed_goal is not None else self.render_goal_state()
 
-    def render_goal_state(self) -> np.ndarray:
-        """Render this episode's goal state; the episode's own sim state is left exactly as it was."""
+    @contextmanager
+    def _goal_state(self):
+        """Temporarily put the sim in this episode's goal state; the episode's state is restored exactly after."""
         saved = self.get_sim_state()
         self.spec_task.goal_state(self.sim)
         mujoco.mj_forward(self.model, self.data)
-        frame = self._camera.render(self.data)
-        self.set_sim_state(saved)
-        return frame
+        try:
+            yield
+        finally:
+            self.set_sim_state(saved)
+
+    def render_goal_state(self) -> np.ndarray:
+        """Render this episode's goal state; the episode's own sim state is left exactly as it was."""
+        with self._goal_state():
+            return self._camera.render(self.data)
 
     def is_goal_state_successful(self) -> bool:
         """Whether the task's success test holds in the goal state (used by tests and to check goal renders)."""
-        saved = self.get_sim_state()
-        self.spec_task.goal_state(self.sim)
-        mujoco.mj_forward(self.model, self.data)
-        ok = self.spec_task.success(self.task_progress(), SUCCESS_THRESHOLDS[self.success_threshold])
-        self.set_sim_state(saved)
-        return ok
+        with self._goal_state():
+            return self.spec_task.success(self.task_progress(), SUCCESS_THRESHOLDS[self.success_threshold])
 
     # ------------------------------------------------------------------------------------------- sim state
     def _make_state_layout(self) -> list[tuple[str, int]]:
