@@ -47,3 +47,54 @@ def plot_learning_curves(runs: dict[str, Path], out_png: Path, title: str = "", 
     plt.close(fig)
     tmp.replace(out_png)
     return out_png
+
+
+# Two-sided 95 % Student-t critical values by degrees of freedom (n seeds - 1); the normal 1.96 beyond 30.
+_T95 = {1: 12.706, 2: 4.303, 3: 3.182, 4: 2.776, 5: 2.571, 6: 2.447, 7: 2.365, 8: 2.306, 9: 2.262, 10: 2.228,
+        15: 2.131, 20: 2.086, 30: 2.042}
+
+
+def t95(dof: int) -> float:
+    if dof < 1:
+        return float("nan")
+    keys = [k for k in sorted(_T95) if k <= dof]
+    return _T95[keys[-1]] if dof <= 30 else 1.96
+
+
+def mean_ci95(curves: list[dict[int, float]]) -> tuple[list[int], list[float], list[float]]:
+    """Mean and 95 % confidence half-width (Student t over seeds) at the steps every seed evaluated."""
+    import numpy as np
+
+    steps = sorted(set.intersection(*(set(c) for c in curves)))
+    values = np.array([[c[s] for s in steps] for c in curves], dtype=float)  # (seeds, steps)
+    n = len(curves)
+    mean = values.mean(0)
+    half = t95(n - 1) * values.std(0, ddof=1) / np.sqrt(n) if n > 1 else np.zeros_like(mean)
+    return steps, mean.tolist(), half.tolist()
+
+
+def plot_seed_groups(groups: dict[str, list[Path]], out_png: Path, title: str = "") -> Path:
+    """Fig. 3 style: per configuration, mean eval success over seeds with a shaded 95 % confidence interval."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    fig, ax = plt.subplots(figsize=(5.5, 3.6))
+    for label, paths in groups.items():
+        curves = [{int(r["step"]): 100 * float(r["success_rate"]) for r in read_csv(Path(p))} for p in paths]
+        steps, mean, half = mean_ci95(curves)
+        ax.plot(steps, mean, label=f"{label} (n={len(curves)})")
+        ax.fill_between(steps, [m - h for m, h in zip(mean, half)], [m + h for m, h in zip(mean, half)], alpha=0.2)
+    ax.set_xlabel("agent steps")
+    ax.set_ylabel("eval success (%)")
+    ax.set_ylim(-5, 105)
+    ax.grid(alpha=0.3)
+    ax.legend(fontsize=8)
+    ax.set_title(title)
+    fig.tight_layout()
+    out_png = Path(out_png)
+    out_png.parent.mkdir(parents=True, exist_ok=True)
+    fig.savefig(out_png, dpi=110)
+    plt.close(fig)
+    return out_png

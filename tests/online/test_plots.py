@@ -1,0 +1,34 @@
+"""Fig. 3 aggregation: mean over seeds and the Student-t 95 % interval, and the plot CLI."""
+
+import csv
+
+import numpy as np
+import pytest
+
+from lerobot_gcvrl.online.plots import mean_ci95, t95
+from lerobot_gcvrl.scripts.plot_results import main
+
+
+def test_mean_and_ci95_over_four_seeds():
+    curves = [{0: 0.0, 10: v} for v in (10.0, 20.0, 30.0, 40.0)]
+    steps, mean, half = mean_ci95(curves)
+    assert steps == [0, 10] and mean == pytest.approx([0.0, 25.0])
+    assert half[1] == pytest.approx(3.182 * np.std([10, 20, 30, 40], ddof=1) / 2)
+    assert t95(3) == 3.182 and t95(40) == 1.96
+
+
+def test_plot_cli_writes_png(tmp_path):
+    for cfg in ("a", "d"):
+        for seed in range(3):
+            run = tmp_path / f"door_{cfg}_s{seed}"
+            run.mkdir()
+            with open(run / "eval_log.csv", "w", newline="") as f:
+                w = csv.DictWriter(f, ["step", "success_rate"])
+                w.writeheader()
+                for step in (0, 500, 1000):
+                    w.writerow({"step": step, "success_rate": (step / 1000) * (0.5 if cfg == "d" else 0.1) + 0.01 * seed})
+    out = tmp_path / "fig3.png"
+    main(["--group", f"(a)={tmp_path}/door_a_s*", "--group", f"(d)={tmp_path}/door_d_s*", "--out", str(out)])
+    assert out.stat().st_size > 5000
+    with pytest.raises(SystemExit):
+        main(["--group", f"(b)={tmp_path}/none_*", "--out", str(out)])
