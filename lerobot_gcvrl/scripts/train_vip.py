@@ -40,6 +40,9 @@ def build_parser() -> argparse.ArgumentParser:
     for name in ("lr", "gamma", "l1weight", "l2weight", "resize_ratio"):
         p.add_argument(f"--{name.replace('_', '-')}", type=float, default=getattr(defaults, name))
     p.add_argument("--crop-scale", type=float, nargs=2, default=defaults.crop_scale, help="'0 0' = no augmentation")
+    p.add_argument("--val-episodes", type=int, nargs="*", default=None,
+                   help="dataset episodes (not trained on) whose value-order rho picks the checkpoint kept")
+    p.add_argument("--val-every", type=int, default=25, help="steps between validation checks (--val-episodes)")
     p.add_argument("--device", default="cpu")
     p.add_argument("--num-threads", type=int, default=None)
     return p
@@ -91,6 +94,39 @@ def collect_videos(args) -> tuple[list, list[str]]:
     return videos, sources
 
 
+def _validation(args, config):
+    """eval_fn that scores the encoder on held-out validation demos and remembers the best weights."""
+    if not args.val_episodes:
+        return None, None
+    import copy
+
+    import numpy as np
+    from lerobot.datasets.lerobot_dataset import LeRobotDataset
+
+    from lerobot_gcvrl.rewards.eval_episodes import dataset_episodes
+    from lerobot_gcvrl.rewards.reward_quality import value_order_rho
+    from lerobot_gcvrl.rewards.vip_reward import VIPReward
+
+    if not args.dataset or args.train_episodes is None or set(args.val_episodes) & set(args.train_episodes):
+        raise SystemExit("--val-episodes needs --dataset and --train-episodes, and must not overlap them.")
+    root = Path(args.dataset[0])
+    ds = LeRobotDataset(args.repo_id or f"local/{root.name}", root=root)
+    val = dataset_episodes(ds, args.val_episodes, image_key=args.image_key)
+    config.eval_every = args.val_every
+    selection = {"rho": -np.inf, "call": None, "state": None, "calls": 0}
+
+    def eval_fn(encoder):
+        was_training = encoder.training  # VIPReward puts the encoder in eval mode; training must go on after
+        rho = float(np.mean([value_order_rho(VIPReward(encoder).values(ep.frames, ep.goal)) for ep in val]))
+        encoder.train(was_training)
+        if rho > selection["rho"]:
+            selection.update(rho=rho, call=selection["calls"], state=copy.deepcopy(encoder.state_dict()))
+        selection["calls"] += 1
+        return {"val_rho": rho}
+
+    return eval_fn, selection
+
+
 def main(argv: list[str] | None = None) -> None:
     args = build_parser().parse_args(argv)
     crop = None if args.crop_scale is None or args.crop_scale[0] <= 0 else tuple(args.crop_scale)
@@ -104,7 +140,14 @@ def main(argv: list[str] | None = None) -> None:
     config.extra = {"videos": sources}
     print(f"Training VIP ResNet-{config.size} at {config.image_size} px on {len(videos)} videos "
           f"({sum(len(v) for v in videos)} frames) for {config.steps} steps.")
-    result = train_vip(videos, config)
+    eval_fn, selection = _validation(args, config)
+    result = train_vip(videos, config, eval_fn=eval_fn)
+    if selection is not None:  # keep the checkpoint with the best validation rho (training is not monotone)
+        selection["step"] = result.evals[selection["call"]]["step"]
+        result.encoder.load_state_dict(selection["state"])
+        config.extra["selected"] = {"step": selection["step"], "val_rho": selection["rho"],
+                                    "val_episodes": args.val_episodes}
+        print(f"kept step {selection['step']} (validation rho {selection['rho']:.3f})")
     folder = save_training_run(result, config, args.output_dir)
     print(json.dumps({"output_dir": str(folder), "seconds": round(result.seconds, 1),
                       "loss_first": result.history["loss"][0], "loss_last": result.history["loss"][-1]}))

@@ -22,3 +22,28 @@ def test_train_then_eval_cli_on_env_made_door_episodes(tmp_path):
     assert set(report["models"]) == {"in-domain"} and "rho" in report["models"]["in-domain"]
     assert (res / "value_curves_t.png").stat().st_size > 1000
     assert "| in-domain | t |" in (res / "reward_quality_t.md").read_text()
+
+
+def test_train_vip_keeps_the_checkpoint_with_the_best_validation_rho(tmp_path):
+    """--val-episodes scores held-out demos every --val-every steps and saves the best-scoring weights."""
+    from pathlib import Path
+
+    root = Path(__file__).resolve().parents[2] / "datasets" / "gcvrl_adroit_door"
+    out = tmp_path / "vip"
+    train_vip.main([
+        "--dataset", str(root), "--repo-id", "lerobot_gcvrl/gcvrl_adroit_door", "--train-episodes", "0",
+        "--val-episodes", "1", "--val-every", "2", "--image-size", "32", "--hidden-dim", "16", "--steps", "4",
+        "--batch-size", "4", "--log-every", "1", "--num-threads", "1", "--output-dir", str(out),
+    ])
+    config = json.loads((out / "config.json").read_text())
+    selected = config["extra"]["training"]["extra"]["selected"]
+    history = json.loads((out / "history.json").read_text())
+    assert selected["step"] in (0, 2, 4) and selected["val_episodes"] == [1]
+    evals = history["evals"]
+    assert [e["step"] for e in evals] == [0, 2, 4]
+    assert selected["val_rho"] == max(e["val_rho"] for e in evals)  # the saved weights are the best seen
+    import pytest
+
+    with pytest.raises(SystemExit, match="overlap"):
+        train_vip.main(["--dataset", str(root), "--train-episodes", "0", "--val-episodes", "0",
+                        "--steps", "1", "--output-dir", str(tmp_path / "bad")])
