@@ -11,14 +11,35 @@ def read_csv(path: Path) -> list[dict]:
         return list(csv.DictReader(f))
 
 
-def plot_learning_curves(runs: dict[str, Path], out_png: Path, title: str = "", bc_reference: float | None = None):
-    """runs: label -> eval_log.csv. Writes a PNG with success vs agent steps (left) and vs wall-clock (right)."""
+def _pyplot():
     import matplotlib
 
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
-    fig, (ax_steps, ax_time) = plt.subplots(1, 2, figsize=(10, 3.6))
+    return plt
+
+
+def _style_success_axis(ax) -> None:
+    ax.set_ylabel("eval success (%)")
+    ax.set_ylim(-5, 105)
+    ax.grid(alpha=0.3)
+
+
+def _save_atomically(fig, out_png: Path) -> Path:
+    out_png = Path(out_png)
+    out_png.parent.mkdir(parents=True, exist_ok=True)
+    tmp = out_png.with_name(f".{out_png.stem}.tmp.png")
+    fig.tight_layout()
+    fig.savefig(tmp, dpi=110)
+    _pyplot().close(fig)
+    tmp.replace(out_png)
+    return out_png
+
+
+def plot_learning_curves(runs: dict[str, Path], out_png: Path, title: str = "", bc_reference: float | None = None):
+    """runs: label -> eval_log.csv. Writes a PNG with success vs agent steps (left) and vs wall-clock (right)."""
+    fig, (ax_steps, ax_time) = _pyplot().subplots(1, 2, figsize=(10, 3.6))
     for label, csv_path in runs.items():
         rows = read_csv(Path(csv_path))
         if not rows:
@@ -34,19 +55,10 @@ def plot_learning_curves(runs: dict[str, Path], out_png: Path, title: str = "", 
     ax_steps.set_xlabel("agent steps")
     ax_time.set_xlabel("wall clock (min)")
     for ax in (ax_steps, ax_time):
-        ax.set_ylabel("eval success (%)")
-        ax.set_ylim(-5, 105)
-        ax.grid(alpha=0.3)
+        _style_success_axis(ax)
     ax_steps.legend(fontsize=8)
     fig.suptitle(title)
-    fig.tight_layout()
-    out_png = Path(out_png)
-    out_png.parent.mkdir(parents=True, exist_ok=True)
-    tmp = out_png.with_name(f".{out_png.stem}.tmp.png")
-    fig.savefig(tmp, dpi=110)
-    plt.close(fig)
-    tmp.replace(out_png)
-    return out_png
+    return _save_atomically(fig, out_png)
 
 
 # Two-sided 95 % Student-t critical values by degrees of freedom (n seeds - 1); the normal 1.96 beyond 30.
@@ -75,26 +87,14 @@ def mean_ci95(curves: list[dict[int, float]]) -> tuple[list[int], list[float], l
 
 def plot_seed_groups(groups: dict[str, list[Path]], out_png: Path, title: str = "") -> Path:
     """Fig. 3 style: per configuration, mean eval success over seeds with a shaded 95 % confidence interval."""
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-
-    fig, ax = plt.subplots(figsize=(5.5, 3.6))
+    fig, ax = _pyplot().subplots(figsize=(5.5, 3.6))
     for label, paths in groups.items():
         curves = [{int(r["step"]): 100 * float(r["success_rate"]) for r in read_csv(Path(p))} for p in paths]
         steps, mean, half = mean_ci95(curves)
         ax.plot(steps, mean, label=f"{label} (n={len(curves)})")
         ax.fill_between(steps, [m - h for m, h in zip(mean, half)], [m + h for m, h in zip(mean, half)], alpha=0.2)
     ax.set_xlabel("agent steps")
-    ax.set_ylabel("eval success (%)")
-    ax.set_ylim(-5, 105)
-    ax.grid(alpha=0.3)
+    _style_success_axis(ax)
     ax.legend(fontsize=8)
     ax.set_title(title)
-    fig.tight_layout()
-    out_png = Path(out_png)
-    out_png.parent.mkdir(parents=True, exist_ok=True)
-    fig.savefig(out_png, dpi=110)
-    plt.close(fig)
-    return out_png
+    return _save_atomically(fig, out_png)
