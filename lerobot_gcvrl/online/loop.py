@@ -42,7 +42,7 @@ from lerobot_gcvrl.online.rewards import TransitionRewards
 from lerobot_gcvrl.online.rollout import PolicyActor, Timer, evaluate, run_episode
 
 log = logging.getLogger(__name__)
-EVAL_FIELDS = ["step", "wall_s", "phase", "success_rate", "avg_return", "n_episodes"]
+EVAL_FIELDS = ["step", "wall_s", "phase", "success_rate", "avg_return", "avg_dense_return", "n_episodes"]
 TRAIN_FIELDS = ["step", "episode", "wall_s", "phase", "return", "vip_return", "success", "demo_share", "updates",
                 *(f"loss_{k}" for k in ("total", "consistency", "reward", "value", "model", "pi", "q_mean", "bc")),
                 *(f"s_{k}" for k in ("env", "act", "vip", "update", "bc", "eval"))]
@@ -165,7 +165,8 @@ def train(cfg: GCVRLTrainConfig) -> dict:
                        desc=f"eval {tag}")
         timer.add("eval", t0)
         row = {"step": state["step"], "wall_s": round(wall(), 1), "phase": tag.split("_")[0],
-               "success_rate": res["success_rate"], "avg_return": res["avg_return"], "n_episodes": oc.eval_episodes}
+               "success_rate": res["success_rate"], "avg_return": res["avg_return"],
+               "avg_dense_return": round(res["avg_dense_return"], 2), "n_episodes": oc.eval_episodes}
         _append_csv(out / "eval_log.csv", row, EVAL_FIELDS)
         if wandb_logger is not None:
             wandb_logger.log_dict({k: v for k, v in row.items() if k != "phase"}, step=state["step"], mode="eval")

@@ -26,6 +26,9 @@ class Episode:
     successes: np.ndarray  # (T,) bool, per step
     seed: int
     video: list[np.ndarray] | None = None
+    # For analysis only (never trained on): the simulator's dense reward and task progress (e.g. door_hinge) per step.
+    dense_rewards: np.ndarray | None = None
+    progress: dict[str, np.ndarray] = field(default_factory=dict)
 
     def __len__(self) -> int:
         return len(self.actions)
@@ -84,6 +87,8 @@ def run_episode(env, act: Callable[[dict], np.ndarray], seed: int, record_video:
     if hasattr(act, "reset"):
         act.reset()
     frames, states, actions, rewards, successes = [obs["pixels"]["image"]], [obs["agent_pos"]], [], [], []
+    dense, progress = [], defaultdict(list)
+    progress_keys = tuple(base.task_progress()) if hasattr(base, "task_progress") else ()
     goal = obs["pixels"]["goal"]
     video = [side_by_side(base.render(), goal)] if record_video else None
     done = False
@@ -100,11 +105,15 @@ def run_episode(env, act: Callable[[dict], np.ndarray], seed: int, record_video:
         actions.append(action)
         rewards.append(reward)
         successes.append(bool(info["is_success"]))
+        dense.append(float(info.get("dense_reward", np.nan)))
+        for key in progress_keys:
+            progress[key].append(float(info[key]))
         if record_video:
             video.append(side_by_side(base.render(), goal))
         done = terminated or truncated
     return Episode(np.stack(frames), goal, np.stack(states), np.stack(actions).astype(np.float32),
-                   np.asarray(rewards, np.float32), np.asarray(successes), seed, video)
+                   np.asarray(rewards, np.float32), np.asarray(successes), seed, video,
+                   np.asarray(dense, np.float32), {k: np.asarray(v, np.float32) for k, v in progress.items()})
 
 
 def evaluate(env, actor: PolicyActor, n_episodes: int, seed: int, out_dir: Path | None = None,
@@ -121,7 +130,9 @@ def evaluate(env, actor: PolicyActor, n_episodes: int, seed: int, out_dir: Path 
     for i in tqdm(range(n_episodes), desc=desc, leave=False):
         ep = run_episode(env, actor, seed + i, record_video=out_dir is not None and i < n_videos)
         row = {"episode": i, "seed": seed + i, "success": ep.success, "return": float(ep.sparse_rewards.sum()),
-               "length": len(ep), "first_success_step": ep.first_success}
+               "length": len(ep), "first_success_step": ep.first_success,
+               "dense_return": float(ep.dense_rewards.sum()),
+               **{f"final_{k}": float(v[-1]) for k, v in ep.progress.items()}}
         if ep.video is not None:
             path = write_mp4(Path(out_dir) / "videos" / f"eval_episode_{i}.mp4", ep.video,
                              fps=env.unwrapped.metadata["render_fps"])
@@ -132,6 +143,7 @@ def evaluate(env, actor: PolicyActor, n_episodes: int, seed: int, out_dir: Path 
     result = {
         "success_rate": float(np.mean([e["success"] for e in episodes])),
         "avg_return": float(np.mean([e["return"] for e in episodes])),
+        "avg_dense_return": float(np.mean([e["dense_return"] for e in episodes])),
         "n_episodes": n_episodes,
         "eval_s": time.perf_counter() - t_start,
         "episodes": episodes,

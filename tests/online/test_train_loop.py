@@ -57,6 +57,7 @@ def test_end_to_end_run_through_the_cli(tiny_door_dataset, tiny_vip, tmp_path):
     assert set(summary["time_split_s"]) >= {"env", "act", "vip", "update", "bc", "eval"}
     evals = list(csv.DictReader(open(out / "eval_log.csv")))
     assert [int(r["step"]) for r in evals] == [0, 12, 24]
+    assert all(r["avg_dense_return"] not in ("", "nan") for r in evals)  # analysis-only progress measure
     assert (out / "learning_curve.png").stat().st_size > 1000
     assert (out / "eval" / "step_000024" / "videos" / "eval_episode_0.mp4").stat().st_size > 0
     last = out / "checkpoints" / "last"
@@ -166,6 +167,7 @@ def test_gcvrl_eval_cli_writes_success_json_and_videos(tiny_door_dataset, tiny_v
     assert r.returncode == 0, r.stderr[-4000:]
     info = json.loads((ev / "eval_info.json").read_text())
     assert info["n_episodes"] == 2 and len(info["episodes"]) == 2 and 0 <= info["success_rate"] <= 1
+    assert all(-0.1 < e["final_door_hinge"] < 1.8 and np.isfinite(e["dense_return"]) for e in info["episodes"])
     assert (ev / "videos" / "eval_episode_0.mp4").stat().st_size > 0
     assert not (ev / "videos" / "eval_episode_1.mp4").exists()
     # A mismatched env (another image size) is one clear error.
