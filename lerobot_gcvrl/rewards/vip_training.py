@@ -60,6 +60,11 @@ class VIPTrainingConfig:
     # Random resized crop scale range applied identically to a sample's 4 frames (official (0.2, 1.0); the milder
     # (0.5, 1.0) is what the measured CPU runs used); None turns augmentation off.
     crop_scale: tuple[float, float] | None = (0.5, 1.0)
+    # Polyak average of the weights (and BatchNorm statistics) kept during training and saved instead of the last
+    # iterate: e <- decay * e + (1 - decay) * w after every step. At lr 1e-3 over a few hundred steps the last
+    # iterate's quality swings from checkpoint to checkpoint (door demo rho 0.54-0.80 every 50 steps); the
+    # average smooths that out. None = save the last iterate (the official trainer).
+    ema_decay: float | None = 0.95
     seed: int = 0
     # Torch device ("cpu", "cuda"); threads for CPU torch (None = leave torch's setting).
     device: str = "cpu"
@@ -78,6 +83,8 @@ class VIPTrainingConfig:
             lo, hi = self.crop_scale
             if not 0.0 < lo <= hi <= 1.0:
                 raise ValueError(f"crop_scale must satisfy 0 < lo <= hi <= 1, got {self.crop_scale}.")
+        if self.ema_decay is not None and not 0.0 <= self.ema_decay < 1.0:
+            raise ValueError(f"ema_decay must be in [0, 1) or None, got {self.ema_decay}.")
 
     def encoder_config(self) -> VIPEncoderConfig:
         return VIPEncoderConfig(
@@ -166,6 +173,27 @@ def random_resized_crop_same(frames: torch.Tensor, scale: tuple[float, float], r
 
 
 # ----------------------------------------------------------------------------------------------- training
+class WeightAverage:
+    """Exponential moving average of a module's floating-point parameters and buffers (integer buffers copied)."""
+
+    def __init__(self, module: torch.nn.Module, decay: float):
+        import copy
+
+        self.decay = decay
+        self.module = copy.deepcopy(module).eval()
+        for p in self.module.parameters():
+            p.requires_grad_(False)
+
+    @torch.no_grad()
+    def update(self, module: torch.nn.Module) -> None:
+        live = module.state_dict()
+        for name, avg in self.module.state_dict().items():
+            if avg.is_floating_point():
+                avg.lerp_(live[name], 1.0 - self.decay)
+            else:
+                avg.copy_(live[name])
+
+
 @dataclass
 class VIPTrainingResult:
     encoder: VIPEncoder
@@ -202,11 +230,16 @@ def train_vip(
 
     encoder = VIPEncoder(config.encoder_config()).to(config.device)
     optimizer = torch.optim.Adam(encoder.parameters(), lr=config.lr)
+    average = WeightAverage(encoder, config.ema_decay) if config.ema_decay is not None else None
+
+    def current() -> VIPEncoder:  # the encoder that evals see and that is returned: the average when there is one
+        return average.module if average is not None else encoder
+
     history: dict[str, list[float]] = {"step": []}
     window: list[dict[str, float]] = []
     evals: list[dict] = []
     if eval_fn is not None and config.eval_every:
-        evals.append({"step": 0, **eval_fn(encoder)})
+        evals.append({"step": 0, **eval_fn(current())})
     t0 = time.perf_counter()
     bar = tqdm(range(1, config.steps + 1), desc="VIP training", disable=not progress, dynamic_ncols=True)
     for step in bar:
@@ -224,6 +257,8 @@ def train_vip(
         optimizer.zero_grad(set_to_none=True)
         loss.backward()
         optimizer.step()
+        if average is not None:
+            average.update(encoder)
         window.append(metrics)
         if step % config.log_every == 0 or step == config.steps:
             history["step"].append(step)
@@ -232,9 +267,9 @@ def train_vip(
             bar.set_postfix(loss=f"{history['loss'][-1]:.3f}")
             window = []
         if eval_fn is not None and config.eval_every and (step % config.eval_every == 0 or step == config.steps):
-            evals.append({"step": step, **eval_fn(encoder)})
-    encoder.eval()
-    return VIPTrainingResult(encoder, history, evals, time.perf_counter() - t0)
+            evals.append({"step": step, **eval_fn(current())})
+    final = current().eval()
+    return VIPTrainingResult(final, history, evals, time.perf_counter() - t0)
 
 
 def save_training_run(result: VIPTrainingResult, config: VIPTrainingConfig, folder: str | Path) -> Path:

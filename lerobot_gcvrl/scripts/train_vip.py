@@ -39,6 +39,8 @@ def build_parser() -> argparse.ArgumentParser:
         p.add_argument(f"--{name.replace('_', '-')}", type=int, default=getattr(defaults, name))
     for name in ("lr", "gamma", "l1weight", "l2weight", "resize_ratio"):
         p.add_argument(f"--{name.replace('_', '-')}", type=float, default=getattr(defaults, name))
+    p.add_argument("--ema-decay", type=float, default=defaults.ema_decay,
+                   help="Polyak average of the weights that is saved (0 = save the last iterate)")
     p.add_argument("--crop-scale", type=float, nargs=2, default=defaults.crop_scale, help="'0 0' = no augmentation")
     p.add_argument("--val-episodes", type=int, nargs="*", default=None,
                    help="dataset episodes (not trained on) whose value-order rho picks the checkpoint kept")
@@ -134,6 +136,7 @@ def main(argv: list[str] | None = None) -> None:
         size=args.size, hidden_dim=args.hidden_dim, image_size=args.image_size, resize_ratio=args.resize_ratio,
         steps=args.steps, batch_size=args.batch_size, lr=args.lr, gamma=args.gamma,
         num_negatives=args.num_negatives, l1weight=args.l1weight, l2weight=args.l2weight, crop_scale=crop,
+        ema_decay=args.ema_decay if args.ema_decay and args.ema_decay > 0 else None,
         seed=args.seed, device=args.device, num_threads=args.num_threads, log_every=args.log_every,
     )
     videos, sources = collect_videos(args)

@@ -9,6 +9,7 @@ from lerobot_gcvrl.rewards.vip_model import load_vip_encoder
 from lerobot_gcvrl.rewards.vip_reward import VIPReward
 from lerobot_gcvrl.rewards.vip_training import (
     VIPTrainingConfig,
+    WeightAverage,
     random_resized_crop_same,
     sample_vip_indices,
     save_training_run,
@@ -82,7 +83,7 @@ def test_training_on_tiny_videos_lowers_loss_and_raises_rho(square_videos, tmp_p
     train, held_out = square_videos[:6], square_videos[6:]
     config = VIPTrainingConfig(
         size=18, hidden_dim=32, image_size=32, steps=30, batch_size=8, lr=1e-3, crop_scale=None, log_every=10,
-        eval_every=30, num_threads=1,
+        eval_every=30, num_threads=1, ema_decay=None,  # the objective itself, as the official trainer (no average)
     )
     result = train_vip(train, config, eval_fn=lambda enc: {"rho": _mean_rho(enc, held_out)}, progress=False)
     loss = result.history["loss"]
@@ -106,3 +107,36 @@ def test_config_validation():
         VIPTrainingConfig(crop_scale=(0.0, 1.0))
     with pytest.raises(ValueError, match="batch_size"):
         VIPTrainingConfig(batch_size=1)
+    with pytest.raises(ValueError, match="ema_decay"):
+        VIPTrainingConfig(ema_decay=1.0)
+
+
+def test_weight_average_is_a_polyak_average_of_params_and_batchnorm_stats():
+    torch.manual_seed(0)
+    net = torch.nn.Sequential(torch.nn.Linear(3, 4), torch.nn.BatchNorm1d(4))
+    avg = WeightAverage(net, decay=0.75)
+    before = {k: v.clone() for k, v in net.state_dict().items()}
+    with torch.no_grad():
+        net[0].weight.add_(1.0)
+    net(torch.randn(8, 3))  # train-mode forward moves the BN running stats and num_batches_tracked
+    avg.update(net)
+    after = net.state_dict()
+    for k, v in avg.module.state_dict().items():
+        if v.is_floating_point():
+            torch.testing.assert_close(v, 0.75 * before[k] + 0.25 * after[k])
+        else:
+            assert torch.equal(v, after[k])  # counters are copied, not averaged
+    assert not any(p.requires_grad for p in avg.module.parameters())
+
+
+def test_training_returns_the_average_when_ema_is_on(square_videos):
+    config = VIPTrainingConfig(size=18, hidden_dim=16, image_size=32, steps=3, batch_size=4, crop_scale=None,
+                               num_threads=1, ema_decay=0.5)
+    live = VIPTrainingConfig(**{**config.__dict__, "ema_decay": None})
+    avg_res, live_res = train_vip(square_videos[:2], config, progress=False), train_vip(square_videos[:2], live,
+                                                                                      progress=False)
+    # Same seed, same data, same steps: the live iterates agree, so the returned weights differ only by averaging.
+    w_avg = avg_res.encoder.state_dict()["convnet.fc.weight"]
+    w_live = live_res.encoder.state_dict()["convnet.fc.weight"]
+    assert not torch.allclose(w_avg, w_live)
+    assert not avg_res.encoder.training
