@@ -138,12 +138,22 @@ def vip_loss(
 
 
 # ----------------------------------------------------------------------------------------------- sampling
-def sample_vip_indices(lengths: Sequence[int], batch_size: int, rng: np.random.Generator) -> np.ndarray:
-    """(B, 5) int array of (video, start, goal, s0, s1) drawn as VIP's official buffer does."""
+def sample_vip_indices(lengths: Sequence[int], batch_size: int, rng: np.random.Generator,
+                       video_weights: Sequence[float] | None = None) -> np.ndarray:
+    """(B, 5) int array of (video, start, goal, s0, s1) drawn as VIP's official buffer does.
+
+    Videos are drawn uniformly (official), or in proportion to `video_weights` (e.g. to keep the few demos from
+    being drowned by many env-made episodes)."""
     lengths = np.asarray(lengths)
     if np.any(lengths < 3):
         raise ValueError(f"Every training video needs >= 3 frames, got lengths {lengths.tolist()}.")
-    video = rng.integers(0, len(lengths), batch_size)
+    if video_weights is None:
+        video = rng.integers(0, len(lengths), batch_size)
+    else:
+        w = np.asarray(video_weights, np.float64)
+        if w.shape != lengths.shape or np.any(w < 0) or w.sum() <= 0:
+            raise ValueError(f"video_weights must be {len(lengths)} non-negative numbers with a positive sum.")
+        video = rng.choice(len(lengths), batch_size, p=w / w.sum())
     n = lengths[video]
     start = rng.integers(0, n - 2)  # U{0..T-3}
     goal = rng.integers(start + 1, n)  # U{start+1..T-1}
@@ -213,8 +223,10 @@ def train_vip(
     layout: Layout = "NHWC",
     eval_fn: Callable[[VIPEncoder], dict] | None = None,
     progress: bool = True,
+    video_weights: Sequence[float] | None = None,
 ) -> VIPTrainingResult:
-    """Train an encoder with the VIP objective on uint8 videos (each one episode, frames in time order)."""
+    """Train an encoder with the VIP objective on uint8 videos (each one episode, frames in time order); videos are
+    sampled uniformly or in proportion to `video_weights`."""
     from tqdm.auto import tqdm
 
     config = config or VIPTrainingConfig()
@@ -244,7 +256,7 @@ def train_vip(
     bar = tqdm(range(1, config.steps + 1), desc="VIP training", disable=not progress, dynamic_ncols=True)
     for step in bar:
         encoder.train()
-        idx = sample_vip_indices(lengths, config.batch_size, rng)
+        idx = sample_vip_indices(lengths, config.batch_size, rng, video_weights)
         batch = torch.stack([data[v][list(frames)] for v, *frames in idx.tolist()])  # (B, 4, 3, S, S) uint8
         x = batch.to(config.device).float().div_(255.0)
         if config.crop_scale is not None:

@@ -39,6 +39,9 @@ def build_parser() -> argparse.ArgumentParser:
         p.add_argument(f"--{name.replace('_', '-')}", type=int, default=getattr(defaults, name))
     for name in ("lr", "gamma", "l1weight", "l2weight", "resize_ratio"):
         p.add_argument(f"--{name.replace('_', '-')}", type=float, default=getattr(defaults, name))
+    p.add_argument("--demo-share", type=float, default=None,
+                   help="share of samples drawn from --dataset episodes, the rest from env-made ones "
+                        "(default: every video equally likely, as the official trainer)")
     p.add_argument("--ema-decay", type=float, default=defaults.ema_decay,
                    help="Polyak average of the weights that is saved (0 = save the last iterate)")
     p.add_argument("--crop-scale", type=float, nargs=2, default=defaults.crop_scale, help="'0 0' = no augmentation")
@@ -60,7 +63,8 @@ def _with_goal(ep, copies: int):
     return np.concatenate([ep.frames, np.repeat(ep.goal[None], copies, axis=0)])
 
 
-def collect_videos(args) -> tuple[list, list[str]]:
+def collect_videos(args) -> tuple[list, list[str], int]:
+    """Training videos, their source names, and how many of them (the first ones) are dataset episodes."""
     videos, sources = [], []
     for root in args.dataset:
         from lerobot.datasets.lerobot_dataset import LeRobotDataset
@@ -72,6 +76,7 @@ def collect_videos(args) -> tuple[list, list[str]]:
         for ep in dataset_episodes(ds, args.train_episodes, image_key=args.image_key):
             videos.append(_with_goal(ep, args.append_goal))
             sources.append(ep.source)
+    n_dataset = len(videos)
     if args.synthetic_door or args.random_episodes:
         import lerobot_gcvrl  # noqa: F401  (sets MUJOCO_GL before mujoco loads)
         from lerobot_gcvrl.envs.adroit import GoalImageAdroitEnv
@@ -93,7 +98,18 @@ def collect_videos(args) -> tuple[list, list[str]]:
             env.close()
     if not videos:
         raise SystemExit("No training data: pass --dataset and/or --synthetic-door / --random-episodes.")
-    return videos, sources
+    return videos, sources, n_dataset
+
+
+def video_weights(n_videos: int, n_dataset: int, demo_share: float | None) -> list[float] | None:
+    """Per-video sampling weights giving dataset episodes `demo_share` of the samples (None = uniform)."""
+    if demo_share is None:
+        return None
+    if not 0.0 < demo_share < 1.0:
+        raise SystemExit(f"--demo-share must be in (0, 1), got {demo_share}.")
+    if n_dataset == 0 or n_dataset == n_videos:
+        raise SystemExit("--demo-share needs both --dataset episodes and env-made episodes.")
+    return [demo_share / n_dataset] * n_dataset + [(1 - demo_share) / (n_videos - n_dataset)] * (n_videos - n_dataset)
 
 
 def _validation(args, config):
@@ -139,12 +155,13 @@ def main(argv: list[str] | None = None) -> None:
         ema_decay=args.ema_decay if args.ema_decay and args.ema_decay > 0 else None,
         seed=args.seed, device=args.device, num_threads=args.num_threads, log_every=args.log_every,
     )
-    videos, sources = collect_videos(args)
-    config.extra = {"videos": sources}
+    videos, sources, n_dataset = collect_videos(args)
+    weights = video_weights(len(videos), n_dataset, args.demo_share)
+    config.extra = {"videos": sources, "demo_share": args.demo_share}
     print(f"Training VIP ResNet-{config.size} at {config.image_size} px on {len(videos)} videos "
           f"({sum(len(v) for v in videos)} frames) for {config.steps} steps.")
     eval_fn, selection = _validation(args, config)
-    result = train_vip(videos, config, eval_fn=eval_fn)
+    result = train_vip(videos, config, eval_fn=eval_fn, video_weights=weights)
     if selection is not None:  # keep the checkpoint with the best validation rho (training is not monotone)
         selection["step"] = result.evals[selection["call"]]["step"]
         result.encoder.load_state_dict(selection["state"])

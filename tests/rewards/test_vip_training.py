@@ -65,6 +65,21 @@ def test_sampling_follows_the_official_buffer():
         sample_vip_indices([2, 10], 4, rng)
 
 
+def test_weighted_sampling_gives_each_video_its_share():
+    from lerobot_gcvrl.scripts.train_vip import video_weights
+
+    w = video_weights(5, 2, 0.5)  # 2 demos share half the samples, 3 env-made episodes the other half
+    assert w == pytest.approx([0.25, 0.25, 1 / 6, 1 / 6, 1 / 6])
+    video = sample_vip_indices([10] * 5, 20000, np.random.default_rng(0), w)[:, 0]
+    assert np.mean(video < 2) == pytest.approx(0.5, abs=0.02)
+    assert np.bincount(video, minlength=5) / 20000 == pytest.approx(w, abs=0.02)
+    with pytest.raises(ValueError, match="video_weights"):
+        sample_vip_indices([10, 10], 4, np.random.default_rng(0), [1.0, -1.0])
+    with pytest.raises(SystemExit, match="demo-share"):
+        video_weights(5, 2, 1.0)
+    assert video_weights(5, 2, None) is None
+
+
 def test_random_resized_crop_is_shared_by_a_samples_frames():
     frame = torch.rand(1, 1, 3, 16, 16).expand(2, 4, 3, 16, 16).contiguous()
     out = random_resized_crop_same(frame, (0.2, 0.5), np.random.default_rng(0))
