@@ -64,7 +64,7 @@ class VIPTrainingConfig:
     # iterate: e <- decay * e + (1 - decay) * w after every step. At lr 1e-3 over a few hundred steps the last
     # iterate's quality swings from checkpoint to checkpoint (door demo rho 0.54-0.80 every 50 steps); the
     # average smooths that out. None = save the last iterate (the official trainer).
-    ema_decay: float | None = 0.95
+    ema_decay: float | None = 0.99
     seed: int = 0
     # Torch device ("cpu", "cuda"); threads for CPU torch (None = leave torch's setting).
     device: str = "cpu"
