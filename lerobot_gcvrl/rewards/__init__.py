@@ -8,10 +8,12 @@ from lerobot_gcvrl.rewards.vip_model import (
     OFFICIAL_MODEL_URL,
     VIPEncoder,
     VIPEncoderConfig,
+    VIPEnsemble,
     VIPWeightsUnavailableError,
     load_vip_encoder,
     save_official_format,
     save_vip_encoder,
+    save_vip_ensemble,
 )
 from lerobot_gcvrl.rewards.vip_reward import (
     RelabelResult,
@@ -25,8 +27,8 @@ from lerobot_gcvrl.rewards.vip_reward import (
 from lerobot_gcvrl.rewards.vip_training import VIPTrainingConfig, train_vip, vip_loss
 
 __all__ = [
-    "OFFICIAL_CONFIG_URL", "OFFICIAL_MODEL_URL", "Episode", "RelabelResult", "VIPEncoder", "VIPEncoderConfig",
+    "OFFICIAL_CONFIG_URL", "OFFICIAL_MODEL_URL", "Episode", "RelabelResult", "VIPEncoder", "VIPEncoderConfig", "VIPEnsemble",
     "VIPReward", "VIPRewardConfig", "VIPTrainingConfig", "make_vip_reward", "VIPWeightsUnavailableError", "evaluate_reward_quality", "load_vip_encoder",
-    "preprocess", "relabel_dataset", "rewards_from_values", "save_official_format", "save_vip_encoder",
+    "preprocess", "relabel_dataset", "rewards_from_values", "save_official_format", "save_vip_encoder", "save_vip_ensemble",
     "spearman_rho", "train_vip", "value_order_rho", "vip_loss", "vip_value",
 ]

@@ -7,7 +7,8 @@ input size (see vip_training.py).
 Weight formats read by `load_vip_encoder`:
 - official: a torch file `model.pt` whose key 'vip' holds the state dict of `nn.DataParallel(VIP)` (keys
   'module.convnet.*'), with the Hydra `config.yaml` beside it (`agent.size`, `agent.hidden_dim`);
-- in-domain: `model.safetensors` (keys 'convnet.*') + `config.json` written by `save_vip_encoder`.
+- in-domain: `model.safetensors` (keys 'convnet.*') + `config.json` written by `save_vip_encoder`;
+- ensemble: a folder with `ensemble.json` listing member folders (relative paths), written by `save_vip_ensemble`.
 
 Sources: a local file or folder; "official" (the official URL, through torch.hub's cache folder, also finding
 VIP's own cache ~/.vip/resnet50/); or a Hugging Face Hub repo id "owner/name" holding either format.
@@ -104,6 +105,28 @@ class VIPEncoder(nn.Module):
             self.train(was_training)
 
 
+class VIPEnsemble(nn.Module):
+    """K encoders as one: phi(s) = [phi_1(s), ..., phi_K(s)] / sqrt(K), so V(s; g) = -sqrt(mean_k d_k(s, g)^2).
+
+    In-domain VIP trained on a few demos varies more from training seed to seed than from step to step (door rho
+    0.42-0.95 with one recipe, results/vip/README.md); pooling the members' distances averages that out. It embeds
+    like a VIPEncoder, so VIPReward and the online loop take it unchanged."""
+
+    def __init__(self, members: list[VIPEncoder]):
+        super().__init__()
+        if not members:
+            raise ValueError("A VIP ensemble needs at least one member.")
+        self.members = nn.ModuleList(members)
+
+    @property
+    def device(self) -> torch.device:
+        return next(self.parameters()).device
+
+    def embed(self, frames: np.ndarray | torch.Tensor, layout: Layout = "NHWC", batch_size: int = 64) -> torch.Tensor:
+        parts = [m.embed(frames, layout, batch_size).float() for m in self.members]
+        return torch.cat(parts, dim=-1) / len(parts) ** 0.5
+
+
 # ----------------------------------------------------------------------------------------------- saving
 def official_state_dict(encoder: VIPEncoder) -> dict[str, torch.Tensor]:
     """The encoder's weights keyed as VIP's released checkpoint is (DataParallel: 'module.convnet.*')."""
@@ -132,6 +155,29 @@ def save_vip_encoder(encoder: VIPEncoder, folder: str | Path) -> Path:
     save_file(state, folder / "model.safetensors")
     config = {"format": FORMAT_NAME, "version": FORMAT_VERSION, **asdict(encoder.config)}
     (folder / "config.json").write_text(json.dumps(config, indent=2))
+    return folder
+
+
+ENSEMBLE_FILE = "ensemble.json"
+
+
+def save_vip_ensemble(folder: str | Path, members: list[str | Path]) -> Path:
+    """Write `folder/ensemble.json` naming member checkpoints (stored relative to folder when inside it)."""
+    folder = Path(folder)
+    folder.mkdir(parents=True, exist_ok=True)
+    names = []
+    for m in members:
+        m = Path(m)
+        if not m.exists():
+            raise FileNotFoundError(f"Ensemble member {m} does not exist.")
+        try:
+            names.append(str(m.resolve().relative_to(folder.resolve())))
+        except ValueError:
+            names.append(str(m.resolve()))
+    tmp = folder / f".{ENSEMBLE_FILE}.tmp"
+    tmp.write_text(json.dumps({"format": FORMAT_NAME + ".ensemble", "version": FORMAT_VERSION, "members": names},
+                              indent=2))
+    tmp.replace(folder / ENSEMBLE_FILE)
     return folder
 
 
@@ -197,8 +243,22 @@ def _load_state(encoder: VIPEncoder, state: dict, where: Path) -> None:
     encoder.load_state_dict(state)
 
 
-def _load_local(path: Path, device) -> VIPEncoder:
+def _load_ensemble(path: Path, device) -> VIPEnsemble:
+    spec = json.loads((path / ENSEMBLE_FILE).read_text())
+    members = spec.get("members") or []
+    if not members:
+        raise ValueError(f"{path / ENSEMBLE_FILE} lists no members.")
+    paths = [p if Path(p).is_absolute() else path / p for p in members]
+    missing = [str(p) for p in paths if not Path(p).exists()]
+    if missing:
+        raise FileNotFoundError(f"{path / ENSEMBLE_FILE}: member checkpoints not found: {missing}.")
+    return VIPEnsemble([_load_local(Path(p), device) for p in paths]).to(device)
+
+
+def _load_local(path: Path, device) -> VIPEncoder | VIPEnsemble:
     if path.is_dir():
+        if (path / ENSEMBLE_FILE).is_file():
+            return _load_ensemble(path, device)
         if (path / "model.safetensors").is_file():
             return _load_safetensors_file(path / "model.safetensors", device)
         if (path / "model.pt").is_file():
@@ -295,7 +355,7 @@ def load_vip_encoder(
     """A VIP encoder in eval mode from `source`:
 
     - a local path: `model.pt` (official format, config.yaml beside), `model.safetensors` (in-domain, config.json
-      beside) or a folder holding either;
+      beside), a folder holding either, or an ensemble folder (`ensemble.json`; returns a VIPEnsemble);
     - "official" / "resnet50": the released weights from `url`, found in (or downloaded to) torch.hub's cache
       (<torch hub dir>/checkpoints/vip_resnet50/) or VIP's own ~/.vip/resnet50/;
     - "owner/name": a Hugging Face Hub repo holding either format (HF_HUB_OFFLINE=1: cached files only);

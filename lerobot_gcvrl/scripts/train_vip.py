@@ -5,6 +5,8 @@ Examples
     lerobot-gcvrl-train-vip --dataset datasets/gcvrl_adroit_door --train-episodes 0 1 2 --output-dir outputs/vip_door
     # with no demos: goal-reaching door episodes made by state interpolation + random-policy episodes
     lerobot-gcvrl-train-vip --synthetic-door 24 --random-episodes 8 --output-dir outputs/vip_door_synth
+    # an ensemble of 3 training seeds (members in output_dir/seed_<s>, pooled by output_dir/ensemble.json)
+    lerobot-gcvrl-train-vip --dataset datasets/gcvrl_adroit_door --ensemble-seeds 0 1 2 --output-dir outputs/vip_ens
 Writes model.safetensors + config.json (load with load_vip_encoder(output_dir)), history.json, loss_curve.png.
 """
 
@@ -42,6 +44,8 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--demo-share", type=float, default=None,
                    help="share of samples drawn from --dataset episodes, the rest from env-made ones "
                         "(default: every video equally likely, as the official trainer)")
+    p.add_argument("--ensemble-seeds", type=int, nargs="*", default=None,
+                   help="train one member per seed into OUTPUT_DIR/seed_<s> and pool them (ensemble.json)")
     p.add_argument("--ema-decay", type=float, default=defaults.ema_decay,
                    help="Polyak average of the weights that is saved (0 = save the last iterate)")
     p.add_argument("--crop-scale", type=float, nargs=2, default=defaults.crop_scale, help="'0 0' = no augmentation")
@@ -160,6 +164,20 @@ def main(argv: list[str] | None = None) -> None:
     config.extra = {"videos": sources, "demo_share": args.demo_share}
     print(f"Training VIP ResNet-{config.size} at {config.image_size} px on {len(videos)} videos "
           f"({sum(len(v) for v in videos)} frames) for {config.steps} steps.")
+    if args.ensemble_seeds:
+        if args.val_episodes:
+            raise SystemExit("--ensemble-seeds and --val-episodes do not combine: an ensemble keeps every member.")
+        from dataclasses import replace
+
+        from lerobot_gcvrl.rewards.vip_model import save_vip_ensemble
+
+        members = []
+        for seed in args.ensemble_seeds:
+            result = train_vip(videos, replace(config, seed=seed), video_weights=weights)
+            members.append(save_training_run(result, replace(config, seed=seed), args.output_dir / f"seed_{seed}"))
+        save_vip_ensemble(args.output_dir, members)
+        print(json.dumps({"output_dir": str(args.output_dir), "members": [str(m) for m in members]}))
+        return
     eval_fn, selection = _validation(args, config)
     result = train_vip(videos, config, eval_fn=eval_fn, video_weights=weights)
     if selection is not None:  # keep the checkpoint with the best validation rho (training is not monotone)

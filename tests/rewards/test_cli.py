@@ -47,3 +47,25 @@ def test_train_vip_keeps_the_checkpoint_with_the_best_validation_rho(tmp_path):
     with pytest.raises(SystemExit, match="overlap"):
         train_vip.main(["--dataset", str(root), "--train-episodes", "0", "--val-episodes", "0",
                         "--steps", "1", "--output-dir", str(tmp_path / "bad")])
+
+
+def test_train_vip_ensemble_seeds_then_eval(tmp_path):
+    """--ensemble-seeds trains one member per seed and the folder loads as one pooled reward model."""
+    from lerobot_gcvrl.rewards.vip_model import VIPEnsemble
+
+    out = tmp_path / "ens"
+    common = ["--synthetic-door", "2", "--env-image-size", "32", "--episode-length", "12", "--image-size", "32",
+              "--hidden-dim", "16", "--steps", "2", "--batch-size", "4", "--num-threads", "1"]
+    train_vip.main([*common, "--ensemble-seeds", "0", "1", "--output-dir", str(out)])
+    ens = load_vip_encoder(out)
+    assert isinstance(ens, VIPEnsemble) and len(ens.members) == 2
+    seeds = [json.loads((out / f"seed_{s}" / "config.json").read_text())["extra"]["training"]["seed"] for s in (0, 1)]
+    assert seeds == [0, 1]
+    # different seeds give different members
+    w0, w1 = (m.state_dict()["convnet.fc.weight"] for m in ens.members)
+    assert not (w0 == w1).all()
+    res = tmp_path / "results"
+    eval_vip_reward.main(["--synthetic-door", "1", "--random-episodes", "1", "--env-image-size", "32",
+                          "--episode-length", "12", "--model", f"ensemble={out}", "--output-dir", str(res),
+                          "--tag", "e"])
+    assert "rho" in json.loads((res / "reward_quality_e.json").read_text())["models"]["ensemble"]

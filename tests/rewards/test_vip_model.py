@@ -183,3 +183,35 @@ def test_random_init_sources():
     small = load_vip_encoder("random18@64")
     assert small.config.size == 18 and small.config.input_size == 64 and small.config.resize_ratio == 1.0
     assert small.embed(np.zeros((2, 224, 224, 3), np.uint8)).shape == (2, 1024)
+
+
+def test_ensemble_pools_member_distances_and_round_trips(tmp_path):
+    from lerobot_gcvrl.rewards.vip_model import VIPEnsemble, save_vip_ensemble
+    from lerobot_gcvrl.rewards.vip_reward import VIPReward
+
+    torch.manual_seed(3)
+    members = [VIPEncoder(VIPEncoderConfig(size=18, hidden_dim=16, input_size=32, resize_ratio=1.0)) for _ in range(3)]
+    for i, m in enumerate(members):
+        save_vip_encoder(m, tmp_path / "ens" / f"seed_{i}")
+    save_vip_ensemble(tmp_path / "ens", [tmp_path / "ens" / f"seed_{i}" for i in range(3)])
+    spec = (tmp_path / "ens" / "ensemble.json").read_text()
+    assert "seed_0" in spec and str(tmp_path) not in spec  # members inside the folder are stored relative
+    loaded = load_vip_encoder(tmp_path / "ens")
+    assert isinstance(loaded, VIPEnsemble) and len(loaded.members) == 3
+    frames = np.random.default_rng(0).integers(0, 256, (6, 40, 40, 3), dtype=np.uint8)
+    goal = frames[-1]
+    # V of the ensemble = -sqrt(mean over members of each member's squared distance to the goal)
+    d2 = np.stack([VIPReward(m).values(frames, goal) ** 2 for m in members])
+    np.testing.assert_allclose(VIPReward(loaded).values(frames, goal), -np.sqrt(d2.mean(0)), rtol=1e-4, atol=1e-5)
+    # moving the folder keeps it loadable (relative member paths)
+    (tmp_path / "ens").rename(tmp_path / "moved")
+    assert len(load_vip_encoder(tmp_path / "moved").members) == 3
+    import shutil
+
+    shutil.rmtree(tmp_path / "moved" / "seed_1")
+    with pytest.raises(FileNotFoundError, match="seed_1"):
+        load_vip_encoder(tmp_path / "moved")
+    with pytest.raises(FileNotFoundError, match="does not exist"):
+        save_vip_ensemble(tmp_path / "x", [tmp_path / "nope"])
+    with pytest.raises(ValueError, match="at least one"):
+        VIPEnsemble([])
