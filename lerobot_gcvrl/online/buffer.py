@@ -228,9 +228,13 @@ class SequenceBuffer:
         os.replace(tmp, path)
 
     @classmethod
-    def load(cls, path: str | Path) -> "SequenceBuffer":
+    def load(cls, path: str | Path, capacity: int | None = None) -> "SequenceBuffer":
+        """Read a saved buffer. `capacity` larger than the saved one grows it (a resumed run given more agent steps
+        keeps every frame) when nothing was evicted yet; otherwise the saved capacity stays."""
         with np.load(path) as z:
-            capacity, total, state_dim, action_dim, store_goal, *shape = z["meta"].tolist()
+            saved_capacity, total, state_dim, action_dim, store_goal, *shape = z["meta"].tolist()
+            capacity = capacity if capacity is not None and capacity > saved_capacity and total <= saved_capacity \
+                else saved_capacity
             keys = [k[len("img::"):] for k in z.files if k.startswith("img::")]
             buf = cls(capacity, keys, tuple(shape), state_dim, action_dim, bool(store_goal))
             buf.total_frames = total

@@ -43,11 +43,11 @@ def save_online_checkpoint(output_dir: Path, step: int, total_steps: int, cfg, p
     return final
 
 
-def load_online_state(checkpoint_dir: Path) -> tuple[dict, SequenceBuffer | None]:
+def load_online_state(checkpoint_dir: Path, capacity: int | None = None) -> tuple[dict, SequenceBuffer | None]:
     state_dir = Path(checkpoint_dir) / "training_state"
     state_file = state_dir / STATE_FILE
     if not state_file.is_file():
         raise FileNotFoundError(f"{state_file} not found: {checkpoint_dir} is not a lerobot-gcvrl-train checkpoint.")
     state = json.loads(state_file.read_text())
     buffer_file = state_dir / BUFFER_FILE
-    return state, (SequenceBuffer.load(buffer_file) if buffer_file.is_file() else None)
+    return state, (SequenceBuffer.load(buffer_file, capacity) if buffer_file.is_file() else None)

@@ -126,7 +126,7 @@ def train(cfg: GCVRLTrainConfig) -> dict:
              "next_eval": oc.eval_freq, "next_save": oc.save_freq, "mixer_rng": None, "bc_success": None}
     online = None
     if resuming:
-        state, online = load_online_state(cfg.checkpoint_path)
+        state, online = load_online_state(cfg.checkpoint_path, capacity)
         step, optimizer, scheduler = load_training_state(cfg.checkpoint_path, optimizer, scheduler)
         if step != state["step"]:
             raise RuntimeError(f"Checkpoint step {step} != online state step {state['step']}.")

@@ -91,6 +91,23 @@ def test_save_load_round_trip(tmp_path):
         assert torch.equal(a[k], b[k]), k
 
 
+def test_load_grows_a_buffer_that_never_evicted(tmp_path):
+    """A resumed run given more agent steps keeps every old frame and has room for the new ones."""
+    buf = make_buffer(capacity=29, lengths=(10, 7, 12))  # exactly full, nothing evicted
+    buf.save(tmp_path / "full.npz")
+    grown = SequenceBuffer.load(tmp_path / "full.npz", capacity=60)
+    assert grown.capacity == 60 and len(grown) == 29 and grown.oldest_frame == 0
+    a, b = buf.windows(buf.live_frames(), SPEC), grown.windows(buf.live_frames(), SPEC)
+    for k in a:
+        assert torch.equal(a[k], b[k]), k
+    grown.add_episode({IMG: np.zeros((20, 3, 4, 4), np.uint8)}, np.zeros((20, 2)), np.zeros((20, 3)), np.zeros(20),
+                      goal=np.zeros((3, 4, 4), np.uint8))
+    assert len(grown) == 49 and grown.oldest_frame == 0  # nothing old was overwritten
+    # a buffer that already evicted frames keeps its capacity (the evicted frames cannot come back)
+    make_buffer(capacity=20).save(tmp_path / "ring.npz")
+    assert SequenceBuffer.load(tmp_path / "ring.npz", capacity=60).capacity == 20
+
+
 @pytest.mark.parametrize("kind,expected", [("none", [0, 0, 0]), ("fixed", [0.5, 0.5, 0.5]),
                                            ("linear", [0.75, 0.5, 0.25])])
 def test_schedules(kind, expected):
