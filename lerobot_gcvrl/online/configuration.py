@@ -37,6 +37,10 @@ class OnlineConfig:
     # sparse reward whatever the embedding's scale.
     vip_scale: float | None = None
     vip_batch_size: int = 64  # frames per embedding call
+    # Diagnostic, not the method: train on the simulator's hand-written dense reward (info["dense_reward"]) instead
+    # of VIP/sparse, to tell "the learner cannot learn at this budget" from "the reward is too weak". Demos carry
+    # no dense reward, so it needs bc_pretrain=false and demo_schedule=none (TD-MPC's own setting).
+    oracle_dense_reward: bool = False
     # --- Balanced sampling ------------------------------------------------------------------------------------
     demo_schedule: str = "linear"  # none (a-c) | fixed (RLPD 0.5) | linear (MoDem 0.75 -> 0.25 over 50K)
     demo_share_start: float = 0.75
@@ -62,8 +66,12 @@ class OnlineConfig:
                 raise ValueError(f"online.{name} must be >= 1, got {getattr(self, name)}.")
         if self.seed_steps < 0 or self.utd < 0:
             raise ValueError("online.seed_steps and online.utd must be >= 0.")
-        if not (self.use_vip_reward or self.use_sparse_reward):
+        if not (self.use_vip_reward or self.use_sparse_reward or self.oracle_dense_reward):
             raise ValueError("At least one of online.use_vip_reward and online.use_sparse_reward must be on.")
+        if self.oracle_dense_reward and (self.bc_pretrain or self.demo_schedule != "none" or self.use_vip_reward
+                                         or self.use_sparse_reward):
+            raise ValueError("online.oracle_dense_reward=true (a diagnostic) trains on the dense reward alone: set "
+                             "bc_pretrain=false, demo_schedule=none, use_vip_reward=false, use_sparse_reward=false.")
         self.schedule()  # validates the shares
 
     def schedule(self) -> DemoShareSchedule:

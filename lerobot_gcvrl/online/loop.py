@@ -214,7 +214,7 @@ def train(cfg: GCVRLTrainConfig) -> dict:
 
         ep = run_episode(env, act, seed=cfg.seed * 1_000_003 + state["episodes"], timer=timer, on_step=on_step)
         t0 = time.perf_counter()
-        labelled = rewards.label(ep.frames, ep.goal, ep.sparse_rewards)
+        labelled = rewards.label(ep.frames, ep.goal, ep.sparse_rewards, ep.dense_rewards)
         timer.add("vip", t0)
         online.add_episode({image_key: _to_chw(ep.frames[:-1])}, ep.states[:-1], ep.actions, labelled.reward,
                            labelled.sparse, labelled.vip, ep.successes,

@@ -48,7 +48,9 @@ class TransitionRewards:
             return np.zeros(len(frames) - 1, np.float32)
         return (self.vip.episode_rewards(frames, goal) * self.scale).astype(np.float32)
 
-    def label(self, frames: np.ndarray, goal: np.ndarray, sparse: np.ndarray) -> LabelledRewards:
+    def label(self, frames: np.ndarray, goal: np.ndarray, sparse: np.ndarray,
+              dense: np.ndarray | None = None) -> LabelledRewards:
+        """`dense`: the simulator's dense reward, used only by the oracle_dense_reward diagnostic."""
         sparse = np.asarray(sparse, np.float32)
         if len(frames) != len(sparse) + 1:
             raise ValueError(f"{len(sparse)} transitions need {len(sparse) + 1} frames, got {len(frames)}.")
@@ -58,6 +60,10 @@ class TransitionRewards:
             reward += self.cfg.vip_weight * vip
         if self.cfg.use_sparse_reward:
             reward += self.cfg.sparse_weight * sparse
+        if getattr(self.cfg, "oracle_dense_reward", False):
+            if dense is None or len(dense) != len(sparse) or not np.all(np.isfinite(dense)):
+                raise ValueError("oracle_dense_reward needs the env's finite dense reward of every transition.")
+            reward += np.asarray(dense, np.float32)
         return LabelledRewards(reward.astype(np.float32), vip, sparse)
 
     def label_demo(self, demo) -> LabelledRewards:

@@ -56,3 +56,13 @@ def test_bad_online_option_is_a_clear_error(tmp_path):
         chain.append(str(e))
         e = e.__cause__ or e.__context__
     assert any("cosine" in m and "'none', 'fixed', 'linear'" in m for m in chain), chain
+
+
+def test_oracle_dense_reward_is_a_diagnostic_that_excludes_the_method_rewards():
+    from lerobot_gcvrl.online.configuration import OnlineConfig
+
+    ok = OnlineConfig(oracle_dense_reward=True, bc_pretrain=False, demo_schedule="none", use_vip_reward=False,
+                      use_sparse_reward=False)
+    assert ok.oracle_dense_reward
+    with pytest.raises(ValueError, match="oracle_dense_reward"):
+        OnlineConfig(oracle_dense_reward=True)  # defaults = (d): BC, demos, VIP + sparse

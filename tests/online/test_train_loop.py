@@ -90,6 +90,8 @@ def test_checkpoint_loads_in_lerobot_eval(tiny_door_dataset, tiny_vip, tmp_path)
     (dict(use_vip_reward=True, use_sparse_reward=True), "both"),
     (dict(use_vip_reward=False, use_sparse_reward=True), "sparse"),
     (dict(use_vip_reward=True, use_sparse_reward=False), "vip"),
+    (dict(use_vip_reward=False, use_sparse_reward=False, oracle_dense_reward=True, bc_pretrain=False,
+          demo_schedule="none"), "dense"),
 ])
 def test_reward_flags_change_what_is_stored(tiny_door_dataset, tiny_vip, tmp_path, flags, expect):
     from lerobot_gcvrl.online.buffer import SequenceBuffer
@@ -106,6 +108,9 @@ def test_reward_flags_change_what_is_stored(tiny_door_dataset, tiny_vip, tmp_pat
         assert np.all(vip < 0) and np.ptp(vip) > 0  # VIP values V(s_t+1; g) < 0 and differ from frame to frame
     else:
         assert np.all(vip == 0)  # no VIP model is even loaded
+    if expect == "dense":  # the diagnostic trains on the simulator's dense reward: negative, varying, not sparse
+        assert np.ptp(r) > 0 and not np.allclose(r, sparse)
+        return
     expected = {"both": vip + sparse, "sparse": sparse, "vip": vip}[expect]
     np.testing.assert_allclose(r, expected, rtol=1e-6)
 
