@@ -38,17 +38,24 @@ def _save_atomically(fig, out_png: Path) -> Path:
 
 
 def plot_learning_curves(runs: dict[str, Path], out_png: Path, title: str = "", bc_reference: float | None = None):
-    """runs: label -> eval_log.csv. Writes a PNG with success vs agent steps (left) and vs wall-clock (right)."""
-    fig, (ax_steps, ax_time) = _pyplot().subplots(1, 2, figsize=(10, 3.6))
-    for label, csv_path in runs.items():
-        rows = read_csv(Path(csv_path))
-        if not rows:
-            continue
+    """runs: label -> eval_log.csv. Writes a PNG with success vs agent steps and vs wall clock, plus (when the logs
+    have it) the simulator's dense return, an analysis-only measure of partial progress that is never trained on."""
+    logs = {label: read_csv(Path(p)) for label, p in runs.items()}
+    logs = {k: v for k, v in logs.items() if v}
+    has_dense = any(r.get("avg_dense_return") not in (None, "") for rows in logs.values() for r in rows)
+    fig, axes = _pyplot().subplots(1, 3 if has_dense else 2, figsize=(15 if has_dense else 10, 3.6))
+    ax_steps, ax_time = axes[0], axes[1]
+    for label, rows in logs.items():
         steps = [int(r["step"]) for r in rows]
         success = [100 * float(r["success_rate"]) for r in rows]
         wall = [float(r["wall_s"]) / 60 for r in rows]
-        ax_steps.plot(steps, success, marker="o", label=label)
-        ax_time.plot(wall, success, marker="o", label=label)
+        ax_steps.plot(steps, success, marker="o", ms=3, label=label)
+        ax_time.plot(wall, success, marker="o", ms=3, label=label)
+        if has_dense:
+            dense = [(int(r["step"]), float(r["avg_dense_return"])) for r in rows
+                     if r.get("avg_dense_return") not in (None, "")]
+            if dense:
+                axes[2].plot(*zip(*dense), marker="o", ms=3, label=label)
     if bc_reference is not None:
         for ax in (ax_steps, ax_time):
             ax.axhline(100 * bc_reference, color="gray", ls="--", lw=1, label="BC-only policy")
@@ -56,6 +63,10 @@ def plot_learning_curves(runs: dict[str, Path], out_png: Path, title: str = "", 
     ax_time.set_xlabel("wall clock (min)")
     for ax in (ax_steps, ax_time):
         _style_success_axis(ax)
+    if has_dense:
+        axes[2].set_xlabel("agent steps")
+        axes[2].set_ylabel("simulator dense return (analysis only)")
+        axes[2].grid(alpha=0.3)
     ax_steps.legend(fontsize=8)
     fig.suptitle(title)
     return _save_atomically(fig, out_png)
