@@ -38,17 +38,18 @@ def paper_scale(task: str, name: str) -> dict:
 
 
 def cpu_scale(task: str, name: str) -> dict:
-    """Sized for about an hour per run on one CPU core (two runs side by side on a 2-core machine): 64 px, batch
-    64, training horizon 3, bf16 autocast (AMX), a 128 x 4 planner, 6K agent steps, VIP weights trained on this
-    machine by `lerobot-gcvrl-train-vip` (outputs/vip/<task>)."""
+    """Sized for about two hours per run on one CPU core (two runs side by side on a 2-core machine): 64 px, batch
+    64, training horizon 3, bf16 autocast (AMX), a 128 x 4 planner, 30K agent steps (door (d) first opened the door
+    at 15K and succeeded from 17K on, results in README), demo share 0.75 -> 0.25 over the first 10K, VIP weights
+    trained on this machine by `lerobot-gcvrl-train-vip` (outputs/vip/<task>)."""
     cfg = paper_scale(task, name)
     cfg["job_name"] = f"{task}_{name}_cpu"
     cfg["batch_size"] = 64
     cfg["env"]["image_size"] = 64
     cfg["policy"].update(device="cpu", horizon=3, bf16_autocast=True, num_samples=128, num_elites=16,
                          num_pi_trajs=8, iterations=4, drop_n_last_frames=3)
-    cfg["online"].update(agent_steps=6_000, seed_steps=500, eval_freq=500, eval_episodes=10, save_freq=1_000,
-                         demo_share_steps=3_000, utd=1.0)
+    cfg["online"].update(agent_steps=30_000, seed_steps=500, eval_freq=1_000, eval_episodes=10, save_freq=3_000,
+                         demo_share_steps=10_000, utd=1.0)
     return cfg
 
 
