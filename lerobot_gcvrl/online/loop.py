@@ -50,6 +50,18 @@ TRAIN_FIELDS = ["step", "episode", "wall_s", "phase", "return", "vip_return", "s
 
 def _append_csv(path: Path, row: dict, fields: list[str]) -> None:
     new = not path.exists()
+    if not new:  # a log written by an older version (fewer columns) is rewritten with the current header first
+        with open(path, newline="") as f:
+            header = next(csv.reader(f), [])
+        if header != fields:
+            with open(path, newline="") as f:
+                old_rows = list(csv.DictReader(f))
+            tmp = path.with_name(f".{path.name}.tmp")
+            with open(tmp, "w", newline="") as f:
+                writer = csv.DictWriter(f, fieldnames=fields, extrasaction="ignore")
+                writer.writeheader()
+                writer.writerows(old_rows)
+            tmp.replace(path)
     with open(path, "a", newline="") as f:
         writer = csv.DictWriter(f, fieldnames=fields, extrasaction="ignore")
         if new:

@@ -49,13 +49,13 @@ def plot_learning_curves(runs: dict[str, Path], out_png: Path, title: str = "", 
         steps = [int(r["step"]) for r in rows]
         success = [100 * float(r["success_rate"]) for r in rows]
         wall = [float(r["wall_s"]) / 60 for r in rows]
-        ax_steps.plot(steps, success, marker="o", ms=3, label=label)
-        ax_time.plot(wall, success, marker="o", ms=3, label=label)
+        (line,) = ax_steps.plot(steps, success, marker="o", ms=3, label=label)
+        ax_time.plot(wall, success, marker="o", ms=3, label=label, color=line.get_color())
         if has_dense:
             dense = [(int(r["step"]), float(r["avg_dense_return"])) for r in rows
                      if r.get("avg_dense_return") not in (None, "")]
             if dense:
-                axes[2].plot(*zip(*dense), marker="o", ms=3, label=label)
+                axes[2].plot(*zip(*dense), marker="o", ms=3, label=label, color=line.get_color())
     if bc_reference is not None:
         for ax in (ax_steps, ax_time):
             ax.axhline(100 * bc_reference, color="gray", ls="--", lw=1, label="BC-only policy")
