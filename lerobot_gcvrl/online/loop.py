@@ -48,20 +48,26 @@ TRAIN_FIELDS = ["step", "episode", "wall_s", "phase", "return", "vip_return", "s
                 *(f"s_{k}" for k in ("env", "act", "vip", "update", "bc", "eval"))]
 
 
+def _migrate_csv(path: Path, fields: list[str]) -> None:
+    """On resume: rewrite a log written by an older version (other columns) under the current header, so the rows
+    appended next line up with it."""
+    if not path.exists():
+        return
+    with open(path, newline="") as f:
+        reader = csv.DictReader(f)
+        if reader.fieldnames == fields:
+            return
+        old_rows = list(reader)
+    tmp = path.with_name(f".{path.name}.tmp")
+    with open(tmp, "w", newline="") as f:
+        writer = csv.DictWriter(f, fieldnames=fields, extrasaction="ignore")
+        writer.writeheader()
+        writer.writerows(old_rows)
+    tmp.replace(path)
+
+
 def _append_csv(path: Path, row: dict, fields: list[str]) -> None:
     new = not path.exists()
-    if not new:  # a log written by an older version (fewer columns) is rewritten with the current header first
-        with open(path, newline="") as f:
-            header = next(csv.reader(f), [])
-        if header != fields:
-            with open(path, newline="") as f:
-                old_rows = list(csv.DictReader(f))
-            tmp = path.with_name(f".{path.name}.tmp")
-            with open(tmp, "w", newline="") as f:
-                writer = csv.DictWriter(f, fieldnames=fields, extrasaction="ignore")
-                writer.writeheader()
-                writer.writerows(old_rows)
-            tmp.replace(path)
     with open(path, "a", newline="") as f:
         writer = csv.DictWriter(f, fieldnames=fields, extrasaction="ignore")
         if new:
@@ -143,6 +149,8 @@ def train(cfg: GCVRLTrainConfig) -> dict:
         if step != state["step"]:
             raise RuntimeError(f"Checkpoint step {step} != online state step {state['step']}.")
         log.info("Resumed at agent step %d with %d buffered frames", state["step"], len(online) if online else 0)
+        _migrate_csv(out / "eval_log.csv", EVAL_FIELDS)
+        _migrate_csv(out / "train_log.csv", TRAIN_FIELDS)
     if online is None:
         online = SequenceBuffer(capacity, [image_key], (3, cfg.env.image_size, cfg.env.image_size),
                                 base_env.observation_space["agent_pos"].shape[0], base_env.action_space.shape[0])

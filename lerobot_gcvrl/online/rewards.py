@@ -60,7 +60,7 @@ class TransitionRewards:
             reward += self.cfg.vip_weight * vip
         if self.cfg.use_sparse_reward:
             reward += self.cfg.sparse_weight * sparse
-        if getattr(self.cfg, "oracle_dense_reward", False):
+        if self.cfg.oracle_dense_reward:
             if dense is None or len(dense) != len(sparse) or not np.all(np.isfinite(dense)):
                 raise ValueError("oracle_dense_reward needs the env's finite dense reward of every transition.")
             reward += np.asarray(dense, np.float32)

@@ -118,10 +118,6 @@ class VIPEnsemble(nn.Module):
             raise ValueError("A VIP ensemble needs at least one member.")
         self.members = nn.ModuleList(members)
 
-    @property
-    def device(self) -> torch.device:
-        return next(self.parameters()).device
-
     def embed(self, frames: np.ndarray | torch.Tensor, layout: Layout = "NHWC", batch_size: int = 64) -> torch.Tensor:
         parts = [m.embed(frames, layout, batch_size).float() for m in self.members]
         return torch.cat(parts, dim=-1) / len(parts) ** 0.5
@@ -248,11 +244,11 @@ def _load_ensemble(path: Path, device) -> VIPEnsemble:
     members = spec.get("members") or []
     if not members:
         raise ValueError(f"{path / ENSEMBLE_FILE} lists no members.")
-    paths = [p if Path(p).is_absolute() else path / p for p in members]
-    missing = [str(p) for p in paths if not Path(p).exists()]
+    paths = [path / p for p in members]  # relative to the folder; an absolute member path stays as it is
+    missing = [str(p) for p in paths if not p.exists()]
     if missing:
         raise FileNotFoundError(f"{path / ENSEMBLE_FILE}: member checkpoints not found: {missing}.")
-    return VIPEnsemble([_load_local(Path(p), device) for p in paths]).to(device)
+    return VIPEnsemble([_load_local(p, device) for p in paths]).to(device)
 
 
 def _load_local(path: Path, device) -> VIPEncoder | VIPEnsemble:

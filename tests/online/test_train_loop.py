@@ -206,10 +206,11 @@ def test_wandb_offline_logging(tiny_door_dataset, tiny_vip, tmp_path):
 
 def test_logs_of_an_older_version_get_the_new_columns_on_resume(tmp_path):
     """A run resumed with a newer version keeps one consistent CSV: the old rows are rewritten under the new header."""
-    from lerobot_gcvrl.online.loop import EVAL_FIELDS, _append_csv
+    from lerobot_gcvrl.online.loop import EVAL_FIELDS, _append_csv, _migrate_csv
 
     path = tmp_path / "eval_log.csv"
     path.write_text("step,wall_s,phase,success_rate,avg_return,n_episodes\n0,1.0,bc,0.0,-100.0,10\n")
+    _migrate_csv(path, EVAL_FIELDS)  # what a resume does before appending
     _append_csv(path, {"step": 5, "wall_s": 2, "phase": "step", "success_rate": 0.1, "avg_return": -90,
                        "avg_dense_return": 3.5, "n_episodes": 10}, EVAL_FIELDS)
     rows = list(csv.DictReader(open(path)))
