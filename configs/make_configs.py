@@ -1,5 +1,5 @@
 """Writes configs/<task>/<config>.json: the five configurations of the paper's Fig. 3 at paper scale (GPU), plus
-a CPU scale of (d). Run `python configs/make_configs.py` after changing a default here; the JSONs are committed.
+a CPU scale of every configuration (configs/<task>/<config>_cpu.json, the cells of the Fig. 3 sweep). Run `python configs/make_configs.py` after changing a default here; the JSONs are committed.
 
     lerobot-gcvrl-train --config_path configs/door/d_balanced.json --seed 1 --output_dir outputs/door_d_s1
 """
@@ -38,17 +38,18 @@ def paper_scale(task: str, name: str) -> dict:
 
 
 def cpu_scale(task: str, name: str) -> dict:
-    """Sized for about two hours per run on one CPU core (two runs side by side on a 2-core machine): 64 px, batch
-    64, training horizon 3, bf16 autocast (AMX), a 128 x 4 planner, 30K agent steps (door (d) first opened the door
-    at 15K and succeeded from 17K on, results in README), demo share 0.75 -> 0.25 over the first 10K, VIP weights
-    trained on this machine by `lerobot-gcvrl-train-vip` (outputs/vip/<task>)."""
+    """One Fig. 3 cell on one CPU core (two side by side on a 2-core machine): 64 px, batch 64, training horizon 3,
+    bf16 autocast (AMX), a 128 x 4 planner, 20K agent steps (~60-80 min of one core; door (d) first opened the door
+    at 15K and succeeded from 17K on in a 30K run, README), demo share 0.75 -> 0.25 over the first 10K, eval every
+    1K on 10 held-out seeds, a checkpoint every 2K (~8 min of work lost at most on a kill), VIP weights trained on
+    this machine by `lerobot-gcvrl-train-vip` (outputs/vip/<task>; the sweep points them at its own root)."""
     cfg = paper_scale(task, name)
     cfg["job_name"] = f"{task}_{name}_cpu"
     cfg["batch_size"] = 64
     cfg["env"]["image_size"] = 64
     cfg["policy"].update(device="cpu", horizon=3, bf16_autocast=True, num_samples=128, num_elites=16,
                          num_pi_trajs=8, iterations=4, drop_n_last_frames=3)
-    cfg["online"].update(agent_steps=30_000, seed_steps=500, eval_freq=1_000, eval_episodes=10, save_freq=3_000,
+    cfg["online"].update(agent_steps=20_000, seed_steps=500, eval_freq=1_000, eval_episodes=10, save_freq=2_000,
                          demo_share_steps=10_000, utd=1.0)
     return cfg
 
@@ -59,8 +60,8 @@ def main() -> None:
         (root / task).mkdir(exist_ok=True)
         for name in CONFIGS:
             (root / task / f"{name}.json").write_text(json.dumps(paper_scale(task, name), indent=2) + "\n")
-    for name in ("a_sparse", "d_balanced"):
-        (root / "door" / f"{name}_cpu.json").write_text(json.dumps(cpu_scale("door", name), indent=2) + "\n")
+        for name in CONFIGS:
+            (root / task / f"{name}_cpu.json").write_text(json.dumps(cpu_scale(task, name), indent=2) + "\n")
 
 
 if __name__ == "__main__":

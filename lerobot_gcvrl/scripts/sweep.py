@@ -1,0 +1,160 @@
+"""`lerobot-gcvrl-sweep`: the Fig. 3 grid (tasks x configurations x seeds) of lerobot-gcvrl-train jobs via submitit.
+
+    # the CPU-scale grid on this machine, two jobs at a time (one core each), nice'd
+    lerobot-gcvrl-sweep run --tasks door hammer pen --seeds 1 2 --cluster local --max-parallel 2 --nice 10
+    # the same grid at paper scale on SLURM (one GPU per job, requeued on time-out, resuming each time)
+    lerobot-gcvrl-sweep run --scale paper --seeds 1 2 3 4 --cluster slurm --partition gpu --gpus 1 --time-min 1440
+    lerobot-gcvrl-sweep run ... --dry-run         # print the jobs and their commands, start nothing
+    lerobot-gcvrl-sweep status                     # every cell: state, checkpoint step, last eval
+    lerobot-gcvrl-sweep gather --out results/fig3  # eval logs -> results/fig3/<task>/<config>/seed_<n>.csv, figure, table
+
+Rerunning the same `run` command is safe: finished cells are skipped, running ones left alone, interrupted ones
+resume from their last checkpoint (buffer included). Runs live under --root (default ~/lerobot_gcvrl_sweeps/<name>,
+or $LEROBOT_GCVRL_SWEEP_ROOT), outside the checkout.
+"""
+
+from __future__ import annotations
+
+import argparse
+import shlex
+import sys
+from pathlib import Path
+
+from lerobot_gcvrl.sweep.gather import gather, load_results, plot_fig3, write_table
+from lerobot_gcvrl.sweep.grid import (CONFIGS, DEFAULT_ROOT, TASKS, cell_state, make_grid, target_steps, uses_vip,
+                                      vip_command, vip_ready)
+from lerobot_gcvrl.sweep.jobs import SlurmOptions, TrainJob, VIPJob, make_executor, run_local, submit_slurm
+
+
+TABLE_HEADER = """# Fig. 3 at {scale} scale
+
+Written by `lerobot-gcvrl-sweep gather` from the eval logs in this folder (`<task>/<config>/seed_<n>.csv`, 10
+held-out episodes per eval; `seed_<n>.json` says whether the run finished). Figure: `fig3.png`."""
+
+
+def _grid_args(p: argparse.ArgumentParser) -> None:
+    p.add_argument("--root", type=Path, default=None, help=f"sweep root (default {DEFAULT_ROOT}/<name>)")
+    p.add_argument("--name", default="fig3_cpu", help="sweep name, the root's last folder (default fig3_cpu)")
+    p.add_argument("--tasks", nargs="+", default=list(TASKS), choices=TASKS)
+    p.add_argument("--configs", nargs="+", default=list(CONFIGS), choices=CONFIGS)
+    p.add_argument("--seeds", nargs="+", type=int, default=[1, 2])
+    p.add_argument("--scale", choices=("cpu", "paper"), default="cpu",
+                   help="configs/<task>/<config>_cpu.json (default) or the paper-scale <config>.json")
+    p.add_argument("--agent-steps", type=int, default=None, help="budget per run (default: the config's)")
+
+
+def build_parser() -> argparse.ArgumentParser:
+    p = argparse.ArgumentParser(prog="lerobot-gcvrl-sweep", description=__doc__,
+                                formatter_class=argparse.RawDescriptionHelpFormatter)
+    sub = p.add_subparsers(dest="command", required=True)
+    run = sub.add_parser("run", help="launch (or resume) every unfinished cell")
+    _grid_args(run)
+    run.add_argument("--cluster", choices=("local", "slurm"), default="local")
+    run.add_argument("--max-parallel", type=int, default=2, help="jobs at once (local) / array parallelism (slurm)")
+    run.add_argument("--nice", type=int, default=10, help="local jobs' niceness (0 = none)")
+    run.add_argument("--override", action="append", default=[], metavar="KEY=VALUE",
+                     help="extra lerobot-gcvrl-train setting for fresh starts, e.g. online.eval_episodes=5")
+    run.add_argument("--dry-run", action="store_true", help="print the jobs and their commands, start nothing")
+    run.add_argument("--gather-to", type=Path, default=None,
+                     help="local: gather results into this folder each time a job ends (e.g. results/fig3)")
+    run.add_argument("--partition", default=None)
+    run.add_argument("--gpus", type=int, default=1, help="GPUs per SLURM job")
+    run.add_argument("--cpus", type=int, default=8, help="CPUs per SLURM job")
+    run.add_argument("--mem-gb", type=int, default=64)
+    run.add_argument("--time-min", type=int, default=24 * 60, help="SLURM time limit per job (requeued after)")
+    run.add_argument("--account", default=None)
+    status = sub.add_parser("status", help="list every cell with its state, step and last eval")
+    _grid_args(status)
+    g = sub.add_parser("gather", help="copy eval logs into --out, draw Fig. 3 and write its table")
+    _grid_args(g)
+    g.add_argument("--out", type=Path, default=Path("results/fig3"))
+    return p
+
+
+def _root(args) -> Path:
+    return (args.root or DEFAULT_ROOT / args.name).expanduser().resolve()
+
+
+def _states(args, root):
+    cells = make_grid(args.tasks, args.configs, args.seeds)
+    return cells, {c: cell_state(c, root, args.scale, args.agent_steps) for c in cells}
+
+
+def cmd_status(args) -> int:
+    root = _root(args)
+    cells, states = _states(args, root)
+    print(f"sweep root: {root}")
+    print(f"{'cell':<28} {'state':<10} {'checkpoint':>12} {'last eval':>18}")
+    for c in cells:
+        s = states[c]
+        ck = f"{s.step or 0}/{s.target}"
+        ev = "–" if s.last_eval_step is None else f"{s.last_success:.0%} @ {s.last_eval_step}"
+        print(f"{c.name:<28} {s.status:<10} {ck:>12} {ev:>18}")
+    counts = {k: sum(s.status == k for s in states.values()) for k in ("done", "running", "resumable", "new")}
+    print("  ".join(f"{k}: {v}" for k, v in counts.items()))
+    return 0
+
+
+def cmd_run(args) -> int:
+    root = _root(args)
+    cells, states = _states(args, root)
+    todo = [c for c in cells if states[c].status in ("new", "resumable")]
+    overrides = tuple(o.removeprefix("--") for o in args.override)
+    jobs = [VIPJob(t, root, args.nice) for t in dict.fromkeys(c.task for c in todo)
+            if not vip_ready(root, t) and any(uses_vip(c, args.scale) and states[c].status == "new"
+                                              for c in todo if c.task == t)]
+    jobs += [TrainJob(c, root, args.scale, args.agent_steps, overrides, args.nice) for c in todo]
+    print(f"sweep root: {root}; {len(cells)} cells: " + ", ".join(
+        f"{k} {sum(s.status == k for s in states.values())}" for k in ("done", "running", "resumable", "new")))
+    for j in jobs:
+        if isinstance(j, VIPJob):
+            print(f"  [vip {j.task}] {shlex.join(vip_command(j.task, root))}")
+        else:
+            print(f"  [{j.cell.name} {states[j.cell].status}] {shlex.join(j.command())}")
+    if args.dry_run or not jobs:
+        return 0
+    slurm = SlurmOptions(args.partition, args.gpus, args.cpus, args.time_min, args.mem_gb, args.account)
+    executor = make_executor(args.cluster, root / "submitit", slurm, args.max_parallel)
+    if args.cluster == "slurm":
+        for job in submit_slurm(jobs, executor):
+            print(f"submitted SLURM job {job.job_id}")
+        return 0
+
+    def on_finish(_item):  # keep results/ current as cells finish
+        if args.gather_to is not None:
+            _gather(args, root, args.gather_to)
+
+    results = run_local(jobs, executor, args.max_parallel, on_finish=on_finish)
+    print("\n".join(results))
+    return int(any(r.startswith("FAILED") for r in results))
+
+
+def _gather(args, root: Path, out: Path | None = None) -> list[Path]:
+    out = out or args.out
+    cells, states = _states(args, root)
+    written = gather(cells, states, root, out)
+    results = load_results(out)
+    budgets = {t: target_steps(next(c for c in cells if c.task == t), args.scale, args.agent_steps)
+               for t in dict.fromkeys(c.task for c in cells)}
+    if results:
+        plot_fig3(results, out / "fig3.png", title=f"Fig. 3 at {args.scale} scale")
+        write_table(results, budgets, out / "README.md", header=TABLE_HEADER.format(scale=args.scale))
+    return written
+
+
+def cmd_gather(args) -> int:
+    root = _root(args)
+    written = _gather(args, root)
+    print(f"gathered {len(written)} eval logs from {root} into {args.out}")
+    if written:
+        print(f"figure: {args.out / 'fig3.png'}; table: {args.out / 'README.md'}")
+    return 0
+
+
+def main(argv: list[str] | None = None) -> int:
+    args = build_parser().parse_args(argv)
+    return {"run": cmd_run, "status": cmd_status, "gather": cmd_gather}[args.command](args)
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,220 @@
+"""Gather a sweep's eval logs into results/fig3/ and draw Fig. 3 and its table from them.
+
+    results/fig3/<task>/<config>/seed_<n>.csv    the run's eval_log.csv (rows of the online phase)
+    results/fig3/<task>/<config>/seed_<n>.json   state (finished or in progress), budget, throughput
+    results/fig3/fig3.png                         one panel per task, mean success and Student-t 95 % CI over seeds
+    results/fig3/README.md                        the table and the paper's five findings beside ours
+"""
+
+from __future__ import annotations
+
+import csv
+import json
+import time
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+from lerobot_gcvrl.online.plots import _pyplot, _save_atomically, _style_success_axis, t95
+from lerobot_gcvrl.sweep.grid import CONFIGS, LABELS, TASKS, Cell, CellState
+
+EVAL_COLUMNS = ["step", "wall_s", "success_rate", "avg_return", "avg_dense_return", "n_episodes"]
+
+
+def gather(cells: list[Cell], states: dict[Cell, CellState], root: Path, out: Path) -> list[Path]:
+    """Copy every started cell's eval log (online phase) and a small state file into out/<task>/<config>/."""
+    written = []
+    for cell in cells:
+        src = cell.run_dir(root) / "eval_log.csv"
+        if not src.is_file():
+            continue
+        with open(src, newline="") as f:
+            rows = [r for r in csv.DictReader(f) if r.get("phase") == "step"]
+        if not rows:
+            continue
+        dest = Path(out) / cell.task / cell.config / f"seed_{cell.seed}.csv"
+        dest.parent.mkdir(parents=True, exist_ok=True)
+        tmp = dest.with_name(f".{dest.name}.tmp")
+        with open(tmp, "w", newline="") as f:
+            w = csv.DictWriter(f, fieldnames=EVAL_COLUMNS, extrasaction="ignore")
+            w.writeheader()
+            w.writerows(rows)
+        tmp.replace(dest)
+        st = states[cell]
+        info = {"status": st.status, "checkpoint_step": st.step, "target_steps": st.target,
+                "gathered": time.strftime("%Y-%m-%d %H:%M UTC", time.gmtime())}
+        summary = cell.run_dir(root) / "summary.json"
+        if summary.is_file() and st.status == "done":
+            s = json.loads(summary.read_text())
+            info.update({k: s.get(k) for k in ("wall_s", "agent_steps_per_s", "peak_rss_mib", "bc_success")})
+        dest.with_suffix(".json").write_text(json.dumps(info, indent=2) + "\n")
+        written.append(dest)
+    return written
+
+
+@dataclass
+class Curve:
+    steps: list[int]
+    success: list[float]  # 0-100
+    finished: bool
+
+
+def load_results(out: Path) -> dict[tuple[str, str], list[Curve]]:
+    """(task, config) -> one curve per seed, from the gathered files."""
+    res: dict[tuple[str, str], list[Curve]] = {}
+    for csv_path in sorted(Path(out).glob("*/*/seed_*.csv")):
+        task, config = csv_path.parent.parent.name, csv_path.parent.name
+        with open(csv_path, newline="") as f:
+            rows = list(csv.DictReader(f))
+        info_path = csv_path.with_suffix(".json")
+        info = json.loads(info_path.read_text()) if info_path.is_file() else {}
+        curve = Curve([int(r["step"]) for r in rows], [100 * float(r["success_rate"]) for r in rows],
+                      info.get("status") == "done")
+        res.setdefault((task, config), []).append(curve)
+    return res
+
+
+def mean_ci(values: list[float]) -> tuple[float, float]:
+    """Mean and Student-t 95 % half-width over seeds (nan half-width for one seed)."""
+    v = np.asarray(values, float)
+    if len(v) < 2:
+        return float(v.mean()), float("nan")
+    return float(v.mean()), float(t95(len(v) - 1) * v.std(ddof=1) / np.sqrt(len(v)))
+
+
+def value_at(curve: Curve, step: int) -> float:
+    """Success at the last eval at or before `step` (evals land on episode ends, a few steps past the mark)."""
+    pts = [s for s, _ in zip(curve.steps, curve.success) if s <= step + 200]
+    return curve.success[len(pts) - 1] if pts else float("nan")
+
+
+def auc(curve: Curve, budget: int) -> float:
+    """Area under success-vs-steps over [0, budget] divided by the budget (= mean success, in %)."""
+    xs = [0, *[min(s, budget) for s in curve.steps]]
+    ys = [0.0, *curve.success]
+    return float(np.trapezoid(ys, xs) / budget)
+
+
+@dataclass
+class CellStats:
+    n: int
+    final: tuple[float, float]
+    half: tuple[float, float]
+    auc: tuple[float, float]
+
+
+def cell_stats(curves: list[Curve], budget: int) -> CellStats | None:
+    done = [c for c in curves if c.finished]
+    if not done:
+        return None
+    return CellStats(len(done), mean_ci([value_at(c, budget) for c in done]),
+                     mean_ci([value_at(c, budget // 2) for c in done]), mean_ci([auc(c, budget) for c in done]))
+
+
+def plot_fig3(results: dict[tuple[str, str], list[Curve]], out_png: Path, title: str = "") -> Path:
+    """One panel per task, one curve per configuration: mean over finished seeds with a shaded 95 % CI; cells with
+    only runs in progress are drawn dashed (mean over the steps all of them reached)."""
+    tasks = [t for t in TASKS if any(k[0] == t for k in results)]
+    fig, axes = _pyplot().subplots(1, max(len(tasks), 1), figsize=(5 * max(len(tasks), 1), 3.8), squeeze=False)
+    colors = dict(zip(CONFIGS, ["tab:gray", "tab:blue", "tab:orange", "tab:green", "tab:red"]))
+    for ax, task in zip(axes[0], tasks):
+        for config in CONFIGS:
+            curves = results.get((task, config), [])
+            done = [c for c in curves if c.finished]
+            use, ls = (done, "-") if done else (curves, "--")
+            if not use:
+                continue
+            steps = sorted(set.intersection(*(set(c.steps) for c in use)))
+            if not steps:
+                continue
+            vals = np.array([[dict(zip(c.steps, c.success))[s] for s in steps] for c in use])
+            mean = vals.mean(0)
+            label = f"{LABELS[config]} (n={len(use)}{'' if done else ', running'})"
+            ax.plot(steps, mean, ls=ls, color=colors[config], label=label)
+            if len(use) > 1:
+                half = t95(len(use) - 1) * vals.std(0, ddof=1) / np.sqrt(len(use))
+                ax.fill_between(steps, mean - half, mean + half, color=colors[config], alpha=0.15)
+        ax.set_title(task)
+        ax.set_xlabel("agent steps")
+        _style_success_axis(ax)
+        ax.legend(fontsize=7, loc="upper left")
+    fig.suptitle(title)
+    return _save_atomically(fig, out_png)
+
+
+def _fmt(ms: tuple[float, float]) -> str:
+    m, h = ms
+    return f"{m:.0f}" if np.isnan(h) else f"{m:.0f} ± {h:.0f}"
+
+
+def findings(stats: dict[tuple[str, str], CellStats]) -> list[tuple[str, str, str]]:
+    """The paper's five findings with our verdict: (finding, verdict, evidence). Verdicts use final success (mean
+    over >= 2 finished seeds); a difference counts when the CIs of the two means do not overlap."""
+    def get(task, config):
+        s = stats.get((task, config))
+        return s if s is not None and s.n >= 2 else None
+
+    def apart(hi: CellStats, lo: CellStats) -> bool:
+        return hi.final[0] - hi.final[1] > lo.final[0] + lo.final[1]
+
+    def ev(task, config):
+        s = stats.get((task, config))
+        return f"{task} {config[0]} {_fmt(s.final)} % (n={s.n})" if s else f"{task} {config[0]} –"
+
+    out = []
+    a = [get(t, "a_sparse") for t in TASKS]
+    present = [s for s in a if s is not None]
+    verdict = ("not yet measurable" if not present else
+               "reproduced" if all(s.final[0] < 10 for s in present) else "not reproduced")
+    out.append(("sparse TD-MPC (a) fails", verdict, "; ".join(ev(t, "a_sparse") for t in TASKS)))
+    pairs = [(get(t, "b_bc"), get(t, "a_sparse")) for t in TASKS]
+    pairs = [(b, a_) for b, a_ in pairs if b and a_]
+    verdict = ("not yet measurable" if not pairs else
+               "reproduced" if all(abs(b.final[0] - a_.final[0]) < 15 for b, a_ in pairs) else "not reproduced")
+    out.append(("BC pre-training (b) is marginal", verdict,
+                "; ".join(f"{ev(t, 'b_bc')} vs {ev(t, 'a_sparse')}" for t in TASKS)))
+    c, b = get("hammer", "c_vip"), get("hammer", "b_bc")
+    verdict = "not yet measurable" if not (c and b) else "reproduced" if apart(c, b) else "not reproduced"
+    out.append(("VIP (c) strongly helps hammer", verdict, f"{ev('hammer', 'c_vip')} vs {ev('hammer', 'b_bc')}"))
+    pairs = [(get(t, "d_balanced"), get(t, "c_vip")) for t in TASKS]
+    pairs = [(d, c_) for d, c_ in pairs if d and c_]
+    verdict = ("not yet measurable" if not pairs else
+               "reproduced" if all(apart(d, c_) for d, c_ in pairs) else
+               "partly reproduced" if any(apart(d, c_) for d, c_ in pairs) else "not reproduced")
+    out.append(("balanced sampling (d) is critical", verdict,
+                "; ".join(f"{ev(t, 'd_balanced')} vs {ev(t, 'c_vip')}" for t in TASKS)))
+    e = get("door", "e_vip_only")
+    verdict = "not yet measurable" if not e else "reproduced" if e.final[0] >= 50 else "not reproduced"
+    out.append(("VIP-only (e) reaches satisfactory success on door (>= 50 %)", verdict, ev("door", "e_vip_only")))
+    return out
+
+
+def write_table(results: dict[tuple[str, str], list[Curve]], budgets: dict[str, int], out_md: Path,
+                header: str = "") -> Path:
+    stats = {k: s for k, v in results.items() if (s := cell_stats(v, budgets[k[0]])) is not None}
+    lines = [header, "",
+             "| task | configuration | finished seeds (running) | success at end (%) | at half budget (%) | "
+             "AUC (mean success, %) |", "|---|---|---|---|---|---|"]
+    for task in TASKS:
+        for config in CONFIGS:
+            curves = results.get((task, config), [])
+            if not curves:
+                continue
+            s = stats.get((task, config))
+            running = sum(not c.finished for c in curves)
+            if s is None:
+                lines.append(f"| {task} | {LABELS[config]} | 0 ({running}) | – | – | – |")
+            else:
+                lines.append(f"| {task} | {LABELS[config]} | {s.n} ({running}) | {_fmt(s.final)} | {_fmt(s.half)} "
+                             f"| {_fmt(s.auc)} |")
+    lines += ["", "Mean ± Student-t 95 % half-width over finished seeds; budget per task: "
+              + ", ".join(f"{t} {b // 1000}K" for t, b in budgets.items()) + " agent steps.", "",
+              "| paper's finding | ours | evidence (final success) |", "|---|---|---|"]
+    lines += [f"| {f} | {v} | {e} |" for f, v, e in findings(stats)]
+    out_md = Path(out_md)
+    out_md.parent.mkdir(parents=True, exist_ok=True)
+    tmp = out_md.with_name(f".{out_md.name}.tmp")
+    tmp.write_text("\n".join(lines) + "\n")
+    tmp.replace(out_md)
+    return out_md

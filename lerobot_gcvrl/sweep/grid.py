@@ -1,0 +1,209 @@
+"""The Fig. 3 grid: tasks x configurations x seeds, each cell one `lerobot-gcvrl-train` run under a sweep root.
+
+    <root>/runs/<task>/<config>/seed_<n>/   the run's output_dir (logs, checkpoints, summary.json)
+    <root>/vip/<task>/                      in-domain VIP weights the VIP configurations read
+    <root>/submitit/                        submitit's job folders (pickles, stdout/stderr)
+
+A cell's state is read from its folder alone, so any number of sweep invocations (or a new checkout) agree on
+what is finished, what can resume and what must start.
+"""
+
+from __future__ import annotations
+
+import csv
+import json
+import os
+import socket
+import sys
+from dataclasses import dataclass
+from pathlib import Path
+
+TASKS = ("door", "hammer", "pen")
+CONFIGS = ("a_sparse", "b_bc", "c_vip", "d_balanced", "e_vip_only")
+LABELS = {
+    "a_sparse": "(a) sparse TD-MPC",
+    "b_bc": "(b) + BC pre-training",
+    "c_vip": "(c) + VIP reward",
+    "d_balanced": "(d) + balanced sampling",
+    "e_vip_only": "(e) (d) without sparse reward",
+}
+SCALES = {"cpu": "_cpu", "paper": ""}  # configs/<task>/<config><suffix>.json
+DEFAULT_ROOT = Path(os.environ.get("LEROBOT_GCVRL_SWEEP_ROOT", Path.home() / "lerobot_gcvrl_sweeps"))
+REPO_ROOT = Path(__file__).resolve().parents[2]
+MARKER = ".sweep_job.json"  # written by a running job: pid + host
+
+
+@dataclass(frozen=True)
+class Cell:
+    task: str
+    config: str
+    seed: int
+
+    @property
+    def name(self) -> str:
+        return f"{self.task}/{self.config}/seed_{self.seed}"
+
+    def run_dir(self, root: Path) -> Path:
+        return Path(root) / "runs" / self.task / self.config / f"seed_{self.seed}"
+
+
+def make_grid(tasks, configs, seeds) -> list[Cell]:
+    for t in tasks:
+        if t not in TASKS:
+            raise ValueError(f"Unknown task {t!r}; choose from {list(TASKS)}.")
+    for c in configs:
+        if c not in CONFIGS:
+            raise ValueError(f"Unknown configuration {c!r}; choose from {list(CONFIGS)}.")
+    return [Cell(t, c, int(s)) for t in tasks for c in configs for s in seeds]
+
+
+def config_file(cell: Cell, scale: str, repo: Path = REPO_ROOT) -> Path:
+    if scale not in SCALES:
+        raise ValueError(f"Unknown scale {scale!r}; choose from {list(SCALES)}.")
+    path = Path(repo) / "configs" / cell.task / f"{cell.config}{SCALES[scale]}.json"
+    if not path.is_file():
+        raise FileNotFoundError(f"{path} not found (configs/make_configs.py writes the configuration files).")
+    return path
+
+
+def read_config(cell: Cell, scale: str, repo: Path = REPO_ROOT) -> dict:
+    return json.loads(config_file(cell, scale, repo).read_text())
+
+
+def uses_vip(cell: Cell, scale: str, repo: Path = REPO_ROOT) -> bool:
+    return bool(read_config(cell, scale, repo)["online"].get("use_vip_reward", True))
+
+
+def vip_dir(root: Path, task: str) -> Path:
+    return Path(root) / "vip" / task
+
+
+def vip_ready(root: Path, task: str) -> bool:
+    d = vip_dir(root, task)
+    return (d / "model.safetensors").is_file() or (d / "ensemble.json").is_file()
+
+
+# ---------------------------------------------------------------------------------------------- state of a cell
+def last_checkpoint(run_dir: Path) -> Path | None:
+    """checkpoints/last/pretrained_model if a complete checkpoint exists (written atomically by the loop)."""
+    cfg = Path(run_dir) / "checkpoints" / "last" / "pretrained_model" / "train_config.json"
+    return cfg.parent if cfg.is_file() else None
+
+
+def checkpoint_step(run_dir: Path) -> int | None:
+    ckpt = last_checkpoint(run_dir)
+    if ckpt is None:
+        return None
+    state = ckpt.parent / "training_state" / "training_step.json"
+    try:
+        return int(json.loads(state.read_text())["step"])
+    except (OSError, KeyError, ValueError):
+        return None
+
+
+def _pid_alive(pid: int) -> bool:
+    try:
+        os.kill(pid, 0)
+    except ProcessLookupError:
+        return False
+    except PermissionError:
+        return True
+    return True
+
+
+def running_marker(run_dir: Path) -> dict | None:
+    """The marker of a job running now on this host (a stale marker of a killed job is ignored)."""
+    path = Path(run_dir) / MARKER
+    try:
+        marker = json.loads(path.read_text())
+    except (OSError, ValueError):
+        return None
+    if marker.get("host") == socket.gethostname() and not _pid_alive(int(marker.get("pid", -1))):
+        return None
+    return marker
+
+
+def write_marker(run_dir: Path, **extra) -> Path:
+    run_dir = Path(run_dir)
+    run_dir.mkdir(parents=True, exist_ok=True)
+    tmp = run_dir / f".{MARKER}.tmp"
+    tmp.write_text(json.dumps({"pid": os.getpid(), "host": socket.gethostname(), **extra}))
+    tmp.replace(run_dir / MARKER)
+    return run_dir / MARKER
+
+
+def clear_marker(run_dir: Path) -> None:
+    (Path(run_dir) / MARKER).unlink(missing_ok=True)
+
+
+def last_eval(run_dir: Path) -> dict | None:
+    path = Path(run_dir) / "eval_log.csv"
+    if not path.is_file():
+        return None
+    with open(path, newline="") as f:
+        rows = [r for r in csv.DictReader(f) if r.get("phase") == "step"]
+    return rows[-1] if rows else None
+
+
+@dataclass
+class CellState:
+    status: str  # done | running | resumable | new
+    step: int | None  # last checkpoint's agent step
+    target: int
+    last_eval_step: int | None = None
+    last_success: float | None = None
+
+
+def target_steps(cell: Cell, scale: str, agent_steps: int | None, repo: Path = REPO_ROOT) -> int:
+    return int(agent_steps or read_config(cell, scale, repo)["online"]["agent_steps"])
+
+
+def cell_state(cell: Cell, root: Path, scale: str, agent_steps: int | None = None,
+               repo: Path = REPO_ROOT) -> CellState:
+    run_dir = cell.run_dir(root)
+    target = target_steps(cell, scale, agent_steps, repo)
+    step = checkpoint_step(run_dir)
+    ev = last_eval(run_dir)
+    extra = dict(last_eval_step=int(ev["step"]) if ev else None,
+                 last_success=float(ev["success_rate"]) if ev else None)
+    if running_marker(run_dir) is not None:
+        return CellState("running", step, target, **extra)
+    if step is not None and step >= target:
+        return CellState("done", step, target, **extra)
+    if step is not None:
+        return CellState("resumable", step, target, **extra)
+    return CellState("new", None, target, **extra)
+
+
+# ---------------------------------------------------------------------------------------------- commands
+def train_command(cell: Cell, root: Path, scale: str, agent_steps: int | None = None,
+                  overrides: tuple[str, ...] = (), repo: Path = REPO_ROOT) -> list[str]:
+    """The lerobot-gcvrl-train command for this cell now: resume from the last checkpoint (with its buffer) if there
+    is one, else a fresh start from configs/. `overrides` ("online.eval_episodes=5") apply to fresh starts only; a
+    resumed run keeps its stored config except the budget."""
+    run_dir = cell.run_dir(root)
+    cmd = [sys.executable, "-m", "lerobot_gcvrl.scripts.train"]
+    ckpt = last_checkpoint(run_dir)
+    if ckpt is not None:
+        cmd += [f"--config_path={ckpt / 'train_config.json'}", "--resume=true"]
+    else:
+        cmd += [f"--config_path={config_file(cell, scale, repo)}", f"--seed={cell.seed}", f"--output_dir={run_dir}",
+                f"--job_name={cell.task}_{cell.config}_s{cell.seed}"]
+        if uses_vip(cell, scale, repo):
+            cmd.append(f"--online.vip_path={vip_dir(root, cell.task)}")
+        cmd += [f"--{o}" for o in overrides]
+    if agent_steps is not None:
+        cmd.append(f"--online.agent_steps={agent_steps}")
+    return cmd
+
+
+def vip_command(task: str, root: Path, repo: Path = REPO_ROOT) -> list[str]:
+    """In-domain VIP weights for a task, with the recipe `make demo` uses (all 5 demos, goal frames appended, door
+    also state-interpolated episodes)."""
+    cmd = [sys.executable, "-m", "lerobot_gcvrl.scripts.train_vip",
+           "--dataset", str(Path(repo) / "datasets" / f"gcvrl_adroit_{task}"),
+           "--repo-id", f"lerobot_gcvrl/gcvrl_adroit_{task}", "--append-goal", "5", "--steps", "250",
+           "--output-dir", str(vip_dir(root, task))]
+    if task == "door":
+        cmd += ["--synthetic-door", "16"]
+    return cmd

@@ -1,0 +1,181 @@
+"""Sweep jobs as submitit callables, and launching them locally (at most N at once) or on SLURM.
+
+A job decides its command when it starts, not when it is submitted: it resumes from the cell's last checkpoint if
+there is one. So a SLURM job requeued after a time-out (submitit's Checkpointable), a job rerun by a second sweep
+invocation, or one started after a machine was lost all continue from the same place.
+"""
+
+from __future__ import annotations
+
+import logging
+import os
+import shutil
+import subprocess
+import time
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import submitit
+
+from lerobot_gcvrl.sweep.grid import (REPO_ROOT, Cell, cell_state, clear_marker, last_checkpoint, running_marker,
+                                      train_command, uses_vip, vip_command, vip_dir, vip_ready,
+                                      write_marker)
+
+log = logging.getLogger(__name__)
+# One intra-op thread per job: jobs run one per core (MoDem's CPU setting, and measured fastest on 2 cores).
+JOB_ENV = {"OMP_NUM_THREADS": "1", "MKL_NUM_THREADS": "1", "MUJOCO_GL": os.environ.get("MUJOCO_GL", "egl"),
+           "HF_HUB_OFFLINE": "1", "TOKENIZERS_PARALLELISM": "false"}
+
+
+def _run_logged(cmd: list[str], log_file: Path, nice: int) -> None:
+    log_file.parent.mkdir(parents=True, exist_ok=True)
+    if nice:
+        cmd = ["nice", "-n", str(nice), *cmd]
+    with open(log_file, "a") as f:
+        f.write(f"\n$ {' '.join(cmd)}\n")
+        f.flush()
+        rc = subprocess.run(cmd, stdout=f, stderr=subprocess.STDOUT, cwd=REPO_ROOT,
+                            env={**os.environ, **JOB_ENV}).returncode
+    if rc != 0:
+        raise RuntimeError(f"{cmd[0] if not nice else cmd[3]} ... exited with {rc}; see {log_file}")
+
+
+@dataclass
+class TrainJob(submitit.helpers.Checkpointable):
+    """One Fig. 3 cell: train (or resume) until the cell's budget is reached."""
+
+    cell: Cell
+    root: Path
+    scale: str = "cpu"
+    agent_steps: int | None = None
+    overrides: tuple[str, ...] = ()
+    nice: int = 0
+
+    def cell_needs_vip_wait(self) -> bool:
+        """A fresh VIP cell cannot start before its task's VIP weights exist (a resumed one has them already)."""
+        return (last_checkpoint(self.cell.run_dir(self.root)) is None and uses_vip(self.cell, self.scale)
+                and not vip_ready(self.root, self.cell.task))
+
+    def command(self) -> list[str]:
+        return train_command(self.cell, self.root, self.scale, self.agent_steps, self.overrides)
+
+    def __call__(self) -> str:
+        run_dir = self.cell.run_dir(self.root)
+        if running_marker(run_dir) is not None:
+            return f"{self.cell.name}: already running elsewhere, skipped"
+        if cell_state(self.cell, self.root, self.scale, self.agent_steps).status == "done":
+            return f"{self.cell.name}: done"
+        if last_checkpoint(run_dir) is None and run_dir.exists():
+            # Started before but killed before its first checkpoint: nothing to resume; keep its logs aside.
+            stale = run_dir.with_name(f"{run_dir.name}.stale-{time.strftime('%Y%m%d-%H%M%S')}")
+            shutil.move(str(run_dir), stale)
+            log.warning("%s had no checkpoint; moved to %s and starting fresh", self.cell.name, stale)
+        write_marker(run_dir, job=os.environ.get("SUBMITIT_JOB_ID") or os.environ.get("SLURM_JOB_ID"))
+        try:
+            _run_logged(self.command(), Path(self.root) / "logs" / f"{self.cell.name.replace('/', '_')}.log",
+                        self.nice)
+        finally:
+            clear_marker(run_dir)
+        return f"{self.cell.name}: done"
+
+
+@dataclass
+class VIPJob(submitit.helpers.Checkpointable):
+    """The in-domain VIP weights a task's VIP configurations need (trained once per sweep root)."""
+
+    task: str
+    root: Path
+    nice: int = 0
+
+    def __call__(self) -> str:
+        if not vip_ready(self.root, self.task):
+            out = vip_dir(self.root, self.task)
+            _run_logged(vip_command(self.task, self.root), Path(self.root) / "logs" / f"vip_{self.task}.log",
+                        self.nice)
+            if not vip_ready(self.root, self.task):
+                raise RuntimeError(f"VIP training for {self.task} finished without weights in {out}")
+        return f"vip/{self.task}: ready"
+
+
+@dataclass
+class SlurmOptions:
+    partition: str | None = None
+    gpus_per_node: int = 1
+    cpus_per_task: int = 8
+    time_min: int = 24 * 60
+    mem_gb: int = 64
+    account: str | None = None
+    extra: dict = field(default_factory=dict)
+
+
+def make_executor(cluster: str, folder: Path, slurm: SlurmOptions | None = None, max_parallel: int = 2):
+    """submitit's executor for `local` (processes on this machine) or `slurm`."""
+    folder = Path(folder)
+    if cluster == "local":
+        ex = submitit.LocalExecutor(folder=folder)
+        ex.update_parameters(timeout_min=7 * 24 * 60)  # no wall-clock limit of our own: jobs resume anyway
+        return ex
+    if cluster == "slurm":
+        s = slurm or SlurmOptions()
+        ex = submitit.SlurmExecutor(folder=folder, max_num_timeout=100)  # requeue on time-out, resuming each time
+        params = dict(time=s.time_min, gpus_per_node=s.gpus_per_node, cpus_per_task=s.cpus_per_task,
+                      mem=f"{s.mem_gb}GB", array_parallelism=max_parallel, signal_delay_s=120)
+        if s.partition:
+            params["partition"] = s.partition
+        if s.account:
+            params["account"] = s.account
+        if s.extra:
+            params["additional_parameters"] = dict(s.extra)
+        ex.update_parameters(**params)
+        return ex
+    raise ValueError(f"Unknown cluster {cluster!r}; choose local or slurm.")
+
+
+def run_local(jobs: list, executor, max_parallel: int, poll_s: float = 5.0, on_finish=None) -> list[str]:
+    """Submit `jobs` through submitit's local executor keeping at most max_parallel alive; VIP jobs come first and
+    a TrainJob waits until its task's VIP weights exist. Returns one line per job."""
+    pending, active, results = list(jobs), [], []
+    while pending or active:
+        for item in list(pending):
+            if len(active) >= max_parallel:
+                break
+            vip_busy = any(isinstance(j, VIPJob) for j, _ in active)
+            if isinstance(item, TrainJob) and item.cell_needs_vip_wait():
+                if not vip_busy and not any(isinstance(p, VIPJob) for p in pending):
+                    pending.remove(item)
+                    results.append(f"{item.cell.name}: skipped, no VIP weights for {item.cell.task}")
+                continue
+            pending.remove(item)
+            active.append((item, executor.submit(item)))
+        time.sleep(poll_s if active else 0)
+        for pair in list(active):
+            item, job = pair
+            if job.done():
+                active.remove(pair)
+                try:
+                    results.append(job.result())
+                except Exception as e:  # one failed cell must not stop the others; it is reported
+                    results.append(f"FAILED {getattr(item, 'cell', item)}: {str(e).splitlines()[-1][:300]}")
+                if on_finish is not None:
+                    on_finish(item)
+    return results
+
+
+def submit_slurm(jobs: list, executor) -> list:
+    """VIP jobs first; every cell as one job of an array (at most array_parallelism running), each requeued on
+    time-out. Cells whose VIP weights are still being trained depend on that job (afterok)."""
+    vip_jobs = {j.task: executor.submit(j) for j in jobs if isinstance(j, VIPJob)}
+    submitted = list(vip_jobs.values())
+    train_jobs = [j for j in jobs if isinstance(j, TrainJob)]
+    by_dep: dict[str | None, list[TrainJob]] = {}
+    for j in train_jobs:
+        dep = vip_jobs.get(j.cell.task)
+        by_dep.setdefault(dep.job_id if dep is not None and j.cell_needs_vip_wait() else None, []).append(j)
+    base_extra = dict(executor.parameters.get("additional_parameters") or {})
+    for dep, group in by_dep.items():
+        extra = dict(base_extra, **({"dependency": f"afterok:{dep}"} if dep else {}))
+        executor.update_parameters(additional_parameters=extra)
+        with executor.batch():
+            batch = [executor.submit(j) for j in group]
+        submitted += batch
+    return submitted
