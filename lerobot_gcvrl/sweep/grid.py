@@ -30,7 +30,8 @@ LABELS = {
 SCALES = {"cpu": "_cpu", "paper": ""}  # configs/<task>/<config><suffix>.json
 DEFAULT_ROOT = Path(os.environ.get("LEROBOT_GCVRL_SWEEP_ROOT", Path.home() / "lerobot_gcvrl_sweeps"))
 REPO_ROOT = Path(__file__).resolve().parents[2]
-MARKER = ".sweep_job.json"  # written by a running job: pid + host
+CONFIG_DIR = REPO_ROOT / "configs"  # configs/<task>/<config><suffix>.json
+MARKER = ".job.json"  # .seed_<n>.job.json beside a run's folder while a job runs it: pid + host
 
 
 @dataclass(frozen=True)
@@ -57,21 +58,21 @@ def make_grid(tasks, configs, seeds) -> list[Cell]:
     return [Cell(t, c, int(s)) for t in tasks for c in configs for s in seeds]
 
 
-def config_file(cell: Cell, scale: str, repo: Path = REPO_ROOT) -> Path:
+def config_file(cell: Cell, scale: str, config_dir: Path = CONFIG_DIR) -> Path:
     if scale not in SCALES:
         raise ValueError(f"Unknown scale {scale!r}; choose from {list(SCALES)}.")
-    path = Path(repo) / "configs" / cell.task / f"{cell.config}{SCALES[scale]}.json"
+    path = Path(config_dir) / cell.task / f"{cell.config}{SCALES[scale]}.json"
     if not path.is_file():
         raise FileNotFoundError(f"{path} not found (configs/make_configs.py writes the configuration files).")
     return path
 
 
-def read_config(cell: Cell, scale: str, repo: Path = REPO_ROOT) -> dict:
-    return json.loads(config_file(cell, scale, repo).read_text())
+def read_config(cell: Cell, scale: str, config_dir: Path = CONFIG_DIR) -> dict:
+    return json.loads(config_file(cell, scale, config_dir).read_text())
 
 
-def uses_vip(cell: Cell, scale: str, repo: Path = REPO_ROOT) -> bool:
-    return bool(read_config(cell, scale, repo)["online"].get("use_vip_reward", True))
+def uses_vip(cell: Cell, scale: str, config_dir: Path = CONFIG_DIR) -> bool:
+    return bool(read_config(cell, scale, config_dir)["online"].get("use_vip_reward", True))
 
 
 def vip_dir(root: Path, task: str) -> Path:
@@ -111,9 +112,14 @@ def _pid_alive(pid: int) -> bool:
     return True
 
 
+def marker_path(run_dir: Path) -> Path:
+    """Beside the run's folder, not in it: lerobot-train refuses to start fresh in an existing output_dir."""
+    return Path(run_dir).parent / f".{Path(run_dir).name}{MARKER}"
+
+
 def running_marker(run_dir: Path) -> dict | None:
     """The marker of a job running now on this host (a stale marker of a killed job is ignored)."""
-    path = Path(run_dir) / MARKER
+    path = marker_path(run_dir)
     try:
         marker = json.loads(path.read_text())
     except (OSError, ValueError):
@@ -124,16 +130,16 @@ def running_marker(run_dir: Path) -> dict | None:
 
 
 def write_marker(run_dir: Path, **extra) -> Path:
-    run_dir = Path(run_dir)
-    run_dir.mkdir(parents=True, exist_ok=True)
-    tmp = run_dir / f".{MARKER}.tmp"
+    path = marker_path(run_dir)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    tmp = path.with_name(f"{path.name}.tmp")
     tmp.write_text(json.dumps({"pid": os.getpid(), "host": socket.gethostname(), **extra}))
-    tmp.replace(run_dir / MARKER)
-    return run_dir / MARKER
+    tmp.replace(path)
+    return path
 
 
 def clear_marker(run_dir: Path) -> None:
-    (Path(run_dir) / MARKER).unlink(missing_ok=True)
+    marker_path(run_dir).unlink(missing_ok=True)
 
 
 def last_eval(run_dir: Path) -> dict | None:
@@ -154,14 +160,14 @@ class CellState:
     last_success: float | None = None
 
 
-def target_steps(cell: Cell, scale: str, agent_steps: int | None, repo: Path = REPO_ROOT) -> int:
-    return int(agent_steps or read_config(cell, scale, repo)["online"]["agent_steps"])
+def target_steps(cell: Cell, scale: str, agent_steps: int | None, config_dir: Path = CONFIG_DIR) -> int:
+    return int(agent_steps or read_config(cell, scale, config_dir)["online"]["agent_steps"])
 
 
 def cell_state(cell: Cell, root: Path, scale: str, agent_steps: int | None = None,
-               repo: Path = REPO_ROOT) -> CellState:
+               config_dir: Path = CONFIG_DIR) -> CellState:
     run_dir = cell.run_dir(root)
-    target = target_steps(cell, scale, agent_steps, repo)
+    target = target_steps(cell, scale, agent_steps, config_dir)
     step = checkpoint_step(run_dir)
     ev = last_eval(run_dir)
     extra = dict(last_eval_step=int(ev["step"]) if ev else None,
@@ -177,7 +183,7 @@ def cell_state(cell: Cell, root: Path, scale: str, agent_steps: int | None = Non
 
 # ---------------------------------------------------------------------------------------------- commands
 def train_command(cell: Cell, root: Path, scale: str, agent_steps: int | None = None,
-                  overrides: tuple[str, ...] = (), repo: Path = REPO_ROOT) -> list[str]:
+                  overrides: tuple[str, ...] = (), config_dir: Path = CONFIG_DIR) -> list[str]:
     """The lerobot-gcvrl-train command for this cell now: resume from the last checkpoint (with its buffer) if there
     is one, else a fresh start from configs/. `overrides` ("online.eval_episodes=5") apply to fresh starts only; a
     resumed run keeps its stored config except the budget."""
@@ -187,9 +193,9 @@ def train_command(cell: Cell, root: Path, scale: str, agent_steps: int | None = 
     if ckpt is not None:
         cmd += [f"--config_path={ckpt / 'train_config.json'}", "--resume=true"]
     else:
-        cmd += [f"--config_path={config_file(cell, scale, repo)}", f"--seed={cell.seed}", f"--output_dir={run_dir}",
-                f"--job_name={cell.task}_{cell.config}_s{cell.seed}"]
-        if uses_vip(cell, scale, repo):
+        cmd += [f"--config_path={config_file(cell, scale, config_dir)}", f"--seed={cell.seed}",
+                f"--output_dir={run_dir}", f"--job_name={cell.task}_{cell.config}_s{cell.seed}"]
+        if uses_vip(cell, scale, config_dir):
             cmd.append(f"--online.vip_path={vip_dir(root, cell.task)}")
         cmd += [f"--{o}" for o in overrides]
     if agent_steps is not None:

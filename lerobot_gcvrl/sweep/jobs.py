@@ -17,7 +17,7 @@ from pathlib import Path
 
 import submitit
 
-from lerobot_gcvrl.sweep.grid import (REPO_ROOT, Cell, cell_state, clear_marker, last_checkpoint, running_marker,
+from lerobot_gcvrl.sweep.grid import (CONFIG_DIR, REPO_ROOT, Cell, cell_state, clear_marker, last_checkpoint, running_marker,
                                       train_command, uses_vip, vip_command, vip_dir, vip_ready,
                                       write_marker)
 
@@ -37,7 +37,8 @@ def _run_logged(cmd: list[str], log_file: Path, nice: int) -> None:
         rc = subprocess.run(cmd, stdout=f, stderr=subprocess.STDOUT, cwd=REPO_ROOT,
                             env={**os.environ, **JOB_ENV}).returncode
     if rc != 0:
-        raise RuntimeError(f"{cmd[0] if not nice else cmd[3]} ... exited with {rc}; see {log_file}")
+        tail = log_file.read_text(errors="replace").strip().splitlines()[-1:] or [""]
+        raise RuntimeError(f"exited with {rc} ({tail[0][:300]}); full log: {log_file}")
 
 
 @dataclass
@@ -50,20 +51,21 @@ class TrainJob(submitit.helpers.Checkpointable):
     agent_steps: int | None = None
     overrides: tuple[str, ...] = ()
     nice: int = 0
+    config_dir: Path = CONFIG_DIR
 
     def cell_needs_vip_wait(self) -> bool:
         """A fresh VIP cell cannot start before its task's VIP weights exist (a resumed one has them already)."""
-        return (last_checkpoint(self.cell.run_dir(self.root)) is None and uses_vip(self.cell, self.scale)
+        return (last_checkpoint(self.cell.run_dir(self.root)) is None and uses_vip(self.cell, self.scale, self.config_dir)
                 and not vip_ready(self.root, self.cell.task))
 
     def command(self) -> list[str]:
-        return train_command(self.cell, self.root, self.scale, self.agent_steps, self.overrides)
+        return train_command(self.cell, self.root, self.scale, self.agent_steps, self.overrides, self.config_dir)
 
     def __call__(self) -> str:
         run_dir = self.cell.run_dir(self.root)
         if running_marker(run_dir) is not None:
             return f"{self.cell.name}: already running elsewhere, skipped"
-        if cell_state(self.cell, self.root, self.scale, self.agent_steps).status == "done":
+        if cell_state(self.cell, self.root, self.scale, self.agent_steps, self.config_dir).status == "done":
             return f"{self.cell.name}: done"
         if last_checkpoint(run_dir) is None and run_dir.exists():
             # Started before but killed before its first checkpoint: nothing to resume; keep its logs aside.
@@ -155,7 +157,9 @@ def run_local(jobs: list, executor, max_parallel: int, poll_s: float = 5.0, on_f
                 try:
                     results.append(job.result())
                 except Exception as e:  # one failed cell must not stop the others; it is reported
-                    results.append(f"FAILED {getattr(item, 'cell', item)}: {str(e).splitlines()[-1][:300]}")
+                    lines = [ln for ln in str(e).splitlines() if "exited with" in ln] or str(e).splitlines()[-1:]
+                    name = item.cell.name if isinstance(item, TrainJob) else f"vip/{item.task}"
+                    results.append(f"FAILED {name}: {lines[0].strip()[:400]}")
                 if on_finish is not None:
                     on_finish(item)
     return results
