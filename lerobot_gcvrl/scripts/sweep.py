@@ -21,7 +21,7 @@ import sys
 from pathlib import Path
 
 from lerobot_gcvrl.sweep.gather import gather, load_results, plot_fig3, write_table
-from lerobot_gcvrl.sweep.grid import (CONFIGS, DEFAULT_ROOT, TASKS, cell_state, make_grid, target_steps, uses_vip,
+from lerobot_gcvrl.sweep.grid import (CONFIG_DIR, CONFIGS, DEFAULT_ROOT, TASKS, cell_state, make_grid, target_steps, uses_vip,
                                       vip_command, vip_ready)
 from lerobot_gcvrl.sweep.jobs import SlurmOptions, TrainJob, VIPJob, make_executor, run_local, submit_slurm
 
@@ -41,6 +41,8 @@ def _grid_args(p: argparse.ArgumentParser) -> None:
     p.add_argument("--scale", choices=("cpu", "paper"), default="cpu",
                    help="configs/<task>/<config>_cpu.json (default) or the paper-scale <config>.json")
     p.add_argument("--agent-steps", type=int, default=None, help="budget per run (default: the config's)")
+    p.add_argument("--config-dir", type=Path, default=CONFIG_DIR,
+                   help="folder of <task>/<config>[_cpu].json files (default: the repo's configs/)")
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -77,7 +79,7 @@ def _root(args) -> Path:
 
 def _states(args, root):
     cells = make_grid(args.tasks, args.configs, args.seeds)
-    return cells, {c: cell_state(c, root, args.scale, args.agent_steps) for c in cells}
+    return cells, {c: cell_state(c, root, args.scale, args.agent_steps, args.config_dir) for c in cells}
 
 
 def cmd_status(args) -> int:
@@ -101,9 +103,9 @@ def cmd_run(args) -> int:
     todo = [c for c in cells if states[c].status in ("new", "resumable")]
     overrides = tuple(o.removeprefix("--") for o in args.override)
     jobs = [VIPJob(t, root, args.nice) for t in dict.fromkeys(c.task for c in todo)
-            if not vip_ready(root, t) and any(uses_vip(c, args.scale) and states[c].status == "new"
+            if not vip_ready(root, t) and any(uses_vip(c, args.scale, args.config_dir) and states[c].status == "new"
                                               for c in todo if c.task == t)]
-    jobs += [TrainJob(c, root, args.scale, args.agent_steps, overrides, args.nice) for c in todo]
+    jobs += [TrainJob(c, root, args.scale, args.agent_steps, overrides, args.nice, args.config_dir) for c in todo]
     print(f"sweep root: {root}; {len(cells)} cells: " + ", ".join(
         f"{k} {sum(s.status == k for s in states.values())}" for k in ("done", "running", "resumable", "new")))
     for j in jobs:
@@ -134,7 +136,7 @@ def _gather(args, root: Path, out: Path | None = None) -> list[Path]:
     cells, states = _states(args, root)
     written = gather(cells, states, root, out)
     results = load_results(out)
-    budgets = {t: target_steps(next(c for c in cells if c.task == t), args.scale, args.agent_steps)
+    budgets = {t: target_steps(next(c for c in cells if c.task == t), args.scale, args.agent_steps, args.config_dir)
                for t in dict.fromkeys(c.task for c in cells)}
     if results:
         plot_fig3(results, out / "fig3.png", title=f"Fig. 3 at {args.scale} scale")
