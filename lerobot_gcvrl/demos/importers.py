@@ -7,9 +7,14 @@ Dict check wants the exact key set: hammer's `target_pos` must go), then the fra
 Rewards and success flags are recomputed from the restored states with the env's success test.
 
 - MoDem (`--format modem`): a folder of torch `.pt` dicts (frames, states, actions, rewards, infos) recorded at
-  action repeat 2, as MoDem releases them. `infos[i]['env_state']` is aligned with frame i when there is one info
-  per frame; with one info per action it is the state after action i (detected by comparing with `states`), and
-  frame 0 is the reset state (the model's initial qpos/qvel with the episode's randomised body).
+  action repeat 2, as MoDem releases them. They are loaded with torch's weights-only unpickler allowing numeric numpy
+  arrays and nothing else (a file needing any other class or function is refused before it runs). MoDem's mj_envs
+  v0 step records `env_state` *before* simulating and its wrapper steps twice per agent step, returning the second
+  step's info: `infos[t]['env_state']` is the state after the first physics sub-step of action t. Frame t+1 is made
+  by restoring it and simulating the second sub-step with a_t, and checked against the file's own `states` (the
+  v0 observation of every frame); a file that fails the check is refused (`modem_alignment='warn'` imports it
+  anyway, loudly). Frame 0 is the env's reset pose with the episode's randomised body, with the joint angles of
+  `states[0]` where they differ (with a warning).
 - Minari D4RL (`--format minari`): an hdf5 file (`main_data.hdf5`) with groups `episode_<k>` holding `actions`
   and the per-step state under `infos/state/<key>` (or `state/<key>`), one row per observation. These were recorded
   at action repeat 1; `frame_step` (default 2) keeps every 2nd state and the first action of each pair so the
@@ -49,6 +54,8 @@ class ImportConfig:
     success_threshold: str = "modem"
     max_episodes: int | None = None
     frame_step: int = 2  # minari only: env steps per agent step
+    modem_alignment: str = "check"  # modem only: "check" refuses files that fail the alignment check, "warn" imports them
+    modem_tolerance: float = 1e-3  # modem only: max position error (rad / m) of the alignment check
     vcodec: str = "libsvtav1"
 
 
@@ -87,6 +94,16 @@ class _Renderer:
         state["qpos"], state["qvel"] = np.array(sim.init_qpos, float), np.array(sim.init_qvel, float)
         return state
 
+    def observation(self) -> np.ndarray:
+        """The inner env's (mj_envs v0 layout) observation of the current state."""
+        return np.asarray(self.env.sim._get_obs(), dtype=np.float64)
+
+    def step_inner(self, action: np.ndarray) -> np.ndarray:
+        """One inner env step (one physics sub-step of an agent step: frame_skip 5); its observation, computed
+        right after mj_step as mj_envs v0 computes it."""
+        obs, *_ = self.env.sim.step(action)
+        return np.asarray(obs, dtype=np.float64)
+
     def frame(self) -> dict:
         return {"image": self.camera.render(self.env.data), "state": self.env.proprioception(),
                 "sim_state": self.env.get_sim_state(),
@@ -116,44 +133,199 @@ class _Renderer:
 
 
 # ------------------------------------------------------------------------------------------------ MoDem
-def _modem_qpos_slice(task: str, qpos: np.ndarray) -> np.ndarray:
-    """The part of qpos that starts MoDem's `states` vector (door obs[:27] = qpos[1:28], others qpos[:-6])."""
-    return qpos[1:-2] if task == "door" else qpos[:-6]
+class UnsafeDemoFileError(ValueError):
+    """A demo file needs more than plain data (numpy arrays, lists, dicts, numbers, strings) to load."""
 
 
-def _modem_states(task: str, demo: dict, renderer: _Renderer) -> list[dict]:
-    infos, n = demo["infos"], len(demo["actions"])
-    env_states = [dict(i["env_state"]) for i in infos]
-    if len(env_states) == n + 1:
-        return env_states
-    if len(env_states) != n:
-        raise ValueError(f"MoDem demo has {len(env_states)} infos for {n} actions; expected {n} or {n + 1}.")
-    obs = np.asarray(demo.get("states", []), dtype=np.float64)
-    if len(obs) >= 2:
-        q0 = _modem_qpos_slice(task, np.asarray(env_states[0]["qpos"], float))
-        k = len(q0)
-        pre = np.allclose(q0, obs[0][:k], atol=1e-6)
-        post = np.allclose(q0, obs[1][:k], atol=1e-6)
-        if pre and not post:  # infos[i] is the state of frame i: the state after the last action is missing
-            log.warning("MoDem infos align with frames; the last action's outcome uses the last state.")
-            return env_states + [env_states[-1]]
-    # One info per action, the state after it: frame 0 is the reset state.
-    return [renderer.reset_state(env_states[0])] + env_states
+class ModemAlignmentError(ValueError):
+    """A MoDem file's env_states do not reproduce its own per-frame observations as MoDem records them."""
+
+
+# Module paths numpy's array/scalar reconstructors are pickled under: numpy 1.x (MoDem's files) and numpy 2.x.
+_NUMPY_CORE_MODULES = ("numpy.core.multiarray", "numpy._core.multiarray")
+# dtypes a demo array may have; object, string and void arrays are refused.
+_NUMPY_DTYPES = (np.bool_, np.int8, np.int16, np.int32, np.int64, np.uint8, np.uint16, np.uint32, np.uint64,
+                 np.float16, np.float32, np.float64)
+
+
+def _numpy_safe_globals() -> list:
+    """Exactly what unpickling numeric numpy arrays and scalars needs: the array and scalar reconstructors (under
+    numpy 1.x's and 2.x's module names), ndarray, dtype and the numeric dtype classes."""
+    try:
+        from numpy._core import multiarray
+    except ImportError:  # numpy < 2
+        from numpy.core import multiarray
+    out: list = [np.ndarray, np.dtype, *(type(np.dtype(t)) for t in _NUMPY_DTYPES)]
+    for module in _NUMPY_CORE_MODULES:
+        out += [(multiarray._reconstruct, f"{module}._reconstruct"), (multiarray.scalar, f"{module}.scalar")]
+    return out
+
+
+def _allowed_global_names() -> set[str]:
+    names = set()
+    for g in _numpy_safe_globals():
+        names.add(g[1] if isinstance(g, tuple) else f"{g.__module__}.{g.__qualname__}")
+    return names
+
+
+def load_modem_file(path) -> dict:
+    """Load a MoDem .pt demo with torch's weights-only unpickler, allowing numpy's numeric arrays and nothing else.
+
+    A file that needs any other class or function (which an ordinary pickle would import and call) is refused with
+    UnsafeDemoFileError before any of it runs.
+    """
+    import pickle
+
+    import torch
+
+    if not hasattr(torch.serialization, "safe_globals"):
+        raise RuntimeError("Loading MoDem demos safely needs torch >= 2.5 (torch.serialization.safe_globals).")
+    path = Path(path)
+    try:
+        with torch.serialization.safe_globals(_numpy_safe_globals()):
+            demo = torch.load(path, map_location="cpu", weights_only=True)
+    except pickle.UnpicklingError:
+        try:
+            needed = torch.serialization.get_unsafe_globals_in_checkpoint(path)  # scans the pickle, runs nothing
+        except Exception as exc:  # noqa: BLE001 - no pickle to scan: not a torch file at all
+            raise ValueError(f"{path} is not a readable torch .pt file ({type(exc).__name__}: {exc}).") from None
+        refused = sorted(set(needed) - _allowed_global_names()) or ["(a type that may not be rebuilt)"]
+        raise UnsafeDemoFileError(
+            f"Refused to load {path}: it needs {', '.join(refused)}, which a MoDem demo file does not contain. "
+            "Only dicts, lists, numbers, strings and numeric numpy arrays are loaded; anything else could run code "
+            "when unpickled. Re-save the demo as plain data (numpy arrays in dicts and lists)."
+        ) from None
+    except (RuntimeError, EOFError, OSError) as exc:
+        raise ValueError(f"{path} is not a readable torch .pt file: {exc}") from None
+    if not isinstance(demo, dict) or not {"actions", "infos"} <= set(demo):
+        keys = sorted(demo) if isinstance(demo, dict) else type(demo).__name__
+        raise ValueError(f"{path} is not a MoDem demo: expected a dict with 'actions', 'infos' and 'states', "
+                         f"got {keys}.")
+    return demo
+
+
+def _modem_position_columns(task: str) -> np.ndarray:
+    """Columns of an mj_envs v0 observation that are positions (joint angles, object position/orientation).
+
+    Velocities and contact sensors are left out: they differ most between MuJoCo versions and add nothing to the
+    alignment test. door: qpos[1:] (arm, hand, latch, hinge); hammer: qpos[:27] and the hammer's position; pen:
+    qpos[:24], the pen's position and axis.
+    """
+    cols = {"door": np.arange(29), "hammer": np.r_[0:27, 36:39], "pen": np.r_[0:27, 33:36]}
+    return cols[task]
+
+
+def _modem_check_alignment(residual: np.ndarray, alternatives: dict[str, np.ndarray], cfg: ImportConfig,
+                           name: str) -> None:
+    worst = float(residual.max())
+    if worst <= cfg.modem_tolerance:
+        log.info("%s: MoDem alignment verified (max position error %.2e over %d frames).", name, worst,
+                 len(residual))
+        return
+    alt = "; ".join(f"{k}: max {v.max():.2e}, median {np.median(v):.2e}" for k, v in alternatives.items())
+    msg = (f"{name}: the MoDem alignment check failed. Restoring infos[t]['env_state'] (MoDem records it after the "
+           "first of the 2 physics sub-steps of action t) and simulating the second sub-step does not reproduce "
+           f"the file's own states[t+1]: max position error {worst:.2e} at agent step {int(residual.argmax())}, "
+           f"median {np.median(residual):.2e} (tolerance {cfg.modem_tolerance:g}). For comparison, {alt}. The "
+           "file was recorded another way or with a different simulator.")
+    if cfg.modem_alignment == "warn":
+        log.warning("%s Importing with MoDem's alignment anyway (modem_alignment='warn'): frames and success "
+                    "flags may be off by a sub-step.", msg)
+        return
+    raise ModemAlignmentError(msg + " Pass --modem-alignment warn (ImportConfig.modem_alignment='warn') to import "
+                              "it with MoDem's alignment anyway, or --modem-tolerance to loosen the check.")
+
+
+def _modem_frame0(task: str, first: dict, obs0: np.ndarray | None, renderer: _Renderer, tolerance: float,
+                  name: str) -> dict:
+    """Frame 0: the env's reset pose (initial qpos/qvel) with the episode's randomised body; where the file's reset
+    observation shows other joint angles, those are used (velocities stay at the reset's)."""
+    state = renderer.reset_state(first)
+    if obs0 is None:
+        return state
+    cols = _modem_position_columns(task)
+    renderer.restore(state)
+    before = np.abs(renderer.observation()[cols] - obs0[cols])
+    if before.max() <= tolerance:
+        return state
+    qpos = state["qpos"]
+    if task == "door":
+        qpos[1:] = np.r_[obs0[:27], obs0[28], obs0[27]]  # obs: qpos[1:-2], latch (qpos[-1]), hinge (qpos[-2])
+    else:
+        k = 27 if task == "hammer" else 24
+        qpos[:k] = obs0[:k]
+    renderer.restore(state)
+    after = np.abs(renderer.observation()[cols] - obs0[cols])
+    log.warning("%s: frame 0 is not the env's reset pose (max difference %.3g in observation column %d); used the "
+                "file's joint angles from states[0] with zero velocities (remaining difference %.2e).", name,
+                before.max(), int(cols[before.argmax()]), after.max())
+    return state
+
+
+def _modem_states(task: str, demo: dict, renderer: _Renderer, cfg: ImportConfig, name: str = "demo") -> list[dict]:
+    """The T+1 frame states of a MoDem demo: frame 0 and the state after each of its T actions.
+
+    MoDem's mj_envs v0 step records `env_state = get_env_state()` *before* simulating, and its Adroit wrapper calls
+    step twice per agent step (action repeat 2) and returns the second call's info. So infos[t]['env_state'] is the
+    state after the first physics sub-step of action t: restoring it and simulating the second sub-step with a_t
+    gives frame t+1. That is checked against the file's own `states` (mj_envs v0 observations, one per frame).
+    """
+    infos, actions = demo["infos"], np.asarray(demo["actions"], np.float64)
+    n = len(actions)
+    if len(infos) != n:
+        raise ValueError(f"{name}: {len(infos)} infos for {n} actions; MoDem files hold one info per action.")
+    if n == 0:
+        raise ValueError(f"{name} holds no actions.")
+    mid = [clean_env_state(task, i["env_state"]) for i in infos]
+    obs = demo.get("states")
+    obs = None if obs is None else np.asarray(obs, dtype=np.float64)
+    if obs is not None and (obs.ndim != 2 or len(obs) != n + 1):
+        shape = obs.shape
+        obs = None
+        problem = f"`states` has shape {shape}; expected one observation per frame ({n + 1} rows)"
+    else:
+        problem = "it has no `states` (per-frame observations)"
+    if obs is None:
+        if cfg.modem_alignment != "warn":
+            raise ModemAlignmentError(f"{name}: cannot verify the MoDem alignment: {problem}. Pass --modem-alignment "
+                                      "warn to import it unverified.")
+        log.warning("%s: %s; importing with MoDem's alignment unverified.", name, problem)
+
+    states = [_modem_frame0(task, mid[0], None if obs is None else obs[0], renderer, cfg.modem_tolerance, name)]
+    simulated = []
+    for t in range(n):
+        renderer.restore(mid[t])
+        simulated.append(renderer.step_inner(np.clip(actions[t], -1.0, 1.0)))  # the second sub-step
+        states.append(renderer.env.sim.get_env_state())
+    if obs is not None:
+        cols = _modem_position_columns(task)
+        residual = np.abs(np.stack(simulated)[:, cols] - obs[1:, cols]).max(axis=1)
+        alternatives = {
+            "infos[t] taken as the state after action t": _obs_residual(task, mid, obs[1:], renderer, cols),
+            "infos[t] taken as frame t": _obs_residual(task, mid, obs[:-1], renderer, cols),
+        }
+        _modem_check_alignment(residual, alternatives, cfg, name)
+    return states
+
+
+def _obs_residual(task, env_states, obs, renderer, cols) -> np.ndarray:
+    out = []
+    for s, o in zip(env_states, obs):
+        renderer.restore(s)
+        out.append(np.abs(renderer.observation()[cols] - o[cols]).max())
+    return np.array(out)
 
 
 def import_modem(cfg: ImportConfig, renderer: _Renderer) -> list[Episode]:
-    import torch
-
     source = Path(cfg.source)
     files = sorted(source.glob("*.pt"), key=lambda p: (len(p.stem), p.stem)) if source.is_dir() else [source]
     if not files:
         raise FileNotFoundError(f"No MoDem .pt demo files in {source}.")
     episodes = []
     for path in files[: cfg.max_episodes]:
-        # MoDem's files hold numpy arrays and python lists, which torch's weights_only loader refuses.
-        demo = torch.load(path, map_location="cpu", weights_only=False)
+        demo = load_modem_file(path)
         actions = np.asarray(demo["actions"], np.float32)
-        states = _modem_states(cfg.task, demo, renderer)
+        states = _modem_states(cfg.task, demo, renderer, cfg, name=path.name)
         episodes.append(renderer.episode(states, actions, {"source": "modem", "file": path.name}))
     return episodes
 
@@ -205,6 +377,10 @@ def import_demos(cfg: ImportConfig) -> Path:
         raise ValueError(f"Unknown task {cfg.task!r}; choose one of {sorted(ENV_STATE_KEYS)}.")
     if cfg.frame_step < 1:
         raise ValueError("frame_step must be >= 1.")
+    if cfg.modem_alignment not in ("check", "warn"):
+        raise ValueError(f"modem_alignment must be 'check' or 'warn', got {cfg.modem_alignment!r}.")
+    if not cfg.modem_tolerance > 0:
+        raise ValueError(f"modem_tolerance must be > 0, got {cfg.modem_tolerance!r}.")
     renderer = _Renderer(cfg)
     try:
         episodes = IMPORTERS[cfg.format](cfg, renderer)

@@ -1,5 +1,8 @@
 """Convert MoDem (.pt) or Minari D4RL (hdf5) Adroit demos into our LeRobotDataset layout, re-rendering each frame.
 
+MoDem files are loaded without running any code they contain (numeric numpy arrays only) and their alignment is
+verified against their own observations (see lerobot_gcvrl.demos.importers).
+
     lerobot-gcvrl-import-demos --format modem --task door --source demonstrations/door --root outputs/modem_door
     lerobot-gcvrl-import-demos --format minari --task pen --source main_data.hdf5 --root outputs/minari_pen \
         --max-episodes 5
@@ -26,6 +29,11 @@ def parse_args(argv: list[str] | None = None) -> ImportConfig:
     p.add_argument("--success-threshold", choices=["modem", "gymnasium"], default="modem")
     p.add_argument("--max-episodes", type=int, default=None)
     p.add_argument("--frame-step", type=int, default=2, help="minari: env steps per agent step (action repeat)")
+    p.add_argument("--modem-alignment", choices=["check", "warn"], default="check",
+                   help="modem: refuse files whose env_states fail to reproduce their own observations (check), or "
+                        "import them anyway with a warning (warn)")
+    p.add_argument("--modem-tolerance", type=float, default=1e-3,
+                   help="modem: max position error (rad / m) of the alignment check")
     p.add_argument("--vcodec", default="libsvtav1")
     a = p.parse_args(argv)
     return ImportConfig(**vars(a))
