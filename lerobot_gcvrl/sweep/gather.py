@@ -102,14 +102,16 @@ class CellStats:
     final: tuple[float, float]
     half: tuple[float, float]
     auc: tuple[float, float]
+    finals: list[float]  # per seed
 
 
 def cell_stats(curves: list[Curve], budget: int) -> CellStats | None:
     done = [c for c in curves if c.finished]
     if not done:
         return None
-    return CellStats(len(done), mean_ci([value_at(c, budget) for c in done]),
-                     mean_ci([value_at(c, budget // 2) for c in done]), mean_ci([auc(c, budget) for c in done]))
+    finals = [value_at(c, budget) for c in done]
+    return CellStats(len(done), mean_ci(finals), mean_ci([value_at(c, budget // 2) for c in done]),
+                     mean_ci([auc(c, budget) for c in done]), finals)
 
 
 def plot_fig3(results: dict[tuple[str, str], list[Curve]], out_png: Path, title: str = "") -> Path:
@@ -150,13 +152,15 @@ def _fmt(ms: tuple[float, float]) -> str:
 
 def findings(stats: dict[tuple[str, str], CellStats]) -> list[tuple[str, str, str]]:
     """The paper's five findings with our verdict: (finding, verdict, evidence). Verdicts use final success (mean
-    over >= 2 finished seeds); a difference counts when the CIs of the two means do not overlap."""
+    over >= 2 finished seeds). With 2-4 seeds a t-interval is too wide to separate anything (t = 12.7 for 2), so a
+    difference counts when the means differ by >= 20 points and every seed of one is above every seed of the
+    other."""
     def get(task, config):
         s = stats.get((task, config))
         return s if s is not None and s.n >= 2 else None
 
     def apart(hi: CellStats, lo: CellStats) -> bool:
-        return hi.final[0] - hi.final[1] > lo.final[0] + lo.final[1]
+        return hi.final[0] - lo.final[0] >= 20 and min(hi.finals) > max(lo.finals)
 
     def ev(task, config):
         s = stats.get((task, config))

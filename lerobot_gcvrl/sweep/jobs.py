@@ -120,7 +120,7 @@ def make_executor(cluster: str, folder: Path, slurm: SlurmOptions | None = None,
     if cluster == "slurm":
         s = slurm or SlurmOptions()
         ex = submitit.SlurmExecutor(folder=folder, max_num_timeout=100)  # requeue on time-out, resuming each time
-        params = dict(time=s.time_min, gpus_per_node=s.gpus_per_node, cpus_per_task=s.cpus_per_task,
+        params = dict(job_name="lerobot-gcvrl-sweep", time=s.time_min, gpus_per_node=s.gpus_per_node, cpus_per_task=s.cpus_per_task,
                       mem=f"{s.mem_gb}GB", array_parallelism=max_parallel, signal_delay_s=120)
         if s.partition:
             params["partition"] = s.partition

@@ -1,0 +1,190 @@
+"""lerobot-gcvrl-sweep: the grid through submitit's local executor for real (tiny runs, a kill and a resume), the
+SLURM submission through submitit's own mocked SLURM, and Fig. 3's statistics."""
+
+from __future__ import annotations
+
+import csv
+import json
+import os
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from lerobot_gcvrl.scripts.sweep import main as sweep_main
+from lerobot_gcvrl.sweep.gather import Curve, auc, cell_stats, findings, load_results, mean_ci, plot_fig3, write_table
+from lerobot_gcvrl.sweep.grid import Cell, cell_state, checkpoint_step, make_grid, train_command
+from lerobot_gcvrl.sweep.jobs import SlurmOptions, TrainJob, VIPJob, make_executor, submit_slurm
+from tests.online.conftest import EPISODE_LENGTH, IMAGE_SIZE
+from tests.online.test_train_loop import TINY_POLICY
+
+TINY_STEPS = 4 * EPISODE_LENGTH
+
+
+def _tiny_config_dir(tmp_path: Path, dataset: Path) -> Path:
+    """configs/door/{a_sparse,b_bc}_cpu.json as make_configs writes them, shrunk to seconds per run."""
+    policy = {a.split("=")[0].removeprefix("--policy."): a.split("=")[1] for a in TINY_POLICY}
+    policy = {k: (int(v) if v.isdigit() else {"false": False, "true": True}.get(v, v)) for k, v in policy.items()}
+    for name, bc in (("a_sparse", False), ("b_bc", True)):
+        cfg = {
+            "job_name": f"door_{name}_cpu", "seed": 1, "batch_size": 4,
+            "dataset": {"repo_id": "local/tiny_door", "root": str(dataset)},
+            "env": {"type": "gcvrl_adroit", "task": "door", "image_size": IMAGE_SIZE,
+                    "episode_length": EPISODE_LENGTH},
+            "policy": policy,
+            "online": {"agent_steps": TINY_STEPS, "seed_steps": EPISODE_LENGTH, "bc_steps": 3,
+                       "eval_freq": 2 * EPISODE_LENGTH, "eval_episodes": 1, "eval_videos": 0,
+                       "save_freq": EPISODE_LENGTH, "bc_pretrain": bc, "use_vip_reward": False,
+                       "use_sparse_reward": True, "demo_schedule": "none", "vip_path": None},
+        }
+        path = tmp_path / "configs" / "door" / f"{name}_cpu.json"
+        path.parent.mkdir(parents=True, exist_ok=True)
+        path.write_text(json.dumps(cfg))
+    return tmp_path / "configs"
+
+
+def _sweep(args: list[str], **popen) -> subprocess.Popen:
+    env = {**os.environ, "OMP_NUM_THREADS": "1", "HF_HUB_OFFLINE": "1"}
+    return subprocess.Popen([sys.executable, "-m", "lerobot_gcvrl.scripts.sweep", *args], env=env,
+                            stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True, **popen)
+
+
+def test_dry_run_prints_vip_jobs_first_and_starts_nothing(tmp_path, capsys):
+    root = tmp_path / "sweep"
+    assert sweep_main(["run", "--root", str(root), "--tasks", "door", "hammer", "--configs", "a_sparse", "d_balanced",
+                       "--seeds", "1", "2", "--dry-run"]) == 0
+    lines = [ln for ln in capsys.readouterr().out.splitlines() if ln.startswith("  [")]
+    assert [ln.split("]")[0] for ln in lines[:2]] == ["  [vip door", "  [vip hammer"]
+    assert len(lines) == 2 + 8
+    d_lines = [ln for ln in lines if "d_balanced/seed" in ln]
+    assert all(f"--online.vip_path={root / 'vip'}" in ln for ln in d_lines)
+    assert not any("--online.vip_path" in ln for ln in lines if "a_sparse/seed" in ln)
+    assert "configs/hammer/d_balanced_cpu.json" in d_lines[-1] and "--seed=2" in d_lines[-1]
+    assert not (root / "runs").exists()
+
+
+def test_grid_rejects_unknown_names():
+    with pytest.raises(ValueError, match="Unknown configuration 'f_best'"):
+        make_grid(["door"], ["f_best"], [1])
+    with pytest.raises(ValueError, match="Unknown task 'relocate'"):
+        make_grid(["relocate"], ["a_sparse"], [1])
+
+
+def test_local_sweep_runs_the_grid_and_resumes_a_killed_job(tiny_door_dataset, tmp_path):
+    """2 configurations x 2 seeds through submitit's LocalExecutor; one job is killed -9 (with its sweep) after
+    its first checkpoint and the same command resumes it from that checkpoint; a third run has nothing to do."""
+    config_dir = _tiny_config_dir(tmp_path, tiny_door_dataset)
+    root = tmp_path / "sweep"
+    grid = ["--root", str(root), "--config-dir", str(config_dir), "--tasks", "door", "--configs", "a_sparse", "b_bc"]
+    victim = Cell("door", "b_bc", 1)
+
+    # 1. Only the victim, killed with its whole process tree once it has a checkpoint but before it ends.
+    proc = _sweep(["run", *grid, "--seeds", "1", "--configs", "b_bc", "--nice", "0", "--max-parallel", "1"],
+                  start_new_session=True)
+    deadline = time.time() + 300
+    while checkpoint_step(victim.run_dir(root)) is None and time.time() < deadline and proc.poll() is None:
+        time.sleep(0.2)
+    step_at_kill = checkpoint_step(victim.run_dir(root))
+    os.killpg(proc.pid, signal.SIGKILL)
+    proc.wait()
+    assert step_at_kill is not None and step_at_kill < TINY_STEPS, proc.stdout.read()[-3000:]
+    assert cell_state(victim, root, "cpu", config_dir=config_dir).status == "resumable"
+    assert "--resume=true" in train_command(victim, root, "cpu", config_dir=config_dir)
+
+    # 2. The whole grid: the victim resumes, the three others start fresh, two at a time.
+    proc = _sweep(["run", *grid, "--seeds", "1", "2", "--nice", "0", "--max-parallel", "2",
+                   "--gather-to", str(tmp_path / "fig3")])
+    out, _ = proc.communicate(timeout=900)
+    assert proc.returncode == 0, out[-4000:]
+    assert "resumable] " in out and out.count(" new] ") == 3
+    for cell in make_grid(["door"], ["a_sparse", "b_bc"], [1, 2]):
+        assert cell_state(cell, root, "cpu", config_dir=config_dir).status == "done", cell
+        summary = json.loads((cell.run_dir(root) / "summary.json").read_text())
+        assert summary["agent_steps"] == TINY_STEPS
+    # The resumed run continued from its checkpoint: its train log has each episode once, in order.
+    rows = list(csv.DictReader(open(victim.run_dir(root) / "train_log.csv")))
+    steps = [int(r["step"]) for r in rows]
+    assert steps[-1] == TINY_STEPS and steps == sorted(steps)
+    log = (root / "logs" / "door_b_bc_seed_1.log").read_text()
+    assert log.count("$ ") == 2 and "--resume=true" in log.split("$ ")[-1]
+    # Gathered eval logs and the figure.
+    gathered = sorted(p.relative_to(tmp_path / "fig3").as_posix() for p in (tmp_path / "fig3").rglob("seed_*.csv"))
+    assert gathered == [f"door/{c}/seed_{s}.csv" for c in ("a_sparse", "b_bc") for s in (1, 2)]
+    assert (tmp_path / "fig3" / "fig3.png").stat().st_size > 5000
+    assert "| door | (b) + BC pre-training | 2 (0) |" in (tmp_path / "fig3" / "README.md").read_text()
+
+    # 3. Idempotent: nothing left to run, and status lists every cell as done.
+    again = subprocess.run([sys.executable, "-m", "lerobot_gcvrl.scripts.sweep", "run", *grid, "--seeds", "1", "2"],
+                           capture_output=True, text=True, timeout=120)
+    assert again.returncode == 0 and "done 4" in again.stdout and "[door/" not in again.stdout
+    status = subprocess.run([sys.executable, "-m", "lerobot_gcvrl.scripts.sweep", "status", *grid, "--seeds", "1",
+                             "2"], capture_output=True, text=True, timeout=120)
+    assert status.stdout.count(" done ") == 4 and f"{TINY_STEPS}/{TINY_STEPS}" in status.stdout
+
+
+def test_slurm_submission_through_submitit_mocked_slurm(tmp_path):
+    """What SLURM would receive (sbatch script: partition, GPUs, time, array parallelism, dependency on the VIP
+    job) via submitit's own mocked sbatch; a real cluster is not tested."""
+    from submitit.slurm.test_slurm import mocked_slurm
+
+    root = tmp_path / "sweep"
+    cells = make_grid(["door"], ["a_sparse", "d_balanced"], [1, 2])
+    jobs = [VIPJob("door", root), *(TrainJob(c, root, "paper") for c in cells)]
+    with mocked_slurm():
+        ex = make_executor("slurm", root / "submitit", SlurmOptions(partition="gpu", gpus_per_node=1, time_min=600,
+                                                                    cpus_per_task=10), max_parallel=3)
+        submitted = submit_slurm(jobs, ex)
+    assert len(submitted) == 5
+    scripts = {p: p.read_text() for p in (root / "submitit").rglob("*submission.sh")}
+    assert len(scripts) == 3  # the VIP job, an array of the VIP cells (after it), an array of the others
+    for text in scripts.values():
+        assert "#SBATCH --partition=gpu" in text and "#SBATCH --time=600" in text
+        assert "#SBATCH --gpus-per-node=1" in text and "#SBATCH --cpus-per-task=10" in text
+        assert "#SBATCH --job-name=lerobot-gcvrl-sweep" in text
+    arrays = [t for t in scripts.values() if "#SBATCH --array=0-1%2" in t]  # parallelism capped at the size
+    assert len(arrays) == 2
+    assert sum("#SBATCH --dependency=afterok:" in t for t in arrays) == 1
+    # The job the d_balanced array runs is the paper-scale config with the sweep's VIP weights.
+    cmd = TrainJob(Cell("door", "d_balanced", 2), root, "paper").command()
+    assert cmd[1:3] == ["-m", "lerobot_gcvrl.scripts.train"]
+    assert cmd[3].endswith("configs/door/d_balanced.json") and f"--online.vip_path={root / 'vip' / 'door'}" in cmd
+
+
+def _curve(values, finished=True, every=1000):
+    return Curve([every * (i + 1) for i in range(len(values))], list(values), finished)
+
+
+def test_statistics_of_the_figure_and_table(tmp_path):
+    c1, c2, c3 = _curve([0, 10, 30, 40]), _curve([0, 20, 50, 60]), _curve([10, 20, 40, 50])
+    m, h = mean_ci([40, 60, 50])
+    assert m == pytest.approx(50) and h == pytest.approx(4.303 * 10 / np.sqrt(3))
+    assert auc(_curve([100, 100]), 2000) == pytest.approx(75.0)  # (0 -> 100 over the first 1K, then 100) / 2K
+    s = cell_stats([c1, c2, c3, _curve([0, 0], finished=False)], budget=4000)
+    assert s.n == 3 and s.final[0] == pytest.approx(50) and s.half[0] == pytest.approx(50 / 3)
+    stats = {("door", "a_sparse"): cell_stats([_curve([0, 0]), _curve([0, 0])], 2000),
+             ("door", "b_bc"): cell_stats([_curve([0, 10]), _curve([0, 0])], 2000),
+             ("door", "c_vip"): cell_stats([_curve([0, 10]), _curve([0, 0])], 2000),
+             ("door", "d_balanced"): cell_stats([_curve([30, 60]), _curve([40, 70])], 2000)}
+    verdicts = dict((f, v) for f, v, _ in findings(stats))
+    assert verdicts["sparse TD-MPC (a) fails"] == "reproduced"
+    assert verdicts["BC pre-training (b) is marginal"] == "reproduced"
+    assert verdicts["balanced sampling (d) is critical"] == "reproduced"
+    assert verdicts["VIP (c) strongly helps hammer"] == "not yet measurable"
+    # Files in the gathered layout -> figure + table.
+    for (cfg, seed), curve in {("a_sparse", 1): c1, ("a_sparse", 2): c2, ("d_balanced", 1): c3}.items():
+        d = tmp_path / "door" / cfg
+        d.mkdir(parents=True, exist_ok=True)
+        with open(d / f"seed_{seed}.csv", "w", newline="") as f:
+            w = csv.writer(f)
+            w.writerow(["step", "success_rate"])
+            w.writerows([(st, v / 100) for st, v in zip(curve.steps, curve.success)])
+        (d / f"seed_{seed}.json").write_text(json.dumps({"status": "done" if cfg == "a_sparse" else "running"}))
+    results = load_results(tmp_path)
+    assert plot_fig3(results, tmp_path / "fig3.png").stat().st_size > 5000
+    table = write_table(results, {"door": 4000}, tmp_path / "README.md").read_text()
+    assert "| door | (a) sparse TD-MPC | 2 (0) | 50 ± " in table
+    assert "| door | (d) + balanced sampling | 0 (1) | – |" in table
