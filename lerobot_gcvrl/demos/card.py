@@ -3,6 +3,9 @@
 from __future__ import annotations
 
 import json
+from pathlib import Path
+
+import numpy as np
 
 from lerobot_gcvrl.demos.features import GOAL_KEY, IMAGE_KEY, SIM_STATE_KEY, STATE_KEY
 
@@ -21,6 +24,77 @@ PEN_BIAS = (
     "After success the pen may drift out of the success region before the episode ends (success is sticky, as in "
     "MoDem)."
 )
+
+
+# MoDem's released demos (5 per task, human-derived), as measured from their .pt files by another session (not
+# verifiable offline here; method-anchors 1.2 and issue 16): first success (agent step) and mean |a_t - a_{t-1}|.
+MODEM_REFERENCE = {
+    "door": ("81-97 of 100", 0.09),
+    "hammer": ("110-119 of 125", 0.10),
+    "pen": ("10-21 of 50", 0.04),
+}
+
+
+def action_smoothness(actions) -> float | None:
+    """Mean |a_t - a_{t-1}| over an episode's consecutive actions and all action dimensions (None if < 2 actions)."""
+    a = np.asarray(actions, dtype=np.float64)
+    if a.ndim != 2:
+        raise ValueError(f"actions must be (T, action_dim), got shape {a.shape}.")
+    return float(np.abs(np.diff(a, axis=0)).mean()) if len(a) >= 2 else None
+
+
+def demo_stats(actions, success, episode_index) -> list[dict]:
+    """Per episode (in episode-index order): length, first success (1-based agent step, None if never) and action
+    smoothness, from per-frame arrays in dataset order."""
+    actions = np.asarray(actions, dtype=np.float64)
+    success = np.asarray(success, dtype=bool).reshape(-1)
+    episode_index = np.asarray(episode_index).reshape(-1)
+    if not len(actions) == len(success) == len(episode_index):
+        raise ValueError(f"{len(actions)} actions, {len(success)} success flags and {len(episode_index)} episode "
+                         "indices: expected one of each per frame.")
+    out = []
+    for ep in np.unique(episode_index):
+        rows = np.flatnonzero(episode_index == ep)
+        hits = np.flatnonzero(success[rows])
+        out.append({"episode_index": int(ep), "length": len(rows),
+                    "first_success": int(hits[0]) + 1 if len(hits) else None,
+                    "action_smoothness": action_smoothness(actions[rows])})
+    return out
+
+
+def read_demo_stats(root) -> list[dict]:
+    """demo_stats of the LeRobotDataset at `root`, read from its parquet files."""
+    import pandas as pd
+
+    files = sorted((Path(root) / "data").glob("*/*.parquet"))
+    if not files:
+        raise FileNotFoundError(f"No parquet files under {Path(root) / 'data'}.")
+    df = pd.concat([pd.read_parquet(f, columns=["index", "episode_index", "action", "next.success"]) for f in files])
+    df = df.sort_values("index")
+    success = np.array([bool(np.asarray(x).reshape(-1)[0]) for x in df["next.success"]])
+    return demo_stats(np.stack(df["action"].to_numpy()), success, df["episode_index"].to_numpy())
+
+
+def _character_text(task: str, eps: list[dict]) -> list[str]:
+    """What the demos are like: when they first succeed and how smooth their actions are, against MoDem's."""
+    firsts = [e["first_success"] for e in eps if e["first_success"] is not None]
+    smooth = [e["action_smoothness"] for e in eps if e["action_smoothness"] is not None]
+    length = max(e["length"] for e in eps)
+    lines = ["", "## What the demos are like", ""]
+    if firsts:
+        lines.append(f"- first success at agent steps {min(firsts)}-{max(firsts)} of {length} "
+                     f"({100 * min(firsts) / length:.0f}-{100 * max(firsts) / length:.0f} % into the episode)"
+                     + (f"; {len(eps) - len(firsts)} episode(s) never succeed" if len(firsts) < len(eps) else ""))
+    if smooth:
+        lines.append(f"- action smoothness, mean `|a_t - a_{{t-1}}|` over consecutive actions and action dimensions "
+                     f"(actions in [-1, 1]): {min(smooth):.3f}-{max(smooth):.3f} per episode, "
+                     f"mean {np.mean(smooth):.3f}")
+    if task in MODEM_REFERENCE:
+        first, sm = MODEM_REFERENCE[task]
+        lines.append(f"- for reference, MoDem's released human-derived {task} demos first succeed at agent steps "
+                     f"{first} and have mean `|a_t - a_{{t-1}}|` of about {sm:.2f} (measured from their files by "
+                     "another session, presumably with this measure; not re-checked offline)")
+    return lines
 
 
 def _expert_text(meta: dict) -> str:
@@ -50,10 +124,21 @@ def _expert_text(meta: dict) -> str:
     )
 
 
-def dataset_description(meta: dict) -> str:
+def dataset_description(meta: dict, stats: list[dict] | None = None) -> str:
+    """The card's description. `stats` (read_demo_stats of the dataset) adds first success and action smoothness
+    measured from the data; its first-success steps must agree with the metadata's."""
     task = meta["task"]
     source = meta.get("source", "mppi_expert")
     eps = meta["episodes"]
+    if stats is not None:
+        if len(stats) != len(eps):
+            raise ValueError(f"The data holds {len(stats)} episodes, the metadata {len(eps)}.")
+        for i, (e, s) in enumerate(zip(eps, stats)):
+            if e.get("first_success", s["first_success"]) != s["first_success"]:
+                raise ValueError(f"Episode {i}: the metadata says first success at step {e['first_success']}, the "
+                                 f"data at step {s['first_success']}.")
+        eps = [{**e, **s} for e, s in zip(eps, stats)]
+    smooth_col = all(e.get("action_smoothness") is not None for e in eps)
     lines = [
         f"Goal-conditioned Adroit **{task}** demonstrations for lerobot_gcvrl ({len(eps)} episodes, "
         f"{sum(e['length'] for e in eps)} frames at {meta['fps']} fps = control rate).",
@@ -90,16 +175,22 @@ def dataset_description(meta: dict) -> str:
     start = all("initial_progress" in e for e in eps)
     lines += ["", "## Episodes", "",
               "| episode | seed | length | first success (agent step) | success steps | final success | wall time (s) |"
-              + (" initial progress |" if start else ""),
-              "|---|---|---|---|---|---|---|" + ("---|" if start else "")]
+              + (" mean abs action change |" if smooth_col else "") + (" initial progress |" if start else ""),
+              "|---|---|---|---|---|---|---|" + ("---|" if smooth_col else "") + ("---|" if start else "")]
     for i, e in enumerate(eps):
         lines.append(f"| {i} | {e.get('seed', '-')} | {e['length']} | {e['first_success']} | {e['success_steps']} | "
                      f"{e['final_success']} | {e.get('wall_time_s', '-')} |"
+                     + (f" {e['action_smoothness']:.3f} |" if smooth_col else "")
                      + (" " + ", ".join(f"{k} {v}" for k, v in e["initial_progress"].items()) + " |" if start else ""))
+    if smooth_col:
+        lines += ["", "Mean abs action change: mean `|a_t - a_{t-1}|` over the episode's consecutive actions and all "
+                  "action dimensions."]
     if start:
         lines += ["", "Wall time: one episode of the expert on a shared 2-core CPU (rendering included). "
                   "Initial progress: "
                   "the task measurement at reset (pen_orien: dot of the pen axis with the target axis)."]
+    if smooth_col:
+        lines += _character_text(task, eps)
     layout = meta["sim_state_layout"]
     offsets, n = [], 0
     for name, size in layout:
@@ -133,12 +224,13 @@ def dataset_description(meta: dict) -> str:
     return "\n".join(lines)
 
 
-def dataset_card(repo_id: str, meta: dict, info: dict | None = None) -> str:
+def dataset_card(repo_id: str, meta: dict, info: dict | None = None, stats: list[dict] | None = None) -> str:
     """The full README.md: hub card metadata + LeRobot's card template with our description."""
     from lerobot.datasets.utils import create_lerobot_dataset_card
 
+    description = dataset_description({**meta, "repo_id": repo_id}, stats)
     card = create_lerobot_dataset_card(tags=TAGS[1:], dataset_info=None, license="apache-2.0", repo_id=repo_id,
-                                       dataset_description=dataset_description({**meta, "repo_id": repo_id}))
+                                       dataset_description=description)
     text = str(card)
     if info is not None:
         info = info if isinstance(info, dict) else info.to_dict()
@@ -148,13 +240,12 @@ def dataset_card(repo_id: str, meta: dict, info: dict | None = None) -> str:
 
 
 def refresh_card(root) -> None:
-    """Rewrite a dataset's README.md from its meta/gcvrl_demos.json and meta/info.json (no re-encoding)."""
-    from pathlib import Path
-
+    """Rewrite a dataset's README.md from its meta/gcvrl_demos.json, meta/info.json and the per-episode first
+    success and action smoothness measured from its parquet files (nothing else is touched, no re-encoding)."""
     from lerobot_gcvrl.demos.features import META_FILE
 
     root = Path(root)
     meta = json.loads((root / META_FILE).read_text())
     info = json.loads((root / "meta" / "info.json").read_text())
     repo_id = meta.get("repo_id") or f"lerobot_gcvrl/{root.name}"
-    (root / "README.md").write_text(dataset_card(repo_id, meta, info))
+    (root / "README.md").write_text(dataset_card(repo_id, meta, info, read_demo_stats(root)))

@@ -24,6 +24,7 @@ Rewards and success flags are recomputed from the restored states with the env's
 from __future__ import annotations
 
 import logging
+import re
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -54,7 +55,7 @@ class ImportConfig:
     success_threshold: str = "modem"
     max_episodes: int | None = None
     frame_step: int = 2  # minari only: env steps per agent step
-    modem_alignment: str = "check"  # modem only: "check" refuses files that fail the alignment check, "warn" imports them
+    modem_alignment: str = "check"  # modem only: "check" refuses files failing the alignment check, "warn" imports
     modem_tolerance: float = 1e-3  # modem only: max position error (rad / m) of the alignment check
     vcodec: str = "libsvtav1"
 
@@ -184,12 +185,15 @@ def load_modem_file(path) -> dict:
     try:
         with torch.serialization.safe_globals(_numpy_safe_globals()):
             demo = torch.load(path, map_location="cpu", weights_only=True)
-    except pickle.UnpicklingError:
+    except pickle.UnpicklingError as err:
         try:
             needed = torch.serialization.get_unsafe_globals_in_checkpoint(path)  # scans the pickle, runs nothing
         except Exception as exc:  # noqa: BLE001 - no pickle to scan: not a torch file at all
             raise ValueError(f"{path} is not a readable torch .pt file ({type(exc).__name__}: {exc}).") from None
-        refused = sorted(set(needed) - _allowed_global_names()) or ["(a type that may not be rebuilt)"]
+        refused = sorted(set(needed) - _allowed_global_names())
+        if not refused:  # every global is allowed, but an object of another type was to be built (e.g. a dtype)
+            built = re.search(r"but got (<class '[^']+'>)", str(err))
+            refused = [f"{built.group(1) if built else 'a type'} (only numeric numpy arrays are allowed)"]
         raise UnsafeDemoFileError(
             f"Refused to load {path}: it needs {', '.join(refused)}, which a MoDem demo file does not contain. "
             "Only dicts, lists, numbers, strings and numeric numpy arrays are loaded; anything else could run code "

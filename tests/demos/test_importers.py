@@ -216,7 +216,7 @@ def test_modem_loader_does_not_run_a_crafted_pickle(tmp_path):
 def test_modem_loader_refuses_object_arrays(tmp_path):
     path = tmp_path / "obj.pt"
     torch.save({"actions": np.zeros((1, 24)), "infos": [{"x": np.array([1, "a"], dtype=object)}]}, path)
-    with pytest.raises(UnsafeDemoFileError, match="Refused"):
+    with pytest.raises(UnsafeDemoFileError, match=r"Refused.*ObjectDType.*only numeric numpy arrays"):
         load_modem_file(path)
 
 
