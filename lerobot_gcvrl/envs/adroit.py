@@ -122,6 +122,7 @@ class GoalImageAdroitEnv(gym.Env):
         self._t: int | None = None  # agent steps into the episode; None before the first reset
         self._sticky = False
         self._frame: np.ndarray | None = None
+        self._episode_id, self._goal_video = 0, None  # goal image at video size, cached per episode
 
         action_dim = self.sim.action_space.shape[0]
         self.action_space = spaces.Box(-1.0, 1.0, (action_dim,), np.float32)
@@ -140,6 +141,7 @@ class GoalImageAdroitEnv(gym.Env):
         # The inner env draws this episode's randomisation (door position, board height, pen target) from its seed.
         self.sim.reset(seed=seed)
         self._t, self._sticky = 0, False
+        self._episode_id += 1
         self._goal = self._fixed_goal if self._fixed_goal is not None else self.render_goal_state()
         obs = self._observation()
         return obs, {"is_success": False, "success_sticky": False, **self.task_progress()}
@@ -191,6 +193,7 @@ class GoalImageAdroitEnv(gym.Env):
     def set_goal_image(self, goal: str | Path | np.ndarray | None) -> None:
         """Use this image (path or array) as the goal from now on; None goes back to rendered goal states."""
         self._fixed_goal = None if goal is None else load_goal_image(goal, self.image_size)
+        self._goal_video = None
         if self._t is not None:
             self._goal = self._fixed_goal if self._fixed_goal is not None else self.render_goal_state()
 
@@ -209,6 +212,20 @@ class GoalImageAdroitEnv(gym.Env):
         """Render this episode's goal state; the episode's own sim state is left exactly as it was."""
         with self._goal_state():
             return self._camera.render(self.data)
+
+    def goal_video_frame(self) -> np.ndarray:
+        """The goal image at render() size, for videos: this episode's goal state through the video camera (a
+        user's goal image is resized); rendered once per episode."""
+        if self._video_camera is self._camera:
+            return self.goal_image
+        if self._goal_video is None or self._goal_video[0] != self._episode_id:
+            if self._fixed_goal is not None:
+                frame = load_goal_image(self._fixed_goal, self.render_size)
+            else:
+                with self._goal_state():
+                    frame = self._video_camera.render(self.data)
+            self._goal_video = (self._episode_id, frame)
+        return self._goal_video[1]
 
     def is_goal_state_successful(self) -> bool:
         """Whether the task's success test holds in the goal state (used by tests and to check goal renders)."""

@@ -52,6 +52,9 @@ class OnlineConfig:
     eval_freq: int = 5_000
     eval_episodes: int = 10
     eval_videos: int = 2  # mp4s per eval (policy view | goal image)
+    eval_video_size: int = 224  # px of eval videos (rendered from the same states, whatever the policy's view)
+    # Eval episodes planned at once as one batch (one env each); 0 = all eval_episodes at once, 1 = one by one.
+    eval_batch: int = 0
     eval_seed: int = 100_000  # eval episodes use seeds eval_seed + i, never seen in training
     save_freq: int = 10_000
     save_buffer: bool = True  # keep the online buffer in checkpoints, so --resume continues with it
@@ -61,9 +64,11 @@ class OnlineConfig:
             raise ValueError(f"Unknown online.demo_schedule {self.demo_schedule!r}; choose one of {list(SCHEDULES)}.")
         if self.vip_mode not in VIP_MODES:
             raise ValueError(f"Unknown online.vip_mode {self.vip_mode!r}; choose one of {list(VIP_MODES)}.")
-        for name in ("agent_steps", "eval_freq", "save_freq", "eval_episodes", "vip_batch_size"):
+        for name in ("agent_steps", "eval_freq", "save_freq", "eval_episodes", "vip_batch_size", "eval_video_size"):
             if getattr(self, name) < 1:
                 raise ValueError(f"online.{name} must be >= 1, got {getattr(self, name)}.")
+        if self.eval_batch < 0:
+            raise ValueError(f"online.eval_batch must be >= 0 (0 = all eval episodes at once), got {self.eval_batch}.")
         if self.seed_steps < 0 or self.utd < 0:
             raise ValueError("online.seed_steps and online.utd must be >= 0.")
         if not (self.use_vip_reward or self.use_sparse_reward or self.oracle_dense_reward):

@@ -178,10 +178,17 @@ def train(cfg: GCVRLTrainConfig) -> dict:
     def wall() -> float:
         return time.perf_counter() - t_run
 
+    eval_envs: list = []  # made at the first eval; the first eval_videos render videos at eval_video_size
+
     def run_eval(tag: str, **select_kwargs) -> dict:
         t0 = time.perf_counter()
+        if not eval_envs:
+            for i in range(min(oc.eval_batch or oc.eval_episodes, oc.eval_episodes)):
+                size = max(oc.eval_video_size, cfg.env.image_size) if i < oc.eval_videos else None
+                eval_envs.append(gym.make(cfg.env.gym_id, disable_env_checker=True,
+                                          **{**cfg.env.gym_kwargs, "render_size": size}))
         eval_actor = PolicyActor(policy, pre, post, **select_kwargs)
-        res = evaluate(env, eval_actor, oc.eval_episodes, oc.eval_seed, out / "eval" / tag, oc.eval_videos,
+        res = evaluate(eval_envs, eval_actor, oc.eval_episodes, oc.eval_seed, out / "eval" / tag, oc.eval_videos,
                        desc=f"eval {tag}")
         timer.add("eval", t0)
         row = {"step": state["step"], "wall_s": round(wall(), 1), "phase": tag.split("_")[0],
@@ -287,5 +294,6 @@ def train(cfg: GCVRLTrainConfig) -> dict:
         "buffer_frames": len(online),
     }
     (out / "summary.json").write_text(json.dumps(summary, indent=2))
-    env.close()
+    for e in (env, *eval_envs):
+        e.close()
     return summary

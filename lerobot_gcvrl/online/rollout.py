@@ -71,11 +71,25 @@ class PolicyActor:
         self.policy.reset()
 
     def __call__(self, obs: dict) -> np.ndarray:
-        batch = self.pre(observation_batch(obs))
+        return self.act_batch([obs])[0]
+
+    def act_batch(self, observations: list[dict]) -> np.ndarray:
+        """(n, A) actions for n envs' observations in one policy call (MPPI plans for all of them at once)."""
+        stacked = {"pixels": {k: np.stack([o["pixels"][k] for o in observations]) for k in observations[0]["pixels"]},
+                   "agent_pos": np.stack([o["agent_pos"] for o in observations])}
+        batch = self.pre(preprocess_observation(stacked))
         with torch.no_grad():
             action = self.policy.select_action(batch, **self.kwargs)
         action = self.post(action)
-        return action[0].detach().cpu().numpy().astype(np.float32)
+        return action.detach().cpu().numpy().astype(np.float32)
+
+
+def _video_frame(env) -> np.ndarray:
+    """Video frame: the env's render() (at its render_size) beside the goal image at the same size."""
+    base = env.unwrapped
+    frame = base.render()
+    goal = base.goal_video_frame() if hasattr(base, "goal_video_frame") else base.goal_image
+    return side_by_side(frame, goal)
 
 
 def run_episode(env, act: Callable[[dict], np.ndarray], seed: int, record_video: bool = False,
@@ -90,7 +104,7 @@ def run_episode(env, act: Callable[[dict], np.ndarray], seed: int, record_video:
     dense, progress = [], defaultdict(list)
     progress_keys = tuple(base.task_progress()) if hasattr(base, "task_progress") else ()
     goal = obs["pixels"]["goal"]
-    video = [side_by_side(base.render(), goal)] if record_video else None
+    video = [_video_frame(env)] if record_video else None
     done = False
     while not done:
         t0 = time.perf_counter()
@@ -109,36 +123,83 @@ def run_episode(env, act: Callable[[dict], np.ndarray], seed: int, record_video:
         for key in progress_keys:
             progress[key].append(float(info[key]))
         if record_video:
-            video.append(side_by_side(base.render(), goal))
+            video.append(_video_frame(env))
         done = terminated or truncated
     return Episode(np.stack(frames), goal, np.stack(states), np.stack(actions).astype(np.float32),
                    np.asarray(rewards, np.float32), np.asarray(successes), seed, video,
                    np.asarray(dense, np.float32), {k: np.asarray(v, np.float32) for k, v in progress.items()})
 
 
+def run_episodes(envs: list, actor: PolicyActor, seeds: list[int], n_videos: int = 0) -> list[Episode]:
+    """len(envs) episodes in lockstep, one policy call per step for all of them (the planner's batch dimension);
+    the first n_videos record videos. An env whose episode ended keeps its last observation (its actions unused)."""
+    actor.reset()
+    obs = [env.reset(seed=s)[0] for env, s in zip(envs, seeds)]
+    progress_keys = [tuple(env.unwrapped.task_progress()) if hasattr(env.unwrapped, "task_progress") else ()
+                     for env in envs]
+    rec = [dict(frames=[o["pixels"]["image"]], states=[o["agent_pos"]], actions=[], rewards=[], successes=[],
+                dense=[], progress=defaultdict(list), video=[_video_frame(env)] if i < n_videos else None)
+           for i, (env, o) in enumerate(zip(envs, obs))]
+    done = [False] * len(envs)
+    while not all(done):
+        actions = actor.act_batch(obs)
+        for i, env in enumerate(envs):
+            if done[i]:
+                continue
+            obs[i], reward, terminated, truncated, info = env.step(actions[i])
+            r = rec[i]
+            r["frames"].append(obs[i]["pixels"]["image"])
+            r["states"].append(obs[i]["agent_pos"])
+            r["actions"].append(actions[i])
+            r["rewards"].append(reward)
+            r["successes"].append(bool(info["is_success"]))
+            r["dense"].append(float(info.get("dense_reward", np.nan)))
+            for key in progress_keys[i]:
+                r["progress"][key].append(float(info[key]))
+            if r["video"] is not None:
+                r["video"].append(_video_frame(env))
+            done[i] = terminated or truncated
+    return [Episode(np.stack(r["frames"]), o["pixels"]["goal"], np.stack(r["states"]),
+                    np.stack(r["actions"]).astype(np.float32), np.asarray(r["rewards"], np.float32),
+                    np.asarray(r["successes"]), s, r["video"], np.asarray(r["dense"], np.float32),
+                    {k: np.asarray(v, np.float32) for k, v in r["progress"].items()})
+            for r, o, s in zip(rec, obs, seeds)]
+
+
 def evaluate(env, actor: PolicyActor, n_episodes: int, seed: int, out_dir: Path | None = None,
              n_videos: int = 0, desc: str = "eval") -> dict:
-    """Success rate and return over n_episodes (policy in eval mode: MPPI acts on its mean); per-episode JSON and
-    mp4s (policy view | goal image) under out_dir."""
+    """Success rate and return over n_episodes on seeds seed, seed + 1, ... (policy in eval mode: MPPI acts on its
+    mean); per-episode JSON and mp4s (policy view | goal image) under out_dir.
+
+    `env` is one env (episodes one after the other) or a list of envs: then len(env) episodes run at once, planned
+    as one batch (on a CPU ~1.8x faster per episode for 10 envs at the CPU config)."""
     from tqdm import tqdm
 
+    envs = list(env) if isinstance(env, (list, tuple)) else [env]
     policy = actor.policy
     was_training = policy.training
     policy.eval()
     episodes, videos = [], []
     t_start = time.perf_counter()
-    for i in tqdm(range(n_episodes), desc=desc, leave=False):
-        ep = run_episode(env, actor, seed + i, record_video=out_dir is not None and i < n_videos)
-        row = {"episode": i, "seed": seed + i, "success": ep.success, "return": float(ep.sparse_rewards.sum()),
-               "length": len(ep), "first_success_step": ep.first_success,
-               "dense_return": float(ep.dense_rewards.sum()),
-               **{f"final_{k}": float(v[-1]) for k, v in ep.progress.items()}}
-        if ep.video is not None:
-            path = write_mp4(Path(out_dir) / "videos" / f"eval_episode_{i}.mp4", ep.video,
-                             fps=env.unwrapped.metadata["render_fps"])
-            row["video"] = str(path)
-            videos.append(str(path))
-        episodes.append(row)
+    n_videos = n_videos if out_dir is not None else 0
+    with tqdm(total=n_episodes, desc=desc, leave=False) as bar:
+        for start in range(0, n_episodes, len(envs)):
+            chunk = envs[: min(len(envs), n_episodes - start)]
+            seeds = [seed + start + j for j in range(len(chunk))]
+            for j, ep in enumerate(run_episodes(chunk, actor, seeds, max(0, n_videos - start))):
+                i = start + j
+                row = {"episode": i, "seed": seeds[j], "success": ep.success, "return": float(ep.sparse_rewards.sum()),
+                       "length": len(ep), "first_success_step": ep.first_success,
+                       "dense_return": float(ep.dense_rewards.sum()),
+                       **{f"final_{k}": float(v[-1]) for k, v in ep.progress.items()}}
+                if ep.video is not None:
+                    name = f"eval_episode_{i}_{'success' if ep.success else 'fail'}.mp4"
+                    path = write_mp4(Path(out_dir) / "videos" / name, ep.video,
+                                     fps=chunk[j].unwrapped.metadata["render_fps"])
+                    row["video"] = str(path)
+                    videos.append(str(path))
+                episodes.append(row)
+            bar.update(len(chunk))
     policy.train(was_training)
     result = {
         "success_rate": float(np.mean([e["success"] for e in episodes])),

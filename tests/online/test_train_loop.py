@@ -59,7 +59,13 @@ def test_end_to_end_run_through_the_cli(tiny_door_dataset, tiny_vip, tmp_path):
     assert [int(r["step"]) for r in evals] == [0, 12, 24]
     assert all(r["avg_dense_return"] not in ("", "nan") for r in evals)  # analysis-only progress measure
     assert (out / "learning_curve.png").stat().st_size > 1000
-    assert (out / "eval" / "step_000024" / "videos" / "eval_episode_0.mp4").stat().st_size > 0
+    (video,) = (out / "eval" / "step_000024" / "videos").glob("eval_episode_0_*.mp4")  # _success / _fail
+    assert video.stat().st_size > 0
+    import av
+
+    with av.open(str(video)) as container:  # >= 224 px whatever the policy's 32 px view: policy view | goal
+        stream = container.streams.video[0]
+        assert (stream.height, stream.width) == (224, 448)
     last = out / "checkpoints" / "last"
     assert (last / "pretrained_model" / "model.safetensors").is_file()
     assert (last / "training_state" / "online_buffer.npz").is_file()
@@ -173,8 +179,8 @@ def test_gcvrl_eval_cli_writes_success_json_and_videos(tiny_door_dataset, tiny_v
     info = json.loads((ev / "eval_info.json").read_text())
     assert info["n_episodes"] == 2 and len(info["episodes"]) == 2 and 0 <= info["success_rate"] <= 1
     assert all(-0.1 < e["final_door_hinge"] < 1.8 and np.isfinite(e["dense_return"]) for e in info["episodes"])
-    assert (ev / "videos" / "eval_episode_0.mp4").stat().st_size > 0
-    assert not (ev / "videos" / "eval_episode_1.mp4").exists()
+    assert next((ev / "videos").glob("eval_episode_0_*.mp4")).stat().st_size > 0
+    assert not list((ev / "videos").glob("eval_episode_1*.mp4"))
     # A mismatched env (another image size) is one clear error.
     r = subprocess.run([sys.executable, "-m", "lerobot_gcvrl.scripts.eval",
                         f"--policy.path={out}/checkpoints/last/pretrained_model", "--env.image_size=48",
