@@ -136,15 +136,20 @@ class GCVRLTDMPCConfig(PreTrainedConfig):
             if ft.type is FeatureType.ENV:
                 raise ValueError(f"observation.environment_state ({key}) is not supported; use observation.state.")
 
+    # The windows depend on the phase. "tdmpc": frames -(frame_stack-1) .. H (frame stacks o_0 .. o_H), a_0 .. a_{H-1},
+    # r_0 .. r_{H-1}. "bc" uses only the stack of o_0 and a_0, so it asks for frames -(frame_stack-1) .. 0 and no
+    # action/reward windows (the frame's own a_0 and r_0 come as (B, A) / (B,)): lerobot-train then decodes
+    # frame_stack frames per video instead of frame_stack + H (observation indices apply to every observation.* key,
+    # goal video included). Whoever samples "tdmpc" windows must read them with phase="tdmpc".
     @property
     def observation_delta_indices(self) -> list[int]:
-        # Frames -(frame_stack-1) .. horizon: frame stacks o_0 .. o_H. Applies to every observation.* key.
-        return list(range(1 - self.frame_stack, self.horizon + 1))
+        last = 0 if self.phase == "bc" else self.horizon
+        return list(range(1 - self.frame_stack, last + 1))
 
     @property
-    def action_delta_indices(self) -> list[int]:
-        return list(range(self.horizon))  # a_0 .. a_{H-1}
+    def action_delta_indices(self) -> list[int] | None:
+        return None if self.phase == "bc" else list(range(self.horizon))
 
     @property
-    def reward_delta_indices(self) -> list[int]:
-        return list(range(self.horizon))  # r_0 .. r_{H-1} (next.reward)
+    def reward_delta_indices(self) -> list[int] | None:
+        return None if self.phase == "bc" else list(range(self.horizon))
