@@ -12,7 +12,8 @@ from __future__ import annotations
 from dataclasses import dataclass, field
 
 from lerobot.configs import FeatureType, NormalizationMode, PreTrainedConfig
-from lerobot.optim.optimizers import AdamConfig
+
+from lerobot_gcvrl.policies.gcvrl_tdmpc.optim import FusedAdamConfig
 
 PHASES = ("bc", "tdmpc")
 
@@ -110,8 +111,8 @@ class GCVRLTDMPCConfig(PreTrainedConfig):
             raise ValueError("Use frame_stack for observation history; n_obs_steps must stay 1.")
 
     # --- LeRobot hooks ---------------------------------------------------------------------------------------
-    def get_optimizer_preset(self) -> AdamConfig:
-        return AdamConfig(lr=self.optimizer_lr, grad_clip_norm=self.optimizer_grad_clip_norm)
+    def get_optimizer_preset(self) -> FusedAdamConfig:
+        return FusedAdamConfig(lr=self.optimizer_lr, grad_clip_norm=self.optimizer_grad_clip_norm)
 
     def get_scheduler_preset(self) -> None:
         return None

@@ -1,0 +1,25 @@
+"""Learning unchanged by the speed work: the first 100 update losses on fixed batches match those of commit 9d13b7e
+(before the fused Adam, batched eval, ...) within bf16 tolerance. Reference: tests/policies/data/losses_9d13b7e.json,
+made by tests/policies/reference_losses.py with that commit."""
+
+import json
+from pathlib import Path
+
+import numpy as np
+
+from tests.policies.reference_losses import first_losses
+
+REFERENCE = Path(__file__).parent / "data" / "losses_9d13b7e.json"
+
+
+def test_first_100_update_losses_match_the_reference():
+    ref = json.loads(REFERENCE.read_text())
+    ours = first_losses(len(ref))
+    for key in ("total", "consistency", "reward", "value"):
+        a = np.array([r[key] for r in ref])
+        b = np.array([r[key] for r in ours])
+        # bf16 matmuls: ~3 significant digits per op; 100 Adam steps on the same batches stay within 2 % (measured 0.2 %).
+        np.testing.assert_allclose(b, a, rtol=0.02, atol=1e-3, err_msg=key)
+    # and learning happens in both (a frozen model would match a frozen reference too)
+    for losses in (ref, ours):
+        assert losses[-1]["consistency"] < 0.5 * losses[0]["consistency"]
