@@ -39,26 +39,72 @@ def _with_cameras(sim_class: type, max_size: int) -> type:
 
 
 def load_goal_image(goal: str | Path | np.ndarray, size: int) -> np.ndarray:
-    """A user's goal image (PNG/JPEG path or HxWx3 uint8 array) as a size x size x 3 uint8 array."""
+    """A user's goal image as a size x size x 3 uint8 array.
+
+    `goal`: an image file (PNG/JPEG/...) or an HxWx3 (RGB) or HxWx4 (RGBA) uint8/uint16 array. 16-bit images are
+    scaled to 8 bits (not clipped), an alpha channel is composited on black (what a transparent pixel shows), a
+    non-square image is centre-cropped to a square (with a warning) before resizing.
+    Images under 8 px a side, files PIL cannot read and files over PIL's decompression-bomb limit are refused.
+    """
+    import logging
+
     from PIL import Image, UnidentifiedImageError
 
+    min_side = 8  # px; smaller goal images are refused (the env's image_size is >= 8 too)
+    what = "Goal image"
     if isinstance(goal, (str, Path)):
         path = Path(goal)
+        what = f"Goal image {path}"
         if not path.is_file():
             raise FileNotFoundError(f"Goal image file not found: {path}")
         try:
             with Image.open(path) as img:
-                goal = np.asarray(img.convert("RGB"))
+                img.load()
+                if img.mode.startswith("I"):  # 16-bit (I;16*) or 32-bit integer grayscale: keep the full range
+                    gray = np.asarray(img)
+                    if img.mode == "I" and gray.size and gray.max() <= 255 and gray.min() >= 0:
+                        gray = gray.astype(np.uint8)  # 8-bit values stored as 32-bit integers
+                    elif gray.size and (gray.min() < 0 or gray.max() > 65535):
+                        raise ValueError(f"{what}: integer pixels outside 0-65535 are not supported.")
+                    else:
+                        gray = gray.astype(np.uint16)
+                    goal = np.repeat(gray[..., None], 3, axis=2)
+                elif img.mode == "F":
+                    raise ValueError(f"{what}: 32-bit float images are not supported; save it as an 8- or 16-bit "
+                                     "PNG.")
+                elif img.mode in ("RGBA", "LA", "PA", "La", "RGBa") or "transparency" in img.info:
+                    goal = np.asarray(img.convert("RGBA"))  # alpha composited on black below
+                else:
+                    goal = np.asarray(img.convert("RGB"))
+        except Image.DecompressionBombError as exc:
+            raise ValueError(f"{what} is too large to load safely ({exc}). Downscale it: the env uses "
+                             f"{size}x{size} px.") from exc
         except (UnidentifiedImageError, OSError) as exc:
-            raise ValueError(f"Goal image {path} is not a readable image file: {exc}") from exc
+            raise ValueError(f"{what} is not a readable image file: {exc}") from exc
     if not isinstance(goal, np.ndarray):
         raise TypeError(f"Goal image must be a path or a numpy array, got {type(goal).__name__}.")
-    if goal.dtype != np.uint8:
-        raise ValueError(f"Goal image must be uint8 (0-255), got dtype {goal.dtype}.")
-    if goal.ndim != 3 or goal.shape[2] != 3:
-        raise ValueError(f"Goal image must be HxWx3 (RGB, channels last), got shape {goal.shape}.")
+    if goal.dtype.kind == "u" and goal.dtype.itemsize == 2:
+        goal = np.round(goal.astype(np.float32) / 257.0).astype(np.uint8)  # 65535 -> 255
+    elif goal.dtype != np.uint8:
+        raise ValueError(f"{what} must be uint8 (0-255) or uint16 (0-65535), got dtype {goal.dtype}.")
+    if goal.ndim != 3 or goal.shape[2] not in (3, 4):
+        raise ValueError(f"{what} must be HxWx3 (RGB, channels last) or HxWx4 (RGBA), got shape {goal.shape}.")
+    h, w = goal.shape[:2]
+    if min(h, w) < min_side:
+        raise ValueError(f"{what} is {w}x{h} px (width x height): too small to be a goal image (at least "
+                         f"{min_side} px a side; the env shows {size}x{size}).")
+    if goal.shape[2] == 4:  # composite on black: a transparent pixel shows black, not its stored colour
+        alpha = goal[..., 3:].astype(np.float32) / 255.0
+        goal = np.round(goal[..., :3].astype(np.float32) * alpha).astype(np.uint8)
+    if h != w:
+        side = min(h, w)
+        top, left = (h - side) // 2, (w - side) // 2
+        logging.getLogger(__name__).warning(
+            "%s is %dx%d px, not square: using its centre %dx%d crop (the env's views are square).", what, w, h,
+            side, side)
+        goal = goal[top:top + side, left:left + side]
     if goal.shape[:2] != (size, size):
-        goal = np.asarray(Image.fromarray(goal).resize((size, size), Image.Resampling.BILINEAR))
+        goal = np.asarray(Image.fromarray(np.ascontiguousarray(goal)).resize((size, size), Image.Resampling.BILINEAR))
     return np.ascontiguousarray(goal)
 
 

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import logging
 from dataclasses import dataclass, field
 
 from lerobot.configs import FeatureType, PolicyFeature
@@ -13,6 +14,14 @@ from lerobot_gcvrl.envs import ACTION_DIMS, EPISODE_LENGTHS, GYM_IDS, STATE_DIMS
 CAMERAS = ("view_1", "fixed", "vil_camera", "free")
 SUCCESS_THRESHOLDS = ("modem", "gymnasium")
 IMAGE_KEY, GOAL_KEY = "observation.images.image", "observation.images.goal"
+log = logging.getLogger(__name__)
+
+
+def _invalid(message: str) -> ValueError:
+    # draccus wraps a ValueError from __post_init__ into "Couldn't instantiate class GCVRLAdroitEnvConfig" and, for
+    # `env: EnvConfig | None` (lerobot-train, lerobot-gcvrl-train), drops the reason: log it so the user sees it.
+    log.error("gcvrl_adroit env: %s", message)
+    return ValueError(message)
 
 
 @EnvConfig.register_subclass("gcvrl_adroit")
@@ -33,15 +42,15 @@ class GCVRLAdroitEnvConfig(EnvConfig):
 
     def __post_init__(self):
         if self.task not in GYM_IDS:
-            raise ValueError(f"Unknown gcvrl_adroit task {self.task!r}; choose one of {sorted(GYM_IDS)}.")
+            raise _invalid(f"Unknown gcvrl_adroit task {self.task!r}; choose one of {sorted(GYM_IDS)}.")
         if self.camera not in CAMERAS:
-            raise ValueError(f"Unknown camera {self.camera!r}; choose one of {list(CAMERAS)}.")
+            raise _invalid(f"Unknown camera {self.camera!r}; choose one of {list(CAMERAS)}.")
         if self.success_threshold not in SUCCESS_THRESHOLDS:
-            raise ValueError(
+            raise _invalid(
                 f"Unknown success_threshold {self.success_threshold!r}; choose one of {list(SUCCESS_THRESHOLDS)}."
             )
         if self.image_size < 8:
-            raise ValueError(f"image_size must be >= 8, got {self.image_size}.")
+            raise _invalid(f"image_size must be >= 8, got {self.image_size}.")
         if self.episode_length is None:
             self.episode_length = EPISODE_LENGTHS[self.task]
         size = (self.image_size, self.image_size, 3)
@@ -58,6 +67,15 @@ class GCVRLAdroitEnvConfig(EnvConfig):
             "pixels/image": IMAGE_KEY,
             "pixels/goal": GOAL_KEY,
         }
+
+    def get_env_processors(self):
+        # LeRobot calls this as make_env_pre_post_processors(env_cfg=self, policy_cfg=...) after making the policy and
+        # before lerobot-eval's first rollout / lerobot-train's first step: check the policy's shapes against this
+        # env there, instead of a raw matmul/conv shape error mid-rollout.
+        from lerobot_gcvrl.validation import hook_env_processor_checks
+
+        hook_env_processor_checks(self)
+        return super().get_env_processors()
 
     @property
     def package_name(self) -> str:

@@ -7,12 +7,17 @@ LeRobot's `make_algorithm` factory only knows "sac", so the loop builds this cla
 
 from __future__ import annotations
 
+import math
 from collections.abc import Iterator
 from dataclasses import dataclass
 
 import torch
 from lerobot.rl import RLAlgorithm, RLAlgorithmConfig
 from lerobot.rl.algorithms.configs import TrainingStats
+
+
+class NonFiniteLossError(FloatingPointError):
+    """A loss or gradient became NaN/inf: training stops before the optimizer step, so the weights stay finite."""
 
 
 @RLAlgorithmConfig.register_subclass("gcvrl_tdmpc")
@@ -48,15 +53,30 @@ class TDMPCAlgorithm(RLAlgorithm):
             batch = self.preprocessor(batch)
         self.policy.train()
         loss, info = self.policy.forward(batch)
+        bad = {k: float(v) for k, v in info.items() if not math.isfinite(float(v))}
+        if bad or not torch.isfinite(loss.detach()).all():
+            bad = bad or {"total": float(loss.detach())}
+            self._diverged("non-finite loss " + ", ".join(f"{k}={v}" for k, v in bad.items()))
         self.optimizer.zero_grad(set_to_none=True)
         loss.backward()
         grad_norm = torch.nn.utils.clip_grad_norm_(self.policy.get_optim_params(), self.config.grad_clip_norm)
+        if not torch.isfinite(grad_norm):
+            self._diverged(f"non-finite gradient norm {float(grad_norm)} (losses finite: "
+                           f"{', '.join(f'{k}={v:.4g}' for k, v in info.items())})")
         self.optimizer.step()
         if self.scheduler is not None:
             self.scheduler.step()
         self.policy.update()  # EMA target (tau every update_freq steps)
         self.optimization_step += 1
         return TrainingStats(losses=info, grad_norms={"model": float(grad_norm)})
+
+    def _diverged(self, what: str) -> None:
+        phase = getattr(self.policy.config, "phase", "?")
+        raise NonFiniteLossError(
+            f"Training diverged: {what} at gradient update {int(self.policy.num_updates) + 1} ({phase} phase, "
+            f"around agent step {int(self.policy.training_step)}). Stopped before the optimizer step; no checkpoint "
+            "is written from here on, so checkpoints/last is the last good one. Lower --policy.optimizer_lr (now "
+            f"{self.optimizer.param_groups[0]['lr']:g}) or check the rewards and the inputs.")
 
     def load_weights(self, weights, device="cpu") -> None:
         self.policy.load_state_dict(weights)

@@ -33,13 +33,14 @@ from tqdm import tqdm
 
 from lerobot_gcvrl.online.algorithm import TDMPCAlgorithm, TDMPCAlgorithmConfig
 from lerobot_gcvrl.online.buffer import SequenceBuffer, WindowSpec
-from lerobot_gcvrl.online.checkpoint import load_online_state, save_online_checkpoint
+from lerobot_gcvrl.online.checkpoint import load_online_state, resumable_checkpoint, save_online_checkpoint
 from lerobot_gcvrl.online.configuration import GCVRLTrainConfig
 from lerobot_gcvrl.online.demos import load_demo_episodes
 from lerobot_gcvrl.online.mixer import BalancedMixer, DemoShareSchedule
 from lerobot_gcvrl.online.plots import plot_learning_curves
 from lerobot_gcvrl.online.rewards import TransitionRewards
 from lerobot_gcvrl.online.rollout import PolicyActor, Timer, evaluate, run_episode
+from lerobot_gcvrl.validation import check_dataset_matches_env, check_dataset_root, check_policy_matches_env
 
 log = logging.getLogger(__name__)
 EVAL_FIELDS = ["step", "wall_s", "phase", "success_rate", "avg_return", "avg_dense_return", "n_episodes"]
@@ -48,16 +49,21 @@ TRAIN_FIELDS = ["step", "episode", "wall_s", "phase", "return", "vip_return", "s
                 *(f"s_{k}" for k in ("env", "act", "vip", "update", "bc", "eval"))]
 
 
-def _migrate_csv(path: Path, fields: list[str]) -> None:
+def _migrate_csv(path: Path, fields: list[str], max_step: int | None = None) -> None:
     """On resume: rewrite a log written by an older version (other columns) under the current header, so the rows
-    appended next line up with it."""
+    appended next line up with it, and drop the rows beyond the checkpoint's step `max_step` (written after the
+    checkpoint by a run killed before its next one; the resumed run writes them again)."""
     if not path.exists():
         return
     with open(path, newline="") as f:
         reader = csv.DictReader(f)
-        if reader.fieldnames == fields:
-            return
-        old_rows = list(reader)
+        rows = list(reader)
+        same_header = reader.fieldnames == fields
+    old_rows = rows if max_step is None else [r for r in rows if not r.get("step") or float(r["step"]) <= max_step]
+    if same_header and len(old_rows) == len(rows):
+        return
+    if len(old_rows) < len(rows):
+        log.warning("%s: dropping %d rows beyond the checkpoint's step %d", path, len(rows) - len(old_rows), max_step)
     tmp = path.with_name(f".{path.name}.tmp")
     with open(tmp, "w", newline="") as f:
         writer = csv.DictWriter(f, fieldnames=fields, extrasaction="ignore")
@@ -102,14 +108,25 @@ class RandomActor:
 
 
 def train(cfg: GCVRLTrainConfig) -> dict:
+    if not cfg.resume and cfg.output_dir and Path(cfg.output_dir).is_dir() and not any(Path(cfg.output_dir).iterdir()):
+        Path(cfg.output_dir).rmdir()  # an empty output_dir (e.g. left by an older failed start) is not a run to keep
     cfg.validate()
     oc = cfg.online
     torch.set_num_threads(cfg.num_threads)
     set_seed(cfg.seed)
-    out = Path(cfg.output_dir)
-    out.mkdir(parents=True, exist_ok=True)
+    out = Path(cfg.output_dir)  # created only once every input has been checked and loaded (below)
     resuming = bool(cfg.resume and cfg.checkpoint_path)
     device = cfg.policy.device or "cpu"
+
+    # ------------------------------------------------------------------ inputs checked before anything is loaded
+    if resuming:  # a damaged checkpoint file is named; the newest earlier complete checkpoint is taken instead
+        checkpoint = resumable_checkpoint(cfg.checkpoint_path)
+        if checkpoint != cfg.checkpoint_path:
+            cfg.checkpoint_path, cfg.policy.pretrained_path = checkpoint, checkpoint / "pretrained_model"
+        check_policy_matches_env(cfg.policy, cfg.env, f"The checkpoint {cfg.checkpoint_path}")
+    dataset_info = check_dataset_root(cfg.dataset.root, cfg.dataset.repo_id)
+    if dataset_info is not None:
+        check_dataset_matches_env(cfg.dataset.root, cfg.env, dataset_info)
 
     # ------------------------------------------------------------------ LeRobot parts: data, policy, processors, env
     dataset = LeRobotDataset(cfg.dataset.repo_id, root=cfg.dataset.root, revision=cfg.dataset.revision)
@@ -128,6 +145,8 @@ def train(cfg: GCVRLTrainConfig) -> dict:
     episode_length = base_env.episode_length
     image_key = policy.config.camera_keys[0]
     spec = WindowSpec.from_policy_config(policy.config)
+    if dataset_info is not None:
+        check_dataset_matches_env(cfg.dataset.root, cfg.env, dataset_info, sim_state_size=base_env.sim_state_size)
 
     # ------------------------------------------------------------------ rewards and demos (relabelled once)
     timer = Timer()
@@ -149,8 +168,8 @@ def train(cfg: GCVRLTrainConfig) -> dict:
         if step != state["step"]:
             raise RuntimeError(f"Checkpoint step {step} != online state step {state['step']}.")
         log.info("Resumed at agent step %d with %d buffered frames", state["step"], len(online) if online else 0)
-        _migrate_csv(out / "eval_log.csv", EVAL_FIELDS)
-        _migrate_csv(out / "train_log.csv", TRAIN_FIELDS)
+        _migrate_csv(out / "eval_log.csv", EVAL_FIELDS, max_step=state["step"])
+        _migrate_csv(out / "train_log.csv", TRAIN_FIELDS, max_step=state["step"])
     if online is None:
         online = SequenceBuffer(capacity, [image_key], (3, cfg.env.image_size, cfg.env.image_size),
                                 base_env.observation_space["agent_pos"].shape[0], base_env.action_space.shape[0])
@@ -167,6 +186,7 @@ def train(cfg: GCVRLTrainConfig) -> dict:
                                scheduler)
     trainer = RLTrainer(algorithm, mixer, cfg.batch_size)
     actor = PolicyActor(policy, pre, post)
+    out.mkdir(parents=True, exist_ok=True)  # the run starts: every input checked and loaded
     wandb_logger = None
     if cfg.wandb.enable:  # LeRobot's own logger; --wandb.mode=offline writes the run under output_dir/wandb
         from lerobot.common.wandb_utils import WandBLogger

@@ -201,7 +201,17 @@ def _load_official_file(model_path: Path, config_path: Path | None, device) -> V
     try:
         payload = torch.load(model_path, map_location="cpu", weights_only=True)
     except Exception as exc:  # a pickle that needs code, or not a torch file at all
-        raise ValueError(f"{model_path} is not a loadable VIP checkpoint (torch.load weights_only): {exc}") from exc
+        # PyTorch's own message advises weights_only=False, i.e. running the file's code: never for a file you did
+        # not make. Say what it is instead.
+        text = str(exc)
+        needs_code = "Unsupported global" in text
+        detail = text.split("WeightsUnpickler error:")[-1].strip().splitlines()[0] if text.strip() else ""
+        reason = ("it is a pickle that needs to run code to load, refused: VIP weights are read with "
+                  "torch.load(weights_only=True), plain tensors only, so an untrusted file cannot execute anything. "
+                  "Re-save just its tensors ({'vip': state_dict}) or as model.safetensors + config.json "
+                  "(lerobot-gcvrl-train-vip's format)"
+                  if needs_code else f"not a torch checkpoint of plain tensors ({type(exc).__name__}: {detail})")
+        raise ValueError(f"{model_path} is not a loadable VIP checkpoint: {reason}.") from None
     if not isinstance(payload, dict) or "vip" not in payload:
         keys = list(payload)[:5] if isinstance(payload, dict) else type(payload).__name__
         raise ValueError(f"{model_path}: expected VIP's format, a dict with key 'vip'; got {keys}.")
@@ -221,7 +231,14 @@ def _load_safetensors_file(model_path: Path, device) -> VIPEncoder:
         raise ValueError(f"{config_path} is not a {FORMAT_NAME} config (format={raw.get('format')!r}).")
     names = {"size", "hidden_dim", "input_size", "resize_ratio", "extra"}
     encoder = VIPEncoder(VIPEncoderConfig(**{k: v for k, v in raw.items() if k in names}))
-    _load_state(encoder, _strip_prefix(load_file(model_path)), model_path)
+    from safetensors import SafetensorError
+
+    try:
+        state = load_file(model_path)
+    except (SafetensorError, OSError) as exc:
+        raise ValueError(f"{model_path} is not a readable safetensors file ({exc}): damaged or not VIP weights.") \
+            from exc
+    _load_state(encoder, _strip_prefix(state), model_path)
     return encoder.to(device)
 
 
@@ -274,7 +291,8 @@ def _local_option(what: str) -> str:
         f"{what} To use VIP weights offline, download them on a machine with internet ({OFFICIAL_MODEL_URL} and "
         f"{OFFICIAL_CONFIG_URL}) and pass the local path instead: load_vip_encoder('/path/to/vip/model.pt') "
         "(a folder holding model.pt + config.yaml works too, as does ~/.vip/resnet50/), or "
-        "--vip_weights=/path/to/vip on the CLIs. An in-domain encoder (lerobot-gcvrl-train-vip) needs no download."
+        "--online.vip_path=/path/to/vip (lerobot-gcvrl-train) or --model NAME=/path/to/vip "
+        "(lerobot-gcvrl-eval-vip-reward). An in-domain encoder (lerobot-gcvrl-train-vip) needs no download."
     )
 
 

@@ -18,13 +18,13 @@ import gymnasium as gym
 import torch
 from lerobot.configs import parser
 from lerobot.configs.policies import PreTrainedConfig
-from lerobot.envs.utils import env_to_policy_features
 from lerobot.policies import make_policy, make_pre_post_processors
 from lerobot.utils.utils import init_logging
 
 import lerobot_gcvrl  # noqa: F401
 from lerobot_gcvrl.envs.configs import GCVRLAdroitEnvConfig
 from lerobot_gcvrl.online.rollout import PolicyActor, evaluate
+from lerobot_gcvrl.validation import check_policy_matches_env, run_cli
 
 
 @dataclass
@@ -59,11 +59,7 @@ class GCVRLEvalConfig:
 @parser.wrap()
 def eval_cli(cfg: GCVRLEvalConfig) -> dict:
     torch.set_num_threads(cfg.num_threads)
-    expected = {k: v.shape for k, v in env_to_policy_features(cfg.env).items() if k in cfg.policy.input_features}
-    trained = {k: tuple(cfg.policy.input_features[k].shape) for k in expected}
-    if trained != expected:
-        raise ValueError(f"The policy was trained on inputs {trained} but this env gives {expected}: "
-                         "pass the env options it was trained with (e.g. --env.image_size).")
+    check_policy_matches_env(cfg.policy, cfg.env, f"The policy {cfg.policy.pretrained_path}")
     policy = make_policy(cfg.policy, env_cfg=cfg.env)
     pre, post = make_pre_post_processors(cfg.policy, pretrained_path=cfg.policy.pretrained_path)
     env = gym.make(cfg.env.gym_id, disable_env_checker=True, **cfg.env.gym_kwargs)
@@ -76,7 +72,7 @@ def eval_cli(cfg: GCVRLEvalConfig) -> dict:
 
 def main() -> None:
     init_logging()
-    eval_cli()
+    run_cli("lerobot-gcvrl-eval", eval_cli)
 
 
 if __name__ == "__main__":

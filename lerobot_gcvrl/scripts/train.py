@@ -13,6 +13,7 @@ from lerobot.utils.utils import init_logging
 import lerobot_gcvrl  # noqa: F401  (registers gcvrl_adroit and gcvrl_tdmpc)
 from lerobot_gcvrl.online.configuration import GCVRLTrainConfig
 from lerobot_gcvrl.online.loop import train
+from lerobot_gcvrl.validation import run_cli
 
 
 @parser.wrap()
@@ -23,7 +24,7 @@ def train_cli(cfg: GCVRLTrainConfig) -> None:
 
 def main() -> None:
     init_logging()
-    train_cli()
+    run_cli("lerobot-gcvrl-train", train_cli)
 
 
 if __name__ == "__main__":

@@ -61,6 +61,29 @@ class GCVRLTDMPCPolicy(PreTrainedPolicy):
         self._stack_workspace: dict[str, Tensor] = {}  # padded-frame buffers reused across training batches
         self.reset()
 
+    @classmethod
+    def _load_as_safetensor(cls, model, model_file: str, map_location: str, strict: bool):
+        """LeRobot's loader, with errors that name the file: a damaged file ("header too large", "incomplete
+        metadata") or weights of another shape (a policy trained on another task or image size)."""
+        from safetensors import SafetensorError
+
+        from lerobot_gcvrl.validation import DamagedCheckpointError, FeatureMismatchError
+
+        try:
+            return super()._load_as_safetensor(model, model_file, map_location, strict)
+        except SafetensorError as exc:
+            raise DamagedCheckpointError(model_file, f"not a readable safetensors file ({exc}); the checkpoint is "
+                                         "damaged (truncated or overwritten).") from exc
+        except RuntimeError as exc:
+            if "size mismatch" not in str(exc):
+                raise
+            feats = {**model.config.input_features, **model.config.output_features}
+            first = next((line.strip() for line in str(exc).splitlines() if "size mismatch" in line), str(exc))
+            raise FeatureMismatchError(
+                f"{model_file}: the weights do not fit a policy with the features "
+                f"{', '.join(f'{k} {tuple(v.shape)}' for k, v in feats.items())} (the env's, if it was made from "
+                f"--env.*): {first} Pass the env options it was trained with (--env.task, --env.image_size).") from exc
+
     # ---------------------------------------------------------------- LeRobot API
     def get_optim_params(self):
         return self.model.parameters()  # one optimizer; the target is updated by EMA only

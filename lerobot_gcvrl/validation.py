@@ -1,0 +1,314 @@
+"""Checks of user inputs at the CLI boundaries, so a bad input fails at once with one message naming the file,
+task or feature, before anything is trained or written.
+
+    check_dataset_root(root)                     local LeRobotDataset: meta/info.json, tasks, episodes, every data
+                                                 parquet and every video file the episodes point at
+    check_dataset_matches_env(root, env_cfg)     the dataset's task / state / action (/ image) shapes vs the env's
+    check_policy_matches_env(policy_cfg, env_cfg) a trained policy's input/output shapes vs the env's
+
+Used by `lerobot-gcvrl-train` (online/loop.py), `lerobot-gcvrl-eval`, and, through the policy and env config hooks,
+by LeRobot's own `lerobot-train` / `lerobot-eval` (see `hook_train_pipeline_checks` and `hook_env_processor_checks`).
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import sys
+from pathlib import Path
+
+
+class GCVRLInputError(ValueError):
+    """A bad input (dataset, env options, checkpoint, goal image) found before any work was done. The CLIs print its
+    message alone, without a traceback."""
+
+
+class DatasetError(GCVRLInputError):
+    """A local dataset is missing, incomplete or damaged."""
+
+
+class FeatureMismatchError(GCVRLInputError):
+    """Dataset, env and policy disagree on a feature (shape) or task."""
+
+
+class DamagedCheckpointError(GCVRLInputError):
+    """A checkpoint file is truncated, unreadable or holds non-finite weights."""
+
+    def __init__(self, path: Path | str, reason: str):
+        self.path, self.reason = Path(path), reason
+        super().__init__(f"{path}: {reason}")
+
+
+def run_cli(prog: str, fn) -> None:
+    """Run a CLI entry point; a bad input, a damaged checkpoint or a diverged training ends it with its one message
+    on stderr (exit code 1) instead of a traceback."""
+    from lerobot_gcvrl.online.algorithm import NonFiniteLossError
+    from lerobot_gcvrl.online.checkpoint import NonFiniteCheckpointError
+
+    try:
+        fn()
+    except (GCVRLInputError, NonFiniteLossError, NonFiniteCheckpointError) as exc:
+        print(f"{prog}: error: {exc}", file=sys.stderr, flush=True)
+        raise SystemExit(1) from None
+
+
+def _offline() -> bool:
+    try:
+        from huggingface_hub import constants
+
+        if constants.HF_HUB_OFFLINE:
+            return True
+    except Exception:  # pragma: no cover
+        pass
+    return os.environ.get("HF_HUB_OFFLINE", "").strip().lower() in ("1", "true", "yes", "on")
+
+
+# ------------------------------------------------------------------------------------------------ datasets
+def _read_json(path: Path, what: str) -> dict:
+    if not path.is_file():
+        raise DatasetError(f"{path} is missing: {what}.")
+    try:
+        return json.loads(path.read_text())
+    except (OSError, UnicodeDecodeError, json.JSONDecodeError) as exc:
+        raise DatasetError(f"{path} is damaged (not valid JSON: {exc}).") from exc
+
+
+def _parquet_metadata(path: Path):
+    import pyarrow.parquet as pq
+
+    if not path.is_file():
+        raise DatasetError(f"{path} is missing.")
+    try:
+        return pq.read_metadata(path)
+    except Exception as exc:  # truncated files lose their footer: ArrowInvalid "Parquet magic bytes not found"
+        raise DatasetError(f"{path} is damaged (unreadable parquet: {exc}).") from exc
+
+
+def _check_video(path: Path, key: str) -> None:
+    if not path.is_file():
+        raise DatasetError(f"{path} is missing (video of feature {key!r}).")
+    if path.stat().st_size == 0:
+        raise DatasetError(f"{path} is empty (video of feature {key!r}).")
+    import av
+
+    try:
+        with av.open(str(path)) as container:
+            if not container.streams.video:
+                raise DatasetError(f"{path} holds no video stream (feature {key!r}).")
+    except DatasetError:
+        raise
+    except Exception as exc:
+        raise DatasetError(f"{path} is damaged (unreadable video of feature {key!r}: {exc}).") from exc
+
+
+def check_dataset_root(root: str | Path | None, repo_id: str | None = None) -> dict | None:
+    """Check a local LeRobotDataset folder before LeRobot opens it and return its info.json.
+
+    LeRobot treats a missing or incomplete root as "download from the hub", which offline ends in
+    `OfflineModeIsEnabled` whatever the local problem was, and a truncated parquet gives a raw
+    `DatasetGenerationError`. Here each problem names its file. `root=None` (a hub dataset) and a root that does
+    not exist yet while online (LeRobot downloads into it) are left to LeRobot.
+    """
+    if root is None:
+        return None
+    root = Path(root).expanduser()
+    if not root.exists():
+        if _offline():
+            raise DatasetError(
+                f"Dataset root {root} does not exist. --dataset.root must be a local LeRobotDataset folder "
+                f"(meta/info.json, data/, videos/); offline (HF_HUB_OFFLINE=1) it cannot be downloaded"
+                f"{f' from the hub repo {repo_id!r}' if repo_id else ''}.")
+        return None
+    if not root.is_dir():
+        raise DatasetError(f"Dataset root {root} is not a folder.")
+    info = _read_json(root / "meta" / "info.json", "every LeRobotDataset has one; is --dataset.root the folder "
+                                                   "that holds meta/, data/ and videos/?")
+    features = info.get("features")
+    if not isinstance(features, dict) or not features:
+        raise DatasetError(f"{root / 'meta' / 'info.json'} lists no features.")
+    _parquet_metadata(root / "meta" / "tasks.parquet")
+    episode_files = sorted((root / "meta" / "episodes").glob("*/*.parquet"))
+    if not episode_files:
+        raise DatasetError(f"{root / 'meta' / 'episodes'} holds no episode metadata (meta/episodes/*/*.parquet).")
+    import pyarrow.parquet as pq
+
+    video_keys = [k for k, ft in features.items() if ft.get("dtype") == "video"]
+    data_files: set[Path] = set()
+    video_files: dict[Path, str] = {}
+    for ep_file in episode_files:
+        _parquet_metadata(ep_file)
+        columns = ["data/chunk_index", "data/file_index"]
+        for key in video_keys:
+            columns += [f"videos/{key}/chunk_index", f"videos/{key}/file_index"]
+        try:
+            table = pq.read_table(ep_file, columns=columns).to_pydict()
+        except Exception as exc:
+            raise DatasetError(f"{ep_file} is damaged or lacks the file columns {columns}: {exc}") from exc
+        for chunk, file in zip(table["data/chunk_index"], table["data/file_index"]):
+            data_files.add(root / info["data_path"].format(chunk_index=chunk, file_index=file))
+        for key in video_keys:
+            for chunk, file in zip(table[f"videos/{key}/chunk_index"], table[f"videos/{key}/file_index"]):
+                video_files[root / info["video_path"].format(video_key=key, chunk_index=chunk,
+                                                             file_index=file)] = key
+    for path in sorted(data_files):
+        _parquet_metadata(path)
+    for path, key in sorted(video_files.items()):
+        _check_video(path, key)
+    return info
+
+
+# ------------------------------------------------------------------------------------------------ features
+def _task_of_shapes(state: tuple | None, action: tuple | None) -> str | None:
+    from lerobot_gcvrl.envs import ACTION_DIMS, STATE_DIMS
+
+    for task in STATE_DIMS:
+        if state == (STATE_DIMS[task],) and action == (ACTION_DIMS[task],):
+            return task
+    return None
+
+
+def dataset_task(root: str | Path) -> str | None:
+    """The Adroit task a dataset was recorded on (meta/gcvrl_demos.json), if it says."""
+    path = Path(root) / "meta" / "gcvrl_demos.json"
+    if not path.is_file():
+        return None
+    try:
+        return json.loads(path.read_text()).get("task")
+    except (OSError, json.JSONDecodeError):
+        return None
+
+
+def _shape(ft) -> tuple | None:
+    if ft is None:
+        return None
+    return tuple(ft["shape"] if isinstance(ft, dict) else ft.shape)
+
+
+def _hwc_to_chw(shape: tuple | None) -> tuple | None:
+    return None if shape is None or len(shape) != 3 else (shape[2], shape[0], shape[1])
+
+
+def check_dataset_matches_env(root: str | Path, env_cfg, info: dict | None = None, check_images: bool = False,
+                              sim_state_size: int | None = None) -> None:
+    """The dataset at `root` must be data of the env's task: same state and action sizes (and sim-state size when
+    given, and image shapes when `check_images`, i.e. when the policy is built from the dataset's images as in
+    lerobot-train; lerobot-gcvrl-train re-renders the demos at the env's size)."""
+    from lerobot_gcvrl.envs.configs import GOAL_KEY, IMAGE_KEY
+
+    root = Path(root)
+    if info is None:
+        info = _read_json(root / "meta" / "info.json", "every LeRobotDataset has one")
+    feats = info["features"]
+    env_task = env_cfg.task
+    env_feats = {"observation.state": _shape(env_cfg.features["agent_pos"]),
+                 "action": _shape(env_cfg.features["action"])}
+    if check_images:
+        env_feats[IMAGE_KEY] = _shape(env_cfg.features["pixels/image"])
+        if GOAL_KEY in feats:
+            env_feats[GOAL_KEY] = _shape(env_cfg.features["pixels/goal"])
+    mismatched = []
+    for key, env_shape in env_feats.items():
+        ds_shape = _shape(feats.get(key))
+        if ds_shape is None:
+            raise FeatureMismatchError(f"Dataset {root} has no {key!r} feature, which the {env_task} env "
+                                       f"provides with shape {env_shape}.")
+        if ds_shape != env_shape:
+            mismatched.append(f"{key} has shape {ds_shape} in the dataset but {env_shape} in the {env_task} env")
+    if sim_state_size is not None and "sim_state" in feats and _shape(feats["sim_state"]) != (sim_state_size,):
+        mismatched.append(f"sim_state has shape {_shape(feats['sim_state'])} in the dataset but ({sim_state_size},) "
+                          f"in the {env_task} env")
+    recorded = dataset_task(root)
+    data_task = recorded or _task_of_shapes(_shape(feats.get("observation.state")), _shape(feats.get("action")))
+    if (recorded is not None and recorded != env_task) or mismatched:
+        detail = "; ".join(mismatched) if mismatched else "the feature shapes agree but the recorded task differs"
+        if data_task and data_task != env_task:
+            origin = "meta/gcvrl_demos.json" if recorded else "by its state/action sizes"
+            raise FeatureMismatchError(f"Dataset {root} holds {data_task} data ({origin}) but --env.task={env_task}: "
+                                       f"{detail}. Use the {env_task} dataset or --env.task={data_task}.")
+        if check_images and IMAGE_KEY in feats and any(m.startswith((IMAGE_KEY, GOAL_KEY)) for m in mismatched):
+            hint = (f"Pass --env.image_size={_shape(feats[IMAGE_KEY])[0]} (the dataset's image size; the policy is "
+                    "built from the dataset's features and evaluated in the env).")
+        else:
+            hint = "Check --dataset.root and --env.task."
+        raise FeatureMismatchError(f"Dataset {root} does not fit the {env_task} env (--env.task={env_task}, "
+                                   f"--env.image_size={env_cfg.image_size}): {detail}. {hint}")
+
+
+def check_policy_matches_env(policy_cfg, env_cfg, source: str = "The policy") -> None:
+    """A trained policy's feature shapes (its config.json) must be what the env gives and takes."""
+    from lerobot.envs.utils import env_to_policy_features
+
+    from lerobot_gcvrl.envs import ACTION_DIMS, STATE_DIMS
+
+    env_feats = env_to_policy_features(env_cfg)
+    trained = {**(policy_cfg.input_features or {}), **(policy_cfg.output_features or {})}
+    diffs, hints = [], []
+    for key, ft in env_feats.items():
+        if key not in trained:
+            continue
+        want, have = tuple(trained[key].shape), tuple(ft.shape)
+        if want == have:
+            continue
+        diffs.append(f"{key}: trained {want}, env gives {have}")
+        if len(want) == 3:
+            hint = f"--env.image_size={want[-1]}"
+        else:
+            dims = STATE_DIMS if key == "observation.state" else ACTION_DIMS
+            task = next((t for t, d in dims.items() if (d,) == want), None)
+            hint = f"--env.task={task}" if task else "--env.task=<the task it was trained on>"
+        if hint not in hints:
+            hints.append(hint)
+    if diffs:
+        raise FeatureMismatchError(
+            f"{source} was trained on other inputs than this env (task {env_cfg.task}, image_size "
+            f"{env_cfg.image_size}) gives: {'; '.join(diffs)}. Pass the env options it was trained with "
+            f"({' '.join(hints)}).")
+
+
+# ------------------------------------------------------------------------------------------------ LeRobot hooks
+def _caller_local(name: str, predicate, max_depth: int = 6):
+    """The first local `name` up the call stack that satisfies `predicate` (None if none)."""
+    frame = sys._getframe(2)
+    for _ in range(max_depth):
+        if frame is None:
+            return None
+        value = frame.f_locals.get(name)
+        if value is not None and predicate(value):
+            return value
+        frame = frame.f_back
+    return None
+
+
+def hook_train_pipeline_checks(policy_cfg) -> None:
+    """Called from GCVRLTDMPCConfig.get_optimizer_preset(), which LeRobot's TrainPipelineConfig.validate() calls
+    before `lerobot-train` opens the dataset. Finds that TrainPipelineConfig up the stack and checks the local
+    dataset root and the dataset against --env (both otherwise fail late: OfflineModeIsEnabled, or a matmul shape
+    error at the first env eval after a checkpoint of the wrong task was written). lerobot-gcvrl-train runs the
+    same checks itself (also on resume), so it is skipped here."""
+    from lerobot.configs.train import TrainPipelineConfig
+
+    cfg = _caller_local("self", lambda v: isinstance(v, TrainPipelineConfig) and v.policy is policy_cfg)
+    if cfg is None or hasattr(cfg, "online") or cfg.dataset is None or isinstance(cfg.dataset.repo_id, list):
+        return
+    info = check_dataset_root(cfg.dataset.root, cfg.dataset.repo_id)
+    env_cfg = cfg.env
+    if info is not None and env_cfg is not None and getattr(env_cfg, "type", None) == "gcvrl_adroit":
+        # Without explicit input_features the policy is built from the dataset's images, so they must fit the env.
+        check_dataset_matches_env(cfg.dataset.root, env_cfg, info, check_images=not policy_cfg.input_features)
+
+
+def hook_env_processor_checks(env_cfg) -> None:
+    """Called from GCVRLAdroitEnvConfig.get_env_processors(), which LeRobot calls as
+    make_env_pre_post_processors(env_cfg=..., policy_cfg=...) after the policy is made and before the first rollout
+    (lerobot-eval) or the first training step (lerobot-train): checks the policy's shapes against the env."""
+    policy_cfg = _caller_local("policy_cfg", lambda v: hasattr(v, "input_features") and hasattr(v, "type"))
+    if policy_cfg is None or not policy_cfg.input_features:
+        return
+    meta = getattr(policy_cfg, "_runtime_dataset_meta", None)
+    if meta is not None:
+        source = f"The policy (built from dataset {getattr(meta, 'root', '?')})"
+    elif policy_cfg.pretrained_path:
+        source = f"The policy {policy_cfg.pretrained_path}"
+    else:
+        source = "The policy"
+    check_policy_matches_env(policy_cfg, env_cfg, source)
