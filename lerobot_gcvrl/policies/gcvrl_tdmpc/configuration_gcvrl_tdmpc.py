@@ -112,6 +112,11 @@ class GCVRLTDMPCConfig(PreTrainedConfig):
 
     # --- LeRobot hooks ---------------------------------------------------------------------------------------
     def get_optimizer_preset(self) -> FusedAdamConfig:
+        # lerobot-train's TrainPipelineConfig.validate() calls this before it opens the dataset: the one point where
+        # a plugin can check the local dataset and its features against --env before LeRobot falls back to the hub.
+        from lerobot_gcvrl.validation import hook_train_pipeline_checks
+
+        hook_train_pipeline_checks(self)
         return FusedAdamConfig(lr=self.optimizer_lr, grad_clip_norm=self.optimizer_grad_clip_norm)
 
     def get_scheduler_preset(self) -> None:
