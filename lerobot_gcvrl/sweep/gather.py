@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import csv
 import json
+import math
 import time
 from dataclasses import dataclass
 from pathlib import Path
@@ -58,6 +59,8 @@ class Curve:
     steps: list[int]
     success: list[float]  # 0-100
     finished: bool
+    n_episodes: int = 10  # per eval
+    seed: int | None = None
 
 
 def load_results(out: Path) -> dict[tuple[str, str], list[Curve]]:
@@ -69,8 +72,9 @@ def load_results(out: Path) -> dict[tuple[str, str], list[Curve]]:
             rows = list(csv.DictReader(f))
         info_path = csv_path.with_suffix(".json")
         info = json.loads(info_path.read_text()) if info_path.is_file() else {}
+        n_eps = int(float(rows[0].get("n_episodes") or 10)) if rows else 10
         curve = Curve([int(r["step"]) for r in rows], [100 * float(r["success_rate"]) for r in rows],
-                      info.get("status") == "done")
+                      info.get("status") == "done", n_eps, int(csv_path.stem.removeprefix("seed_")))
         res.setdefault((task, config), []).append(curve)
     return res
 
@@ -112,6 +116,60 @@ def cell_stats(curves: list[Curve], budget: int) -> CellStats | None:
     finals = [value_at(c, budget) for c in done]
     return CellStats(len(done), mean_ci(finals), mean_ci([value_at(c, budget // 2) for c in done]),
                      mean_ci([auc(c, budget) for c in done]), finals)
+
+
+def chi2_sf(x: float, dof: int) -> float:
+    """P(X >= x) for a chi-square with dof degrees of freedom: the regularized upper incomplete gamma Q(dof/2, x/2)
+    (series below a + 1, continued fraction above; Numerical Recipes' gammq)."""
+    a, x = dof / 2.0, x / 2.0
+    if x <= 0:
+        return 1.0
+    gln = math.lgamma(a)
+    if x < a + 1:
+        term = total = 1.0 / a
+        for n in range(1, 500):
+            term *= x / (a + n)
+            total += term
+            if abs(term) < abs(total) * 1e-12:
+                break
+        return max(0.0, 1.0 - total * math.exp(-x + a * math.log(x) - gln))
+    b, c, d = x + 1 - a, 1e300, 1 / (x + 1 - a)
+    h = d
+    for i in range(1, 500):
+        an = -i * (i - a)
+        b += 2
+        d = an * d + b
+        d = 1e-300 if abs(d) < 1e-300 else d
+        c = b + an / c
+        c = 1e-300 if abs(c) < 1e-300 else c
+        d = 1 / d
+        h *= d * c
+        if abs(d * c - 1) < 1e-12:
+            break
+    return math.exp(-x + a * math.log(x) - gln) * h
+
+
+@dataclass
+class Stability:
+    evals: int  # evals in the window
+    mean: float  # success %, pooled over the window
+    lo: float
+    hi: float
+    p_value: float  # dispersion test: evals as binomial draws of one success rate (small p: the policy swings)
+
+
+def stability(curve: Curve, start: int) -> Stability | None:
+    """Is the swing between evals from step `start` on eval noise? Under a constant success rate p each eval's
+    count of successes is Binomial(n, p); the dispersion statistic sum (x_i - n p)^2 / (n p (1 - p)) is then
+    ~ chi-square with k - 1 dof. A p-value well above 0.05 says the swings are what n episodes per eval give."""
+    counts = [round(s / 100 * curve.n_episodes) for st, s in zip(curve.steps, curve.success) if st >= start]
+    if len(counts) < 3:
+        return None
+    n, k = curve.n_episodes, len(counts)
+    p = sum(counts) / (n * k)
+    stat = 0.0 if p in (0.0, 1.0) else sum((x - n * p) ** 2 for x in counts) / (n * p * (1 - p))
+    pct = [100 * x / n for x in counts]
+    return Stability(k, 100 * p, min(pct), max(pct), 1.0 if p in (0.0, 1.0) else chi2_sf(stat, k - 1))
 
 
 def plot_fig3(results: dict[tuple[str, str], list[Curve]], out_png: Path, title: str = "") -> Path:
@@ -216,6 +274,19 @@ def write_table(results: dict[tuple[str, str], list[Curve]], budgets: dict[str, 
               + ", ".join(f"{t} {b // 1000}K" for t, b in budgets.items()) + " agent steps.", "",
               "| paper's finding | ours | evidence (final success) |", "|---|---|---|"]
     lines += [f"| {f} | {v} | {e} |" for f, v, e in findings(stats)]
+    rows = []
+    for (task, config), curves in sorted(results.items()):
+        for c in curves:
+            st = stability(c, budgets[task] // 2)
+            if st is not None and st.mean > 0:
+                rows.append(f"| {task} | {LABELS[config]} | {c.seed} | {st.evals} | {st.mean:.0f} | "
+                            f"{st.lo:.0f}-{st.hi:.0f} | {st.p_value:.2f} |")
+    if rows:
+        lines += ["", "Stability over the second half of each run (cells with any success): is the swing between evals "
+                  "eval noise? Dispersion test of the evals as binomial draws of one success rate; p well above 0.05 "
+                  "means the swings are what the eval's episode count gives.", "",
+                  "| task | configuration | seed | evals | pooled success (%) | range (%) | dispersion p |",
+                  "|---|---|---|---:|---:|---|---:|", *rows]
     out_md = Path(out_md)
     out_md.parent.mkdir(parents=True, exist_ok=True)
     tmp = out_md.with_name(f".{out_md.name}.tmp")

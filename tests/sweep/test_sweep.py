@@ -188,3 +188,17 @@ def test_statistics_of_the_figure_and_table(tmp_path):
     table = write_table(results, {"door": 4000}, tmp_path / "README.md").read_text()
     assert "| door | (a) sparse TD-MPC | 2 (0) | 50 ± " in table
     assert "| door | (d) + balanced sampling | 0 (1) | – |" in table
+
+
+def test_stability_tells_eval_noise_from_a_swinging_policy():
+    from lerobot_gcvrl.sweep.gather import chi2_sf, stability
+
+    assert chi2_sf(3.841, 1) == pytest.approx(0.05, abs=1e-3) and chi2_sf(18.307, 10) == pytest.approx(0.05, abs=1e-3)
+    # Session 2's door (d) run, 20K-30K: 0-40 % between evals, yet consistent with one rate over 10 episodes each.
+    noisy = _curve([0, 10, 0, 10, 30, 0, 20, 10, 0, 40, 20])
+    st = stability(noisy, start=0)
+    assert st.evals == 11 and st.mean == pytest.approx(100 * 14 / 110) and 0.05 < st.p_value < 0.2
+    # A policy that really alternates between solving and not is flagged.
+    swinging = _curve([0, 90, 0, 100, 0, 90, 10, 100])
+    assert stability(swinging, start=0).p_value < 1e-6
+    assert stability(_curve([0, 0, 0]), start=0).p_value == 1.0
