@@ -139,7 +139,8 @@ def _gather(args, root: Path, out: Path | None = None) -> list[Path]:
     budgets = {t: target_steps(next(c for c in cells if c.task == t), args.scale, args.agent_steps, args.config_dir)
                for t in dict.fromkeys(c.task for c in cells)}
     if results:
-        plot_fig3(results, out / "fig3.png", title=f"Fig. 3 at {args.scale} scale")
+        plot_fig3(results, out / "fig3.png", title=f"Fig. 3 at {args.scale} scale: mean eval success over seeds, "
+                  "95 % CI (dashed: runs in progress)", budgets=budgets)
         write_table(results, budgets, out / "README.md", header=TABLE_HEADER.format(scale=args.scale))
     return written
 

@@ -172,10 +172,11 @@ def stability(curve: Curve, start: int) -> Stability | None:
     return Stability(k, 100 * p, min(pct), max(pct), 1.0 if p in (0.0, 1.0) else chi2_sf(stat, k - 1))
 
 
-def plot_fig3(results: dict[tuple[str, str], list[Curve]], out_png: Path, title: str = "") -> Path:
+def plot_fig3(results: dict[tuple[str, str], list[Curve]], out_png: Path, title: str = "",
+              budgets: dict[str, int] | None = None) -> Path:
     """One panel per task, one curve per configuration: mean over finished seeds with a shaded 95 % CI; cells with
     only runs in progress are drawn dashed (mean over the steps all of them reached)."""
-    tasks = [t for t in TASKS if any(k[0] == t for k in results)]
+    tasks = list(TASKS)  # every panel, as the paper draws it, even before its runs exist
     fig, axes = _pyplot().subplots(1, max(len(tasks), 1), figsize=(5 * max(len(tasks), 1), 3.8), squeeze=False)
     colors = dict(zip(CONFIGS, ["tab:gray", "tab:blue", "tab:orange", "tab:green", "tab:red"]))
     for ax, task in zip(axes[0], tasks):
@@ -197,8 +198,13 @@ def plot_fig3(results: dict[tuple[str, str], list[Curve]], out_png: Path, title:
                 ax.fill_between(steps, mean - half, mean + half, color=colors[config], alpha=0.15)
         ax.set_title(task)
         ax.set_xlabel("agent steps")
+        if budgets and task in budgets:
+            ax.set_xlim(0, budgets[task])
         _style_success_axis(ax)
-        ax.legend(fontsize=7, loc="upper left")
+        if ax.get_lines():
+            ax.legend(fontsize=7, loc="upper left")
+        else:
+            ax.text(0.5, 0.5, "no runs yet", ha="center", va="center", transform=ax.transAxes, color="gray")
     fig.suptitle(title)
     return _save_atomically(fig, out_png)
 
