@@ -2,7 +2,8 @@
 
 huggingface_hub (1.33) validates dataset cards at https://huggingface.co/api/validate-yaml whatever HF_ENDPOINT
 says; everything else follows HF_ENDPOINT. Tests redirect that one host to the loopback fake hub so the rest of
-the real client path runs unchanged. Usage: python hub_shim.py <push_dataset args>
+the real client path runs unchanged. Usage: python hub_shim.py <push_dataset args>, or
+python hub_shim.py --cli <module with main(argv)> <its args> for another push CLI (e.g. ship_policy).
 """
 
 import os
@@ -29,6 +30,11 @@ def _factory() -> httpx.Client:
 
 set_client_factory(_factory)
 
-from lerobot_gcvrl.scripts.push_dataset import main  # noqa: E402
+if __name__ == "__main__":
+    import importlib
 
-sys.exit(main(sys.argv[1:]))
+    args = sys.argv[1:]
+    module = "lerobot_gcvrl.scripts.push_dataset"
+    if args[:1] == ["--cli"]:
+        module, args = args[1], args[2:]
+    sys.exit(importlib.import_module(module).main(args))
