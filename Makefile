@@ -20,31 +20,45 @@ export TOKENIZERS_PARALLELISM := false
 
 setup: system-deps $(VENV)/.installed
 
+# Set-up steps print one line each; the full output goes to $(VENV)/setup-<step>.log, whose tail is shown on failure.
+# Usage in a recipe: @$(LOGGED) <step> "<what>" <command...>
+LOGGED = logged() { step=$$1; what=$$2; shift 2; mkdir -p $(VENV); log=$(VENV)/setup-$$step.log; t0=$$SECONDS; \
+  printf 'setup: %s ... ' "$$what"; \
+  if "$$@" >"$$log" 2>&1; then echo "done in $$((SECONDS - t0)) s (log: $$log)"; \
+  else rc=$$?; echo "FAILED (exit $$rc); last lines of $$log:"; tail -n 25 "$$log"; exit $$rc; fi; }; logged
+
 system-deps:
 	@missing=$$(for p in $(APT_PACKAGES); do dpkg -s $$p >/dev/null 2>&1 || echo $$p; done); \
 	if [ -n "$$missing" ]; then \
-	  echo "Installing Debian packages: $$missing"; \
 	  SUDO=$$( [ "$$(id -u)" = 0 ] || echo sudo ); \
-	  $$SUDO apt-get update -qq && DEBIAN_FRONTEND=noninteractive $$SUDO apt-get install -y -qq --no-install-recommends $$missing; \
+	  $(LOGGED) apt "installing Debian packages $$(echo $$missing)" bash -c "$$SUDO apt-get update && \
+	    DEBIAN_FRONTEND=noninteractive $$SUDO apt-get install -y --no-install-recommends $$(echo $$missing)"; \
 	fi
 
 $(VENV)/.installed: pyproject.toml
 	@test -n "$(PYTHON312)" || { echo "Python 3.12 not found: install it (e.g. pyenv install 3.12) or pass PYTHON312=/path/to/python3.12"; exit 1; }
-	test -x $(PY) || $(PYTHON312) -m venv $(VENV)
-	$(PY) -m pip install -q --upgrade pip
-	$(PY) -m pip install -q -e ".[test]"
-	touch $@
+	@$(LOGGED) pip "installing Python packages into $(VENV) (pip install -e '.[test]')" bash -c \
+	  'set -e; test -x $(PY) || $(PYTHON312) -m venv $(VENV); $(PY) -m pip install --upgrade pip; \
+	   $(PY) -m pip install -e ".[test]"'
+	@touch $@
 
-# Main job: a short real run of configuration (d) on door (BC pre-training, VIP + sparse rewards, balanced
-# sampling) at CPU scale, ending with eval videos (policy view | goal image) and a learning-curve PNG.
-# The in-domain VIP encoder is trained first on the shipped door demos (a few minutes on 2 cores).
+# Main job. First the shipped door policy (policies/door_d_balanced, configuration (d) trained at CPU scale) on
+# held-out seeds, with 224 px success videos (policy view | goal image); then, as before, a short real run of (d)
+# on door (BC pre-training, VIP + sparse rewards, balanced sampling) at CPU scale, ending with eval videos and a
+# learning-curve PNG, after training the in-domain VIP encoder on the shipped door demos (a few minutes on 2 cores).
+SHIPPED_POLICY ?= policies/door_d_balanced
+SHIPPED_OUT ?= outputs/demo/shipped_door_d_balanced
+SHIPPED_EPISODES ?= 10
 DEMO_OUT ?= outputs/demo/door_d_balanced
 DEMO_STEPS ?= 1000
-demo: setup outputs/vip/door/model.safetensors
+demo: setup
+	@$(PY) -m lerobot_gcvrl.scripts.demo_report shipped --policy $(SHIPPED_POLICY) --out $(SHIPPED_OUT) \
+	  --episodes $(SHIPPED_EPISODES) --video-size 224
+	@$(MAKE) --no-print-directory outputs/vip/door/model.safetensors
 	rm -rf $(DEMO_OUT)
 	$(VENV)/bin/lerobot-gcvrl-train --config_path configs/door/d_balanced_cpu.json --output_dir $(DEMO_OUT) \
 	  --online.agent_steps=$(DEMO_STEPS) --online.eval_freq=500 --online.eval_episodes=5
-	@echo "learning curve: $(DEMO_OUT)/learning_curve.png"; ls $(DEMO_OUT)/eval/*/videos/*.mp4
+	@$(PY) -m lerobot_gcvrl.scripts.demo_report summary --shipped-out $(SHIPPED_OUT) --train-out $(DEMO_OUT)
 
 outputs/vip/door/model.safetensors: | setup
 	$(VENV)/bin/lerobot-gcvrl-train-vip --dataset datasets/gcvrl_adroit_door --repo-id lerobot_gcvrl/gcvrl_adroit_door \

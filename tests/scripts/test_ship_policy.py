@@ -271,3 +271,33 @@ def test_failure_mid_ship_leaves_no_folder_and_keeps_the_old_one(tiny_checkpoint
     with pytest.raises(RuntimeError, match="simulated"):
         ship_policy.ship(tiny_checkpoint, "door_x", policies, 2, SEED, tmp_path / "ev", 0, 224, 2, force=True)
     assert [p.name for p in policies.iterdir()] == ["door_x"] and (old / "README.md").read_text() == "previous card"
+
+
+def test_success_strip_from_a_video(tmp_path):
+    import numpy as np
+    from PIL import Image
+
+    from lerobot_gcvrl.scripts.ship_policy import success_strip
+    from lerobot_gcvrl.video import write_mp4
+
+    frames = [np.full((224, 448, 3), 10 * i, np.uint8) for i in range(20)]
+    strip = success_strip(write_mp4(tmp_path / "ep_success.mp4", frames, fps=25), tmp_path / "strip.jpg")
+    with Image.open(strip) as img:
+        assert img.size == (7 * 160, 160)  # 6 frames of the policy view + the goal image, 160 px high
+
+
+def test_make_demo_report(shipped, tmp_path):
+    """`make demo`'s first step on a shipped folder, and its one line when there is none."""
+    report = [sys.executable, "-m", "lerobot_gcvrl.scripts.demo_report"]
+    out = tmp_path / "demo_shipped"
+    r = subprocess.run(report + ["shipped", "--policy", str(shipped), "--out", str(out), "--episodes", "1"],
+                       capture_output=True, text=True, timeout=600, env=ENV)
+    assert r.returncode == 0, r.stdout + r.stderr[-3000:]
+    assert "success 0 % (0/1) on held-out seeds" in r.stdout
+    assert _video_shape(next((out / "videos").glob("eval_episode_0_*.mp4"))) == (224, 448)
+    r = subprocess.run(report + ["shipped", "--policy", str(tmp_path / "door_d_balanced"), "--out", str(tmp_path / "x")],
+                       capture_output=True, text=True, timeout=120, env=ENV)
+    assert r.returncode == 0 and r.stdout.count("\n") == 1 and "no shipped policy" in r.stdout
+    r = subprocess.run(report + ["summary", "--shipped-out", str(out), "--train-out", str(tmp_path / "none")],
+                       capture_output=True, text=True, timeout=120, env=ENV)
+    assert r.returncode == 0 and "shipped policy: success 0 % (0/1)" in r.stdout
