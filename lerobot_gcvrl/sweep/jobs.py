@@ -27,6 +27,22 @@ JOB_ENV = {"OMP_NUM_THREADS": "1", "MKL_NUM_THREADS": "1", "MUJOCO_GL": os.envir
            "HF_HUB_OFFLINE": "1", "TOKENIZERS_PARALLELISM": "false"}
 
 
+def prune_buffers(run_dir: Path) -> int:
+    """Delete the online buffer of every checkpoint but the last (a 20K-step CPU run would otherwise keep ~1.3 GB of
+    buffers in its 10 checkpoints); their weights stay. Returns the bytes freed."""
+    ckpts = Path(run_dir) / "checkpoints"
+    last = ckpts / "last"
+    if not last.exists():
+        return 0
+    keep = last.resolve()
+    freed = 0
+    for buf in ckpts.glob("*/training_state/online_buffer.npz"):
+        if buf.parent.parent.resolve() != keep and buf.parent.parent.name != "last":
+            freed += buf.stat().st_size
+            buf.unlink()
+    return freed
+
+
 def _run_logged(cmd: list[str], log_file: Path, nice: int) -> None:
     log_file.parent.mkdir(parents=True, exist_ok=True)
     if nice:
@@ -78,6 +94,7 @@ class TrainJob(submitit.helpers.Checkpointable):
                         self.nice)
         finally:
             clear_marker(run_dir)
+            prune_buffers(run_dir)
         return f"{self.cell.name}: done"
 
 

@@ -111,6 +111,10 @@ def test_local_sweep_runs_the_grid_and_resumes_a_killed_job(tiny_door_dataset, t
     assert steps[-1] == TINY_STEPS and steps == sorted(steps)
     log = (root / "logs" / "door_b_bc_seed_1.log").read_text()
     assert log.count("$ ") == 2 and "--resume=true" in log.split("$ ")[-1]
+    # Finished cells keep the buffer of their last checkpoint only (the weights of every checkpoint stay).
+    ckpts = victim.run_dir(root) / "checkpoints"
+    buffers = sorted(p.parent.parent.name for p in ckpts.glob("[0-9]*/training_state/online_buffer.npz"))
+    assert buffers == [f"{TINY_STEPS:06d}"] and len(list(ckpts.glob("[0-9]*/pretrained_model/model.safetensors"))) == 4
     # Gathered eval logs and the figure.
     gathered = sorted(p.relative_to(tmp_path / "fig3").as_posix() for p in (tmp_path / "fig3").rglob("seed_*.csv"))
     assert gathered == [f"door/{c}/seed_{s}.csv" for c in ("a_sparse", "b_bc") for s in (1, 2)]
