@@ -35,6 +35,12 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--append-goal", type=int, default=0,
                    help="append N copies of each successful episode's goal image as its last frames, so VIP learns "
                         "to approach the goal image itself (random-policy episodes get none)")
+    p.add_argument("--append-goal-source", choices=("env", "last_frame"), default="env",
+                   help="what --append-goal appends: env = the episode's goal image (rendered goal state); "
+                        "last_frame = copies of the (possibly --until-success cut) episode's last frame")
+    p.add_argument("--until-success", action="store_true",
+                   help="cut every --dataset episode after its first success frame (the frames after success are "
+                        "post-task motion: on hammer ~90 %% of each demo)")
     p.add_argument("--output-dir", type=Path, required=True)
     defaults = VIPTrainingConfig()
     for name in ("size", "hidden_dim", "image_size", "steps", "batch_size", "num_negatives", "seed", "log_every"):
@@ -57,14 +63,30 @@ def build_parser() -> argparse.ArgumentParser:
     return p
 
 
-def _with_goal(ep, copies: int):
+def _with_goal(ep, copies: int, source: str = "env"):
     import numpy as np
 
     if copies <= 0:
         return ep.frames
-    if ep.goal.shape != ep.frames.shape[1:]:
-        raise ValueError(f"{ep.source}: goal image {ep.goal.shape} and frames {ep.frames.shape[1:]} differ in size.")
-    return np.concatenate([ep.frames, np.repeat(ep.goal[None], copies, axis=0)])
+    goal = ep.frames[-1] if source == "last_frame" else ep.goal
+    if goal.shape != ep.frames.shape[1:]:
+        raise ValueError(f"{ep.source}: goal image {goal.shape} and frames {ep.frames.shape[1:]} differ in size.")
+    return np.concatenate([ep.frames, np.repeat(goal[None], copies, axis=0)])
+
+
+def until_first_success(ep, min_frames: int = 3):
+    """The episode's frames up to and including its first success frame (all of them if it never succeeds).
+
+    `ep.success` is a dataset's `next.success`: row t says whether s_{t+1} succeeds, so the first frame showing
+    success is s_{t+1} for the first such t."""
+    import numpy as np
+
+    if ep.success is None or not np.any(ep.success):
+        return ep
+    first = int(np.argmax(np.asarray(ep.success, bool))) + 1
+    ep.frames = ep.frames[: max(first + 1, min_frames)]
+    ep.success = np.asarray(ep.success)[: len(ep.frames)]
+    return ep
 
 
 def collect_videos(args) -> tuple[list, list[str], int]:
@@ -78,7 +100,9 @@ def collect_videos(args) -> tuple[list, list[str], int]:
         root = Path(root)
         ds = LeRobotDataset(args.repo_id or f"local/{root.name}", root=root)
         for ep in dataset_episodes(ds, args.train_episodes, image_key=args.image_key):
-            videos.append(_with_goal(ep, args.append_goal))
+            if getattr(args, "until_success", False):
+                ep = until_first_success(ep)
+            videos.append(_with_goal(ep, args.append_goal, getattr(args, "append_goal_source", "env")))
             sources.append(ep.source)
     n_dataset = len(videos)
     if args.synthetic_door or args.random_episodes:
@@ -90,7 +114,7 @@ def collect_videos(args) -> tuple[list, list[str], int]:
             env = GoalImageAdroitEnv(task="door", image_size=args.env_image_size)
             for i in range(args.synthetic_door):
                 ep = interpolated_door_episode(env, SYNTH_TRAIN_SEED0 + i, args.episode_length)
-                videos.append(_with_goal(ep, args.append_goal))
+                videos.append(_with_goal(ep, args.append_goal, getattr(args, "append_goal_source", "env")))
                 sources.append(ep.source)
             env.close()
         if args.random_episodes:
@@ -161,7 +185,8 @@ def main(argv: list[str] | None = None) -> None:
     )
     videos, sources, n_dataset = collect_videos(args)
     weights = video_weights(len(videos), n_dataset, args.demo_share)
-    config.extra = {"videos": sources, "demo_share": args.demo_share}
+    config.extra = {"videos": sources, "demo_share": args.demo_share, "until_success": args.until_success,
+                    "append_goal": args.append_goal, "append_goal_source": args.append_goal_source}
     print(f"Training VIP ResNet-{config.size} at {config.image_size} px on {len(videos)} videos "
           f"({sum(len(v) for v in videos)} frames) for {config.steps} steps.")
     if args.ensemble_seeds:

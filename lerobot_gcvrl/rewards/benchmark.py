@@ -1,0 +1,295 @@
+"""Reward-quality benchmark: does V(s; g) track the task's true progress on a fixed held-out set (heldout.py)?
+
+Metrics of one reward model (one training seed) on one task's held-out episodes, for one kind of goal image:
+- `rho_progress`: Spearman rho between V(s_t; g) and the task's true progress (heldout.true_progress), pooled over
+  every frame s_0..s_T of every held-out episode (expert, BC, random, partial). Ties (e.g. the hammer's nail
+  before it moves) get average ranks;
+- `auc_value_return`: ROC AUC of the episode's VIP return sum_{t=1..T} V(s_t; g) (the online reward in "value"
+  mode) for successful vs failed episodes (MoDem's sticky success: the env's test held at some step);
+  `auc_delta_return` the same for the "delta" reward's return V(s_T; g) - V(s_0; g);
+- `rho_progress_by_kind`: the pooled rho inside each episode kind.
+Over several training seeds of one reward model: mean and min (and std) of each number.
+
+Goal images (`GOALS`): `env` = the episode's rendered goal state (what the env gives the learner); `demo_final` =
+the final frame of demo episode 0 (one fixed image for every episode: what a user with one demo could pass as the
+goal image); `seed_final` = the final frame of the held-out expert episode of the same seed (the hand where the task
+ends in this very scene; its last successful frame when the expert ends outside success).
+"""
+
+from __future__ import annotations
+
+import json
+import re
+from pathlib import Path
+
+import numpy as np
+
+from lerobot_gcvrl.rewards.heldout import KINDS, HeldoutEpisode
+from lerobot_gcvrl.rewards.reward_quality import rankdata, spearman_rho
+
+GOALS = ("env", "demo_final", "seed_final")
+SUMMARY_KEYS = ("rho_progress", "auc_value_return", "auc_delta_return")
+TABLE_START, TABLE_END = "<!-- reward-benchmark-table:start -->", "<!-- reward-benchmark-table:end -->"
+
+
+def roc_auc(positive: np.ndarray, negative: np.ndarray) -> float:
+    """P(score of a random positive > score of a random negative), ties counted 1/2 (Mann-Whitney U / (n+ n-));
+    nan when either class is empty."""
+    pos, neg = np.asarray(positive, np.float64).ravel(), np.asarray(negative, np.float64).ravel()
+    if len(pos) == 0 or len(neg) == 0:
+        return float("nan")
+    ranks = rankdata(np.concatenate([pos, neg]))
+    u = ranks[: len(pos)].sum() - len(pos) * (len(pos) + 1) / 2
+    return float(u / (len(pos) * len(neg)))
+
+
+def episode_metrics(values: list[np.ndarray], episodes: list[HeldoutEpisode]) -> dict:
+    """The benchmark's numbers from V(s_0..s_T; g) of each episode (same order as `episodes`)."""
+    if len(values) != len(episodes):
+        raise ValueError(f"{len(values)} value curves for {len(episodes)} episodes.")
+    for v, ep in zip(values, episodes):
+        if len(v) != len(ep):
+            raise ValueError(f"{ep.kind} seed {ep.seed}: {len(v)} values for {len(ep)} frames.")
+    v_all = np.concatenate(values)
+    p_all = np.concatenate([ep.progress for ep in episodes])
+    success = np.array([ep.successful for ep in episodes])
+    value_return = np.array([float(np.sum(v[1:])) for v in values])
+    delta_return = np.array([float(v[-1] - v[0]) for v in values])
+    by_kind = {}
+    for kind in KINDS:
+        idx = [i for i, ep in enumerate(episodes) if ep.kind == kind]
+        if idx:
+            vk = np.concatenate([values[i] for i in idx])
+            pk = np.concatenate([episodes[i].progress for i in idx])
+            by_kind[kind] = spearman_rho(vk, pk)
+    return {
+        "rho_progress": spearman_rho(v_all, p_all),
+        "auc_value_return": roc_auc(value_return[success], value_return[~success]),
+        "auc_delta_return": roc_auc(delta_return[success], delta_return[~success]),
+        "rho_progress_by_kind": by_kind,
+        "n_frames": int(len(v_all)), "n_successful": int(success.sum()), "n_failed": int((~success).sum()),
+    }
+
+
+def aggregate(per_seed: list[dict]) -> dict:
+    """mean / min / std over training seeds of each summary number (nan-aware)."""
+    out = {"n_seeds": len(per_seed)}
+    for stat, fn in (("mean", np.nanmean), ("min", np.nanmin), ("std", np.nanstd)):
+        out[stat] = {}
+        for key in SUMMARY_KEYS:
+            x = np.array([s[key] for s in per_seed], np.float64)
+            out[stat][key] = float(fn(x)) if np.isfinite(x).any() else float("nan")
+    return out
+
+
+# ----------------------------------------------------------------------------------------------- reward models
+def expand_model_spec(spec: str, random_seeds: list[int]) -> tuple[str, list[tuple[str, int]]]:
+    """"NAME=SOURCE" -> (NAME, [(source, torch seed), ...]), one entry per training seed of the reward model.
+
+    SOURCE: `random...` (load_vip_encoder's random-init baselines; one per --random-seeds torch seed), a
+    comma-separated list of checkpoints (one per training seed), a folder holding seed_*/ subfolders (what
+    `lerobot-gcvrl-train-vip --ensemble-seeds` writes; each member is one seed), or any one load_vip_encoder source.
+    """
+    if "=" not in spec:
+        raise ValueError(f"--model must be NAME=SOURCE, got {spec!r}.")
+    name, source = spec.split("=", 1)
+    if source.startswith("random"):
+        return name, [(source, s) for s in random_seeds]
+    if "," in source:
+        return name, [(s.strip(), 0) for s in source.split(",") if s.strip()]
+    path = Path(source).expanduser()
+    if path.is_dir() and not (path / "model.safetensors").exists() and not (path / "model.pt").exists():
+        members = sorted((p for p in path.glob("seed_*") if p.is_dir()),
+                         key=lambda p: int(re.sub(r"\D", "", p.name) or 0))
+        if members:
+            return name, [(str(m), 0) for m in members]
+    return name, [(source, 0)]
+
+
+# ----------------------------------------------------------------------------------------------- frames, goals
+def render_heldout(task: str, episodes: list[HeldoutEpisode], image_size: int, goals: tuple[str, ...],
+                   dataset_root: str | Path | None = None) -> tuple[list[np.ndarray], dict[str, list[np.ndarray]]]:
+    """Frames of every episode and, per goal kind, each episode's goal image, all at image_size."""
+    import lerobot_gcvrl  # noqa: F401  (MUJOCO_GL before mujoco)
+    from lerobot_gcvrl.envs.adroit import GoalImageAdroitEnv
+    from lerobot_gcvrl.rewards.heldout import env_goal_image, render_episode
+
+    env = GoalImageAdroitEnv(task=task, image_size=image_size)
+    try:
+        frames = [render_episode(env, ep) for ep in episodes]
+        out: dict[str, list[np.ndarray]] = {}
+        for goal in goals:
+            if goal == "env":
+                cache = {s: env_goal_image(env, s) for s in {ep.seed for ep in episodes}}
+                out[goal] = [cache[ep.seed] for ep in episodes]
+            elif goal == "demo_final":
+                img = demo_final_frame(env, dataset_root)
+                out[goal] = [img for _ in episodes]
+            elif goal == "seed_final":
+                experts = {ep.seed: (ep, f) for ep, f in zip(episodes, frames) if ep.kind == "expert"}
+                missing = {ep.seed for ep in episodes} - set(experts)
+                if missing:
+                    raise ValueError(f"seed_final goals need an expert episode of every seed; missing {sorted(missing)}.")
+                out[goal] = [final_goal_frame(*experts[ep.seed]) for ep in episodes]
+            else:
+                raise ValueError(f"Unknown goal {goal!r}; choose from {GOALS}.")
+    finally:
+        env.close()
+    return frames, out
+
+
+def final_goal_frame(expert: HeldoutEpisode, frames: np.ndarray) -> np.ndarray:
+    """The expert episode's final frame, or its last success frame when it ends outside success."""
+    if expert.success[-1] or not expert.success.any():
+        return frames[-1]
+    return frames[int(np.flatnonzero(expert.success)[-1])]
+
+
+def demo_final_frame(env, dataset_root: str | Path | None, episode: int = 0) -> np.ndarray:
+    """The final frame of a demo episode, re-rendered from its stored sim state through env's camera."""
+    import pyarrow.parquet as pq
+
+    if dataset_root is None:
+        raise ValueError("demo_final goals need the demo dataset (--dataset).")
+    files = sorted(Path(dataset_root, "data").rglob("*.parquet"))
+    if not files:
+        raise FileNotFoundError(f"No parquet files under {dataset_root}/data.")
+    for f in files:
+        table = pq.read_table(f, columns=["episode_index", "frame_index", "sim_state"])
+        ep = table["episode_index"].to_numpy()
+        if (ep == episode).any():
+            rows = np.flatnonzero(ep == episode)
+            last = rows[np.argmax(table["frame_index"].to_numpy()[rows])]
+            env.reset(seed=0)
+            env.set_sim_state(np.asarray(table["sim_state"][int(last)].as_py()))
+            return env.camera_frame()
+    raise ValueError(f"Episode {episode} not found in {dataset_root}.")
+
+
+# ----------------------------------------------------------------------------------------------- running
+def evaluate_model(sources: list[tuple[str, int]], episodes: list[HeldoutEpisode], frames: list[np.ndarray],
+                   goals: dict[str, list[np.ndarray]], device: str = "cpu", batch_size: int = 64) -> tuple[dict, dict]:
+    """Per goal kind: per-seed metrics and their aggregate; also the first seed's value curves (for plots)."""
+    import torch
+
+    from lerobot_gcvrl.rewards.vip_model import load_vip_encoder
+    from lerobot_gcvrl.rewards.vip_reward import VIPReward
+
+    per_goal: dict[str, list[dict]] = {g: [] for g in goals}
+    curves: dict[str, list[np.ndarray]] = {}
+    for i, (src, torch_seed) in enumerate(sources):
+        torch.manual_seed(torch_seed)
+        reward = VIPReward(load_vip_encoder(src, device=device), batch_size=batch_size)
+        for g, goal_images in goals.items():
+            values = [reward.values(f, gi).astype(np.float64) for f, gi in zip(frames, goal_images)]
+            per_goal[g].append({"source": src, "torch_seed": torch_seed, **episode_metrics(values, episodes)})
+            if i == 0:
+                curves[g] = values
+    result = {g: {"per_seed": rows, **aggregate(rows)} for g, rows in per_goal.items()}
+    return result, curves
+
+
+def plot_value_vs_progress(task: str, episodes: list[HeldoutEpisode], curves: dict[str, dict[str, list[np.ndarray]]],
+                           results: dict[str, dict], path: str | Path, progress_label: str = "true progress") -> Path:
+    """One panel per (reward model, goal): V(s; g) of the first training seed against true progress, coloured by
+    episode kind."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    colours = dict(zip(KINDS, ("tab:green", "tab:blue", "tab:gray", "tab:orange", "tab:red")))
+    models = list(curves)
+    goals = sorted({g for m in models for g in curves[m]}, key=lambda g: GOALS.index(g) if g in GOALS else 99)
+    fig, axes = plt.subplots(len(models), len(goals), figsize=(3.3 * len(goals), 2.9 * len(models)), dpi=80,
+                             squeeze=False)
+    for r, model in enumerate(models):
+        for c, goal in enumerate(goals):
+            ax = axes[r][c]
+            if goal not in curves[model]:
+                ax.axis("off")
+                continue
+            for kind in KINDS:
+                idx = [i for i, ep in enumerate(episodes) if ep.kind == kind]
+                if idx:
+                    ax.scatter(np.concatenate([episodes[i].progress for i in idx]),
+                               np.concatenate([curves[model][goal][i] for i in idx]), s=4, alpha=0.5,
+                               color=colours[kind], label=kind, lw=0)
+            agg = results[model]["goals"][goal]
+            ax.set_title(f"{model} | goal {goal}\nrho {agg['per_seed'][0]['rho_progress']:.2f}, "
+                         f"AUC {agg['per_seed'][0]['auc_value_return']:.2f} (seed 1 of {agg['n_seeds']})", fontsize=8)
+            if r == len(models) - 1:
+                ax.set_xlabel(progress_label, fontsize=8)
+            if c == 0:
+                ax.set_ylabel("V(s; g)", fontsize=8)
+            ax.tick_params(labelsize=7)
+    axes[0][0].legend(fontsize=6, markerscale=2, loc="best")
+    fig.suptitle(f"{task}: VIP value against true progress on the held-out set", fontsize=10)
+    fig.tight_layout()
+    fig.savefig(path)
+    plt.close(fig)
+    return Path(path)
+
+
+# ----------------------------------------------------------------------------------------------- results files
+def merge_results(path: Path, header: dict, new: dict[str, dict]) -> dict:
+    """Add/replace models in results/rewards/<task>.json; results made on another held-out set are dropped."""
+    old = json.loads(path.read_text()) if path.exists() else {}
+    same = old.get("heldout", {}).get("episodes") == header["heldout"]["episodes"] and \
+        old.get("heldout", {}).get("image_size") == header["heldout"]["image_size"]
+    models = dict(old.get("models", {})) if same else {}
+    for name, res in new.items():
+        prev = models.get(name, {})
+        kept = prev.get("goals", {}) if prev.get("sources") == res.get("sources") else {}  # other goals, same seeds
+        models[name] = {**res, "goals": {**kept, **res["goals"]}}
+    data = {**header, "models": models}
+    path.write_text(json.dumps(_finite(data), indent=1) + "\n")
+    return data
+
+
+def _finite(obj):
+    if isinstance(obj, float):
+        return None if not np.isfinite(obj) else round(obj, 4)
+    if isinstance(obj, dict):
+        return {k: _finite(v) for k, v in obj.items()}
+    if isinstance(obj, (list, tuple)):
+        return [_finite(v) for v in obj]
+    return obj
+
+
+def _fmt(x) -> str:
+    return "n/a" if x is None or (isinstance(x, float) and not np.isfinite(x)) else f"{x:.2f}"
+
+
+def results_table(folder: Path) -> str:
+    """Markdown table of every results/rewards/<task>.json."""
+    lines = ["| task | reward model | goal | seeds | rho_progress mean | rho_progress min | AUC (value return) mean "
+             "| AUC min | AUC (delta return) mean | held-out episodes (ok / failed) |",
+             "|---|---|---|---|---|---|---|---|---|---|"]
+    for f in sorted(folder.glob("*.json")):
+        data = json.loads(f.read_text())
+        if "models" not in data or "task" not in data:
+            continue
+        for model, res in data["models"].items():
+            for goal, agg in res["goals"].items():
+                ps = agg["per_seed"][0]
+                lines.append(
+                    f"| {data['task']} | {model} | {goal} | {agg['n_seeds']} | {_fmt(agg['mean']['rho_progress'])} "
+                    f"| {_fmt(agg['min']['rho_progress'])} | {_fmt(agg['mean']['auc_value_return'])} "
+                    f"| {_fmt(agg['min']['auc_value_return'])} | {_fmt(agg['mean']['auc_delta_return'])} "
+                    f"| {ps['n_successful']} / {ps['n_failed']} |")
+    return "\n".join(lines)
+
+
+def update_readme_table(readme: Path, folder: Path) -> Path:
+    """Rewrite the table between the markers of results/rewards/README.md (the markers are added if missing)."""
+    table = results_table(folder)
+    block = f"{TABLE_START}\n{table}\n{TABLE_END}"
+    text = readme.read_text() if readme.exists() else "# Reward benchmark (issue 11)\n\n"
+    if TABLE_START in text and TABLE_END in text:
+        pre, rest = text.split(TABLE_START, 1)
+        text = pre + block + rest.split(TABLE_END, 1)[1]
+    else:
+        text = text.rstrip("\n") + "\n\n" + block + "\n"
+    readme.write_text(text)
+    return readme
