@@ -273,7 +273,9 @@ def train(cfg: GCVRLTrainConfig) -> dict:
         # Updates: seed_steps at once when seeding ends, then episode_length x utd after every episode.
         n_updates = 0
         if state["step"] >= oc.seed_steps:
-            n_updates = oc.seed_steps if not state["seeded"] else int(round(len(ep) * oc.utd))
+            # (without seeding, the first episode gets its episode_length x utd updates like every other)
+            seeded_now = not state["seeded"] and oc.seed_steps > 0
+            n_updates = oc.seed_steps if seeded_now else int(round(len(ep) * oc.utd))
             state["seeded"] = True
         t0 = time.perf_counter()
         for _ in range(n_updates):

@@ -80,6 +80,8 @@ def test_checkpoint_loads_in_lerobot_eval(tiny_door_dataset, tiny_vip, tmp_path)
     res = run_cli(cli_args(tiny_door_dataset, out, tiny_vip, agent_steps=EPISODE_LENGTH, seed_steps=0,
                            use_vip_reward=False, bc_pretrain=False, demo_schedule="none"))
     assert res.returncode == 0, res.stderr[-4000:]
+    # without seeding the first episode is trained on too (once fell through with 0 updates)
+    assert json.loads((out / "summary.json").read_text())["updates"] == EPISODE_LENGTH
     eval_out = tmp_path / "eval"
     bin_dir = Path(sys.executable).parent
     r = subprocess.run([str(bin_dir / "lerobot-eval"), f"--policy.path={out}/checkpoints/last/pretrained_model",
