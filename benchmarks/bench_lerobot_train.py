@@ -213,9 +213,9 @@ def main() -> None:
         "inloop": f"lerobot-gcvrl-train phase-1 BC step, {args.image_size} px",
         "inloop_small": f"lerobot-gcvrl-train phase-1 BC step, {args.inloop_small_size} px (reference)",
     }
-    print(f"\nBC s/step, {args.dataset.name} ({args.image_size} px), B={args.batch_size}, policy {' '.join(args.policy_args)}, "
-          f"OMP_NUM_THREADS={_env()['OMP_NUM_THREADS']}, {args.rounds} rounds (median), "
-          f"load average {min(loads):.1f}-{max(loads):.1f}")
+    print(f"\nBC s/step, {args.dataset.name} ({args.image_size} px), B={args.batch_size}, "
+          f"policy {' '.join(args.policy_args)}, OMP_NUM_THREADS={_env()['OMP_NUM_THREADS']}, "
+          f"{args.rounds} rounds (median), load average {min(loads):.1f}-{max(loads):.1f}")
     print(f"| variant | s/step | update s | data s | x in-loop ({args.image_size} px) |")
     print("|---|---|---|---|---|")
     table = []
