@@ -100,14 +100,15 @@ def load_window_dataset(root, config):
     from lerobot.datasets.lerobot_dataset import LeRobotDataset
 
     fps = 50
-    obs = [i / fps for i in config.observation_delta_indices]
-    delta = {
-        IMAGE_KEY: obs,
-        GOAL_KEY: obs,
-        "observation.state": obs,
-        "action": [i / fps for i in config.action_delta_indices],
-        "next.reward": [i / fps for i in config.reward_delta_indices],
+    keys = {
+        IMAGE_KEY: config.observation_delta_indices,
+        GOAL_KEY: config.observation_delta_indices,
+        "observation.state": config.observation_delta_indices,
+        "action": config.action_delta_indices,
+        "next.reward": config.reward_delta_indices,
     }
+    # As LeRobot's resolve_delta_timestamps: a key whose indices are None comes as the frame's own value.
+    delta = {k: [i / fps for i in idx] for k, idx in keys.items() if idx is not None}
     return LeRobotDataset("local/tiny", root=root, delta_timestamps=delta)
 
 

@@ -215,7 +215,8 @@ def test_bc_cuts_action_mse(tiny_dataset_root):
         with torch.no_grad():
             for b in batches:
                 obs, state = policy._stack_window(b)  # pad 0: no augmentation
-                errs.append(((policy.model.pi(policy.model.encode(obs[:, 0], state[:, 0])) - b["action"][:, 0]) ** 2).mean())
+                a0 = b["action"] if b["action"].ndim == 2 else b["action"][:, 0]  # bc windows: (B, A)
+                errs.append(((policy.model.pi(policy.model.encode(obs[:, 0], state[:, 0])) - a0) ** 2).mean())
         policy.train()
         return float(torch.stack(errs).mean())
 
