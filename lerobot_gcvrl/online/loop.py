@@ -144,6 +144,9 @@ def train(cfg: GCVRLTrainConfig) -> dict:
     base_env = env.unwrapped
     episode_length = base_env.episode_length
     image_key = policy.config.camera_keys[0]
+    # Windows of the tdmpc phase whatever phase the config starts in (a bc-phase config, e.g. a lerobot-train BC
+    # checkpoint, asks for BC's shorter windows); phase 1 reads its o_0 stack and a_0 from the same windows.
+    policy.set_phase("tdmpc")
     spec = WindowSpec.from_policy_config(policy.config)
     if dataset_info is not None:
         check_dataset_matches_env(cfg.dataset.root, cfg.env, dataset_info, sim_state_size=base_env.sim_state_size)

@@ -224,3 +224,13 @@ def test_logs_of_an_older_version_get_the_new_columns_on_resume(tmp_path):
     rows = list(csv.DictReader(open(path)))
     assert list(rows[0]) == EVAL_FIELDS and [r["n_episodes"] for r in rows] == ["10", "10"]
     assert [r["avg_dense_return"] for r in rows] == ["", "3.5"]
+
+
+def test_a_bc_phase_policy_config_still_trains_tdmpc_windows(tiny_door_dataset, tiny_vip, tmp_path):
+    """--policy.phase=bc (as a lerobot-train BC config has) asks for BC's short windows; the online buffer must
+    still give the tdmpc phase its frame_stack + H windows."""
+    out = tmp_path / "run"
+    res = run_cli([*cli_args(tiny_door_dataset, out, tiny_vip, agent_steps=2 * EPISODE_LENGTH), "--policy.phase=bc"])
+    assert res.returncode == 0, res.stderr[-4000:]
+    summary = json.loads((out / "summary.json").read_text())
+    assert summary["agent_steps"] == 2 * EPISODE_LENGTH and summary["updates"] == 2 * EPISODE_LENGTH
