@@ -1,0 +1,81 @@
+"""Same seed -> same logs: a tiny real run (BC, seeding, TD-MPC, evals, checkpoints, then a resume from the
+checkpoint) must write the train/eval logs and online_state.json of the reference in data/same_seed_reference.json,
+which the loop wrote before it was split into named phases (issue 13). Timings are left out; everything else (returns,
+successes, demo shares, update counts, every loss, eval results, the loop state and the mixer's RNG) must match.
+
+Regenerate (only after a deliberate change of behaviour): GCVRL_WRITE_REFERENCE=1 pytest this file.
+"""
+
+from __future__ import annotations
+
+import csv
+import json
+import os
+from pathlib import Path
+
+import pytest
+
+from tests.online.conftest import EPISODE_LENGTH
+from tests.online.test_train_loop import cli_args, run_cli
+
+REFERENCE = Path(__file__).parent / "data" / "same_seed_reference.json"
+TIMING = {"wall_s"}
+STATE_KEYS = {"step", "episodes", "bc_done", "seeded", "updates", "wall_s", "next_eval", "next_save", "mixer_rng",
+              "bc_success"}
+
+
+def _rows(path: Path) -> list[dict]:
+    return [{k: v for k, v in r.items() if k not in TIMING and not k.startswith("s_")}
+            for r in csv.DictReader(open(path))]
+
+
+def _state(out: Path) -> dict:
+    state = json.loads((out / "checkpoints" / "last" / "training_state" / "online_state.json").read_text())
+    assert set(state) == STATE_KEYS  # the checkpoint format older runs resume from
+    return {k: v for k, v in state.items() if k not in TIMING}
+
+
+def _assert_same(got, want, where: str) -> None:
+    if isinstance(want, dict):
+        assert set(got) == set(want), where
+        for k in want:
+            _assert_same(got[k], want[k], f"{where}.{k}")
+    elif isinstance(want, list):
+        assert len(got) == len(want), where
+        for i, (g, w) in enumerate(zip(got, want)):
+            _assert_same(g, w, f"{where}[{i}]")
+    elif isinstance(want, str) and want not in ("", "True", "False"):
+        try:
+            w = float(want)
+        except ValueError:
+            assert got == want, where
+            return
+        assert float(got) == pytest.approx(w, rel=1e-5, abs=1e-6), where
+    else:
+        assert got == want, where
+
+
+def test_same_seed_gives_the_reference_logs(tiny_door_dataset, tiny_vip, tmp_path):
+    out = tmp_path / "run"
+    first = 3 * EPISODE_LENGTH
+    res = run_cli(cli_args(tiny_door_dataset, out, tiny_vip, agent_steps=first, seed_steps=EPISODE_LENGTH,
+                           bc_steps=3, eval_freq=2 * EPISODE_LENGTH, save_freq=2 * EPISODE_LENGTH,
+                           demo_share_steps=20))
+    assert res.returncode == 0, res.stderr[-4000:]
+    got = {"first": {"train": _rows(out / "train_log.csv"), "eval": _rows(out / "eval_log.csv"),
+                     "state": _state(out)}}
+    # Resume from the last checkpoint (step 18) for two more episodes.
+    last = out / "checkpoints" / "last"
+    res = run_cli([f"--config_path={last}/pretrained_model/train_config.json", "--resume=true",
+                   f"--online.agent_steps={first + 2 * EPISODE_LENGTH}"])
+    assert res.returncode == 0, res.stderr[-4000:]
+    got["resumed"] = {"train": _rows(out / "train_log.csv"), "eval": _rows(out / "eval_log.csv"),
+                      "state": _state(out)}
+    if os.environ.get("GCVRL_WRITE_REFERENCE") == "1":
+        REFERENCE.write_text(json.dumps(got, indent=1))
+        pytest.skip(f"wrote {REFERENCE}")
+    want = json.loads(REFERENCE.read_text())
+    _assert_same(got, want, "logs")
+    # The run did what the reference says it did (so the reference itself is not an empty run).
+    assert [r["phase"] for r in got["first"]["train"]] == ["seed", "tdmpc", "tdmpc"]
+    assert int(got["resumed"]["state"]["step"]) == first + 2 * EPISODE_LENGTH
