@@ -13,7 +13,8 @@ Over several training seeds of one reward model: mean and min (and std) of each 
 Goal images (`GOALS`): `env` = the episode's rendered goal state (what the env gives the learner); `demo_final` =
 the final frame of demo episode 0 (one fixed image for every episode: what a user with one demo could pass as the
 goal image); `seed_final` = the final frame of the held-out expert episode of the same seed (the hand where the task
-ends in this very scene; its last successful frame when the expert ends outside success).
+ends in this very scene; its last successful frame when the expert ends outside success; refused for seeds where
+the expert never succeeded).
 """
 
 from __future__ import annotations
@@ -139,8 +140,13 @@ def render_heldout(task: str, episodes: list[HeldoutEpisode], image_size: int, g
 
 
 def final_goal_frame(expert: HeldoutEpisode, frames: np.ndarray) -> np.ndarray:
-    """The expert episode's final frame, or its last success frame when it ends outside success."""
-    if expert.success[-1] or not expert.success.any():
+    """The expert episode's final frame, or its last success frame when it ends outside success. A seed whose
+    expert never succeeded has no such goal image (its final frame shows a failure): refused."""
+    if not expert.success.any():
+        raise ValueError(f"seed_final: the {expert.task} expert never succeeded on seed {expert.seed}, so no frame of "
+                         "it shows the task done; use the env or demo_final goal, or a held-out set whose experts "
+                         "all succeed.")
+    if expert.success[-1]:
         return frames[-1]
     return frames[int(np.flatnonzero(expert.success)[-1])]
 
@@ -173,15 +179,17 @@ def evaluate_model(sources: list[tuple[str, int]], episodes: list[HeldoutEpisode
     import torch
 
     from lerobot_gcvrl.rewards.vip_model import load_vip_encoder
-    from lerobot_gcvrl.rewards.vip_reward import VIPReward
+    from lerobot_gcvrl.rewards.vip_reward import VIPReward, vip_value
 
     per_goal: dict[str, list[dict]] = {g: [] for g in goals}
     curves: dict[str, list[np.ndarray]] = {}
     for i, (src, torch_seed) in enumerate(sources):
         torch.manual_seed(torch_seed)
         reward = VIPReward(load_vip_encoder(src, device=device), batch_size=batch_size)
+        embeddings = [reward.embed(f) for f in frames]  # once per frame, whatever the goal
         for g, goal_images in goals.items():
-            values = [reward.values(f, gi).astype(np.float64) for f, gi in zip(frames, goal_images)]
+            values = [vip_value(e, reward.goal_embedding(gi)).numpy().astype(np.float64)
+                      for e, gi in zip(embeddings, goal_images)]
             per_goal[g].append({"source": src, "torch_seed": torch_seed, **episode_metrics(values, episodes)})
             if i == 0:
                 curves[g] = values

@@ -182,7 +182,8 @@ def test_final_goal_frame_prefers_success():
                                   np.zeros((3, 1)), np.array(s, bool), np.zeros(4))
     assert final_goal_frame(ep([0, 1, 1, 1]), frames)[0, 0, 0] == 3
     assert final_goal_frame(ep([0, 1, 1, 0]), frames)[0, 0, 0] == 2  # last success frame, not the drifted end
-    assert final_goal_frame(ep([0, 0, 0, 0]), frames)[0, 0, 0] == 3
+    with pytest.raises(ValueError, match="never succeeded"):
+        final_goal_frame(ep([0, 0, 0, 0]), frames)
 
 
 def test_expand_model_spec(tmp_path):
@@ -206,13 +207,13 @@ def test_cli_make_heldout_run_and_table(tmp_path):
     episodes, meta = load_episodes(out / "heldout" / "door.npz")
     assert [e.kind for e in episodes] == ["expert", "random", "partial_zero"] and meta["seeds"] == [5000]
     assert all(len(e) == 4 for e in episodes)
-    run = ["run", "--task", "door", "--goal", "env", "seed_final", "--image-size", "32", "--output-dir", str(out)]
+    run = ["run", "--task", "door", "--goal", "env", "demo_final", "--image-size", "32", "--output-dir", str(out)]
     main(run + ["--model", "rand18=random18@64", "--random-seeds", "0", "1"])
     main(run + ["--model", "rand18b=random18@64", "--random-seeds", "3"])
     data = json.loads((out / "door.json").read_text())
     assert set(data["models"]) == {"rand18", "rand18b"}
     res = data["models"]["rand18"]["goals"]
-    assert set(res) == {"env", "seed_final"} and res["env"]["n_seeds"] == 2
+    assert set(res) == {"env", "demo_final"} and res["env"]["n_seeds"] == 2
     seeds = res["env"]["per_seed"]
     assert [s["torch_seed"] for s in seeds] == [0, 1] and seeds[0]["rho_progress"] != seeds[1]["rho_progress"]
     assert res["env"]["min"]["rho_progress"] == pytest.approx(min(s["rho_progress"] for s in seeds), abs=1e-4)
@@ -220,7 +221,7 @@ def test_cli_make_heldout_run_and_table(tmp_path):
     assert data["heldout"]["n_episodes"] == 3 and data["progress"].startswith("door hinge")
     assert (out / "door.png").stat().st_size > 5000
     table = (out / "README.md").read_text()
-    assert "| door | rand18 | env | 2 |" in table and "| door | rand18b | seed_final | 1 |" in table
+    assert "| door | rand18 | env | 2 |" in table and "| door | rand18b | demo_final | 1 |" in table
     # the table is replaced between its markers, not appended again
     (out / "README.md").write_text("# notes\n\nkeep me\n\n" + table.split("\n\n", 1)[1] + "\nafter\n")
     update_readme_table(out / "README.md", out)
