@@ -7,7 +7,10 @@ Metrics of one reward model (one training seed) on one task's held-out episodes,
 - `auc_value_return`: ROC AUC of the episode's VIP return sum_{t=1..T} V(s_t; g) (the online reward in "value"
   mode) for successful vs failed episodes (MoDem's sticky success: the env's test held at some step);
   `auc_delta_return` the same for the "delta" reward's return V(s_T; g) - V(s_0; g);
-- `rho_progress_by_kind`: the pooled rho inside each episode kind.
+- `rho_progress_by_kind`: the pooled rho inside each episode kind;
+- `pair_accuracy`: how often V orders two random frames as their true progress does, over pairs whose progress
+  differs by more than PAIR_MIN_GAP (door 0.1 rad, hammer 5 mm, pen 0.1 rad). Pooled rho also ranks the many
+  frames whose progress is ~0 (door nudged by 0.01 rad, nail untouched) by noise; this number does not.
 Over several training seeds of one reward model: mean and min (and std) of each number.
 
 Goal images (`GOALS`): `env` = the episode's rendered goal state (what the env gives the learner); `demo_final` =
@@ -29,7 +32,7 @@ from lerobot_gcvrl.rewards.heldout import KINDS, HeldoutEpisode
 from lerobot_gcvrl.rewards.reward_quality import rankdata, spearman_rho
 
 GOALS = ("env", "demo_final", "seed_final")
-SUMMARY_KEYS = ("rho_progress", "auc_value_return", "auc_delta_return")
+SUMMARY_KEYS = ("rho_progress", "pair_accuracy", "auc_value_return", "auc_delta_return")
 TABLE_START, TABLE_END = "<!-- reward-benchmark-table:start -->", "<!-- reward-benchmark-table:end -->"
 
 
@@ -42,6 +45,26 @@ def roc_auc(positive: np.ndarray, negative: np.ndarray) -> float:
     ranks = rankdata(np.concatenate([pos, neg]))
     u = ranks[: len(pos)].sum() - len(pos) * (len(pos) + 1) / 2
     return float(u / (len(pos) * len(neg)))
+
+
+# Progress differences that count as "really different" for pair_accuracy (door rad, hammer m, pen rad): random
+# actions nudge the door by ~0.01 rad, which pooled rho ranks as seriously as an opened door.
+PAIR_MIN_GAP = {"door": 0.1, "hammer": 0.005, "pen": 0.1}
+
+
+def pair_accuracy(values: np.ndarray, progress: np.ndarray, min_gap: float, n_pairs: int = 200_000,
+                  seed: int = 0) -> float:
+    """P(V orders two frames as their true progress does | the progress differs by more than min_gap), over random
+    frame pairs (fixed seed); ties in V count one half; nan when no pair qualifies."""
+    v, p = np.asarray(values, np.float64).ravel(), np.asarray(progress, np.float64).ravel()
+    rng = np.random.default_rng(seed)
+    i, j = rng.integers(0, len(v), n_pairs), rng.integers(0, len(v), n_pairs)
+    dp, dv = p[i] - p[j], v[i] - v[j]
+    keep = np.abs(dp) > min_gap
+    if not keep.any():
+        return float("nan")
+    agree = np.sign(dv[keep]) * np.sign(dp[keep])
+    return float(np.mean(np.where(agree > 0, 1.0, np.where(agree == 0, 0.5, 0.0))))
 
 
 def episode_metrics(values: list[np.ndarray], episodes: list[HeldoutEpisode]) -> dict:
@@ -63,8 +86,10 @@ def episode_metrics(values: list[np.ndarray], episodes: list[HeldoutEpisode]) ->
             vk = np.concatenate([values[i] for i in idx])
             pk = np.concatenate([episodes[i].progress for i in idx])
             by_kind[kind] = spearman_rho(vk, pk)
+    task = episodes[0].task
     return {
         "rho_progress": spearman_rho(v_all, p_all),
+        "pair_accuracy": pair_accuracy(v_all, p_all, PAIR_MIN_GAP.get(task, 0.0)),
         "auc_value_return": roc_auc(value_return[success], value_return[~success]),
         "auc_delta_return": roc_auc(delta_return[success], delta_return[~success]),
         "rho_progress_by_kind": by_kind,
@@ -271,9 +296,9 @@ def _fmt(x) -> str:
 
 def results_table(folder: Path) -> str:
     """Markdown table of every results/rewards/<task>.json."""
-    lines = ["| task | reward model | goal | seeds | rho_progress mean | rho_progress min | AUC (value return) mean "
-             "| AUC min | AUC (delta return) mean | held-out episodes (ok / failed) |",
-             "|---|---|---|---|---|---|---|---|---|---|"]
+    lines = ["| task | reward model | goal | seeds | rho_progress mean | rho_progress min | pair accuracy mean "
+             "| AUC (value return) mean | AUC min | AUC (delta return) mean | held-out episodes (ok / failed) |",
+             "|---|---|---|---|---|---|---|---|---|---|---|"]
     for f in sorted(folder.glob("*.json")):
         data = json.loads(f.read_text())
         if "models" not in data or "task" not in data:
@@ -283,7 +308,8 @@ def results_table(folder: Path) -> str:
                 ps = agg["per_seed"][0]
                 lines.append(
                     f"| {data['task']} | {model} | {goal} | {agg['n_seeds']} | {_fmt(agg['mean']['rho_progress'])} "
-                    f"| {_fmt(agg['min']['rho_progress'])} | {_fmt(agg['mean']['auc_value_return'])} "
+                    f"| {_fmt(agg['min']['rho_progress'])} | {_fmt(agg['mean'].get('pair_accuracy'))} "
+                    f"| {_fmt(agg['mean']['auc_value_return'])} "
                     f"| {_fmt(agg['min']['auc_value_return'])} | {_fmt(agg['mean']['auc_delta_return'])} "
                     f"| {ps['n_successful']} / {ps['n_failed']} |")
     return "\n".join(lines)

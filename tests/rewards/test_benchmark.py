@@ -14,6 +14,7 @@ from lerobot_gcvrl.rewards.benchmark import (
     episode_metrics,
     expand_model_spec,
     final_goal_frame,
+    pair_accuracy,
     render_heldout,
     results_table,
     roc_auc,
@@ -137,10 +138,11 @@ def test_metrics_of_an_oracle_and_an_anti_oracle(door):
     assert opening.progress[-1] == pytest.approx(1.57) and opening.first_success == 4  # 1.57 * 4/6 >= 1.0
     good = episode_metrics([ep.progress for ep in episodes], episodes)
     assert good["rho_progress"] == pytest.approx(1.0)
-    assert good["auc_value_return"] == 1.0 and good["auc_delta_return"] == 1.0
+    assert good["auc_value_return"] == 1.0 and good["auc_delta_return"] == 1.0 and good["pair_accuracy"] == 1.0
     assert good["n_successful"] == 1 and good["n_failed"] == 2 and good["n_frames"] == 3 * (LENGTH + 1)
     bad = episode_metrics([-ep.progress for ep in episodes], episodes)
     assert bad["rho_progress"] == pytest.approx(-1.0) and bad["auc_value_return"] == 0.0
+    assert bad["pair_accuracy"] == 0.0
     agg = aggregate([good, bad])
     assert agg["n_seeds"] == 2 and agg["mean"]["rho_progress"] == pytest.approx(0.0)
     assert agg["min"]["rho_progress"] == pytest.approx(-1.0) and agg["min"]["auc_value_return"] == 0.0
@@ -174,6 +176,15 @@ def test_pixel_distance_to_the_env_goal_tracks_the_door(door):
     rnd = VIPReward(load_vip_encoder("random18@64"))
     m_rnd = episode_metrics([rnd.values(f, g) for f, g in zip(frames, goals["env"])], episodes)
     assert m_rnd["rho_progress"] != pytest.approx(m["rho_progress"], abs=1e-3)
+
+
+def test_pair_accuracy_ignores_near_ties():
+    progress = np.array([0.0, 0.01, 0.005, 1.0, 1.5])
+    noisy = np.array([3.0, 1.0, 2.0, 4.0, 5.0])  # wrong order inside the ~0 cluster only
+    assert pair_accuracy(noisy, progress, 0.1) == 1.0
+    assert pair_accuracy(noisy, progress, 0.0) < 1.0
+    assert pair_accuracy(np.zeros(5), progress, 0.1) == 0.5  # a constant reward orders nothing
+    assert np.isnan(pair_accuracy(noisy, np.zeros(5), 0.1))
 
 
 def test_final_goal_frame_prefers_success():
