@@ -1,9 +1,14 @@
-"""Algorithm 1 of the paper: goal-conditioned visual RL from a goal image and a few demos.
+"""Algorithm 1 of the paper: goal-conditioned visual RL from a goal image and a few demos. `train` reads as the
+algorithm; each phase is one function:
 
-    Phase 1  BC pre-training of pi on the demos                         (bc_pretrain, bc_steps)
-    Seeding  act with the BC prior + small noise (random without BC), then seed_steps updates at once
-    Phase 2  TD-MPC: plan with MPPI, step the env, fill in r = r_vip (+ r_sparse), add the episode to D_online,
-             then episode_length x utd updates on batches mixing D_demo and D_online (demo share on a schedule)
+    Phase 1  bc_pretrain: BC of pi on D_demo (bc_steps), then evaluate the BC-only policy
+    Seeding  collect_episode with seed_actor (the BC prior + small noise; random without BC), then
+             update(seed_steps) at once (updates_due)
+    Phase 2  collect_episode with MPPI planning: step the env, fill in r = r_vip (+ r_sparse), add the episode to
+             D_online; then update(episode_length x utd) on batches mixing D_demo and D_online (demo share on a
+             schedule); evaluate every eval_freq, checkpoint every save_freq agent steps
+
+Set-up: check_inputs (before anything is loaded), make_run (the parts and the LoopState, fresh or resumed), start.
 
 Built on LeRobot: make_policy / make_pre_post_processors / make_optimizer_and_scheduler, the env from the
 `gcvrl_adroit` EnvConfig, `RLTrainer` driving our `TDMPCAlgorithm` with our `BalancedMixer` (a `DataMixer`), and
@@ -17,6 +22,7 @@ import json
 import logging
 import resource
 import time
+from dataclasses import asdict, dataclass, field, fields
 from pathlib import Path
 
 import gymnasium as gym
@@ -34,12 +40,13 @@ from tqdm import tqdm
 from lerobot_gcvrl.online.algorithm import TDMPCAlgorithm, TDMPCAlgorithmConfig
 from lerobot_gcvrl.online.buffer import SequenceBuffer, WindowSpec
 from lerobot_gcvrl.online.checkpoint import load_online_state, resumable_checkpoint, save_online_checkpoint
-from lerobot_gcvrl.online.configuration import GCVRLTrainConfig
+from lerobot_gcvrl.online.configuration import GCVRLTrainConfig, OnlineConfig
 from lerobot_gcvrl.online.demos import load_demo_episodes
 from lerobot_gcvrl.online.mixer import BalancedMixer, DemoShareSchedule
 from lerobot_gcvrl.online.plots import plot_learning_curves
-from lerobot_gcvrl.online.rewards import TransitionRewards
-from lerobot_gcvrl.online.rollout import PolicyActor, Timer, evaluate, run_episode
+from lerobot_gcvrl.online.rewards import LabelledRewards, TransitionRewards
+from lerobot_gcvrl.online.rollout import Episode, PolicyActor, Timer, run_episode
+from lerobot_gcvrl.online.rollout import evaluate as evaluate_episodes
 from lerobot_gcvrl.validation import check_dataset_matches_env, check_dataset_root, check_policy_matches_env
 
 log = logging.getLogger(__name__)
@@ -107,28 +114,97 @@ class RandomActor:
         return self.rng.uniform(-1, 1, self.action_dim).astype(np.float32)
 
 
-def train(cfg: GCVRLTrainConfig) -> dict:
+@dataclass
+class LoopState:
+    """Where Algorithm 1 stands; checkpoints store it as online_state.json (these keys, this meaning)."""
+
+    step: int = 0  # agent steps taken
+    episodes: int = 0  # episodes collected
+    bc_done: bool = False  # phase 1 finished
+    seeded: bool = False  # the seed_steps updates at the end of seeding are done
+    updates: int = 0  # gradient updates after phase 1
+    wall_s: float = 0.0  # wall-clock seconds of the run so far (written at each checkpoint)
+    next_eval: int = 0  # agent step of the next eval
+    next_save: int = 0  # agent step of the next checkpoint
+    mixer_rng: dict | None = None  # the BalancedMixer's numpy bit-generator state
+    bc_success: float | None = None  # success rate of the BC-only policy after phase 1
+
+    @classmethod
+    def start(cls, oc: OnlineConfig) -> "LoopState":
+        return cls(next_eval=oc.eval_freq, next_save=oc.save_freq)
+
+    @classmethod
+    def from_dict(cls, d: dict) -> "LoopState":
+        return cls(**{f.name: d[f.name] for f in fields(cls)})
+
+    def to_dict(self) -> dict:
+        return asdict(self)
+
+
+@dataclass
+class Run:
+    """Everything one training run is built from (LeRobot parts, env, rewards, buffers) plus its loop state."""
+
+    cfg: GCVRLTrainConfig
+    out: Path
+    policy: torch.nn.Module
+    pre: object
+    post: object
+    optimizer: torch.optim.Optimizer
+    scheduler: object
+    env: gym.Env
+    image_key: str
+    spec: WindowSpec
+    timer: Timer
+    rewards: TransitionRewards
+    demos: list
+    demo_buffer: SequenceBuffer | None
+    online: SequenceBuffer
+    state: LoopState
+    mixer: BalancedMixer | None = None
+    trainer: RLTrainer | None = None
+    actor: PolicyActor | None = None
+    wandb_logger: object = None
+    t_run: float = 0.0
+    last_losses: dict = field(default_factory=dict)
+    eval_envs: list = field(default_factory=list)  # made at the first eval
+
+    @property
+    def oc(self) -> OnlineConfig:
+        return self.cfg.online
+
+    @property
+    def episode_length(self) -> int:
+        return self.env.unwrapped.episode_length
+
+    def wall(self) -> float:
+        return time.perf_counter() - self.t_run
+
+
+# ---------------------------------------------------------------------------------------------------- set-up
+def check_inputs(cfg: GCVRLTrainConfig) -> dict | None:
+    """Every input checked before anything is loaded; returns the local dataset's info (None for a hub dataset)."""
     if not cfg.resume and cfg.output_dir and Path(cfg.output_dir).is_dir() and not any(Path(cfg.output_dir).iterdir()):
         Path(cfg.output_dir).rmdir()  # an empty output_dir (e.g. left by an older failed start) is not a run to keep
     cfg.validate()
-    oc = cfg.online
     torch.set_num_threads(cfg.num_threads)
     set_seed(cfg.seed)
-    out = Path(cfg.output_dir)  # created only once every input has been checked and loaded (below)
-    resuming = bool(cfg.resume and cfg.checkpoint_path)
-    device = cfg.policy.device or "cpu"
-
-    # ------------------------------------------------------------------ inputs checked before anything is loaded
-    if resuming:  # a damaged checkpoint file is named; the newest earlier complete checkpoint is taken instead
-        checkpoint = resumable_checkpoint(cfg.checkpoint_path)
+    if cfg.resume and cfg.checkpoint_path:  # a damaged checkpoint file is named; the newest earlier complete one
+        checkpoint = resumable_checkpoint(cfg.checkpoint_path)  # is taken instead
         if checkpoint != cfg.checkpoint_path:
             cfg.checkpoint_path, cfg.policy.pretrained_path = checkpoint, checkpoint / "pretrained_model"
         check_policy_matches_env(cfg.policy, cfg.env, f"The checkpoint {cfg.checkpoint_path}")
     dataset_info = check_dataset_root(cfg.dataset.root, cfg.dataset.repo_id)
     if dataset_info is not None:
         check_dataset_matches_env(cfg.dataset.root, cfg.env, dataset_info)
+    return dataset_info
 
-    # ------------------------------------------------------------------ LeRobot parts: data, policy, processors, env
+
+def make_run(cfg: GCVRLTrainConfig, dataset_info: dict | None) -> Run:
+    """LeRobot's parts (dataset, policy, processors, optimizer, env), the rewards, D_demo (relabelled once), D_online
+    and the loop state, fresh or from the checkpoint to resume."""
+    oc, resuming = cfg.online, bool(cfg.resume and cfg.checkpoint_path)
+    device = cfg.policy.device or "cpu"
     dataset = LeRobotDataset(cfg.dataset.repo_id, root=cfg.dataset.root, revision=cfg.dataset.revision)
     if not cfg.policy.input_features:
         # The learner sees what the env renders online (e.g. 84 px), not the dataset's 224 px recordings: demos are
@@ -142,8 +218,6 @@ def train(cfg: GCVRLTrainConfig) -> dict:
     optimizer, scheduler = make_optimizer_and_scheduler(cfg, policy)
     env = gym.make(cfg.env.gym_id, disable_env_checker=True, **cfg.env.gym_kwargs)
     base_env = env.unwrapped
-    episode_length = base_env.episode_length
-    image_key = policy.config.camera_keys[0]
     # Windows of the tdmpc phase whatever phase the config starts in (a bc-phase config, e.g. a lerobot-train BC
     # checkpoint, asks for BC's shorter windows); phase 1 reads its o_0 stack and a_0 from the same windows.
     policy.set_phase("tdmpc")
@@ -151,28 +225,26 @@ def train(cfg: GCVRLTrainConfig) -> dict:
     if dataset_info is not None:
         check_dataset_matches_env(cfg.dataset.root, cfg.env, dataset_info, sim_state_size=base_env.sim_state_size)
 
-    # ------------------------------------------------------------------ rewards and demos (relabelled once)
-    timer = Timer()
     rewards = TransitionRewards(oc, device=device)
     need_demos = oc.bc_pretrain or oc.uses_demos_online
     demos = load_demo_episodes(dataset, base_env) if need_demos or rewards.needs_calibration else []
     if rewards.needs_calibration:
         rewards.calibrate(demos)
+    image_key = policy.config.camera_keys[0]
     demo_buffer = build_demo_buffer(demos, rewards, image_key) if demos else None
 
-    # ------------------------------------------------------------------ online buffer and loop state
     capacity = oc.buffer_capacity or oc.agent_steps
-    state = {"step": 0, "episodes": 0, "bc_done": False, "seeded": False, "updates": 0, "wall_s": 0.0,
-             "next_eval": oc.eval_freq, "next_save": oc.save_freq, "mixer_rng": None, "bc_success": None}
-    online = None
+    state, online = LoopState.start(oc), None
     if resuming:
-        state, online = load_online_state(cfg.checkpoint_path, capacity)
+        state_dict, online = load_online_state(cfg.checkpoint_path, capacity)
+        state = LoopState.from_dict(state_dict)
         step, optimizer, scheduler = load_training_state(cfg.checkpoint_path, optimizer, scheduler)
-        if step != state["step"]:
-            raise RuntimeError(f"Checkpoint step {step} != online state step {state['step']}.")
-        log.info("Resumed at agent step %d with %d buffered frames", state["step"], len(online) if online else 0)
-        _migrate_csv(out / "eval_log.csv", EVAL_FIELDS, max_step=state["step"])
-        _migrate_csv(out / "train_log.csv", TRAIN_FIELDS, max_step=state["step"])
+        if step != state.step:
+            raise RuntimeError(f"Checkpoint step {step} != online state step {state.step}.")
+        log.info("Resumed at agent step %d with %d buffered frames", state.step, len(online) if online else 0)
+        out = Path(cfg.output_dir)
+        _migrate_csv(out / "eval_log.csv", EVAL_FIELDS, max_step=state.step)
+        _migrate_csv(out / "train_log.csv", TRAIN_FIELDS, max_step=state.step)
     if online is None:
         online = SequenceBuffer(capacity, [image_key], (3, cfg.env.image_size, cfg.env.image_size),
                                 base_env.observation_space["agent_pos"].shape[0], base_env.action_space.shape[0])
@@ -180,145 +252,197 @@ def train(cfg: GCVRLTrainConfig) -> dict:
     print(f"online buffer: capacity {capacity} agent steps, {need / 2**20:.0f} MiB when full "
           f"(uint8 images {online.image_shape}); demo buffer: "
           f"{0 if demo_buffer is None else len(demo_buffer)} frames")
+    return Run(cfg, Path(cfg.output_dir), policy, pre, post, optimizer, scheduler, env, image_key, spec, Timer(),
+               rewards, demos, demo_buffer, online, state)
 
-    mixer = BalancedMixer(online, demo_buffer if oc.uses_demos_online else None, oc.schedule(), spec,
-                          seed=cfg.seed, drop_n_last_frames=policy.config.drop_n_last_frames)
-    if state["mixer_rng"] is not None:
-        mixer.rng.bit_generator.state = state["mixer_rng"]
-    algorithm = TDMPCAlgorithm(policy, optimizer, TDMPCAlgorithmConfig.from_policy_config(policy.config), pre,
-                               scheduler)
-    trainer = RLTrainer(algorithm, mixer, cfg.batch_size)
-    actor = PolicyActor(policy, pre, post)
-    out.mkdir(parents=True, exist_ok=True)  # the run starts: every input checked and loaded
-    wandb_logger = None
+
+def start(run: Run) -> None:
+    """The balanced mixer, LeRobot's RLTrainer driving our TDMPCAlgorithm, the actor; output dir, W&B, clock."""
+    cfg, oc, policy = run.cfg, run.oc, run.policy
+    run.mixer = BalancedMixer(run.online, run.demo_buffer if oc.uses_demos_online else None, oc.schedule(), run.spec,
+                              seed=cfg.seed, drop_n_last_frames=policy.config.drop_n_last_frames)
+    if run.state.mixer_rng is not None:
+        run.mixer.rng.bit_generator.state = run.state.mixer_rng
+    algorithm = TDMPCAlgorithm(policy, run.optimizer, TDMPCAlgorithmConfig.from_policy_config(policy.config), run.pre,
+                               run.scheduler)
+    run.trainer = RLTrainer(algorithm, run.mixer, cfg.batch_size)
+    run.actor = PolicyActor(policy, run.pre, run.post)
+    run.out.mkdir(parents=True, exist_ok=True)  # the run starts: every input checked and loaded
     if cfg.wandb.enable:  # LeRobot's own logger; --wandb.mode=offline writes the run under output_dir/wandb
         from lerobot.common.wandb_utils import WandBLogger
 
-        wandb_logger = WandBLogger(cfg)
-    t_run = time.perf_counter() - state["wall_s"]
-    last_losses: dict[str, float] = {}
+        run.wandb_logger = WandBLogger(cfg)
+    run.t_run = time.perf_counter() - run.state.wall_s
 
-    def wall() -> float:
-        return time.perf_counter() - t_run
 
-    eval_envs: list = []  # made at the first eval; the first eval_videos render videos at eval_video_size
-
-    def run_eval(tag: str, **select_kwargs) -> dict:
-        t0 = time.perf_counter()
-        if not eval_envs:
-            for i in range(min(oc.eval_batch or oc.eval_episodes, oc.eval_episodes)):
-                size = max(oc.eval_video_size, cfg.env.image_size) if i < oc.eval_videos else None
-                eval_envs.append(gym.make(cfg.env.gym_id, disable_env_checker=True,
-                                          **{**cfg.env.gym_kwargs, "render_size": size}))
-        eval_actor = PolicyActor(policy, pre, post, **select_kwargs)
-        res = evaluate(eval_envs, eval_actor, oc.eval_episodes, oc.eval_seed, out / "eval" / tag, oc.eval_videos,
-                       desc=f"eval {tag}")
-        timer.add("eval", t0)
-        row = {"step": state["step"], "wall_s": round(wall(), 1), "phase": tag.split("_")[0],
-               "success_rate": res["success_rate"], "avg_return": res["avg_return"],
-               "avg_dense_return": round(res["avg_dense_return"], 2), "n_episodes": oc.eval_episodes}
-        _append_csv(out / "eval_log.csv", row, EVAL_FIELDS)
-        if wandb_logger is not None:
-            wandb_logger.log_dict({k: v for k, v in row.items() if k != "phase"}, step=state["step"], mode="eval")
-            for video in res["videos"][:1]:
-                wandb_logger.log_video(video, state["step"], mode="eval")
-        plot_learning_curves({cfg.job_name or "run": out / "eval_log.csv"}, out / "learning_curve.png",
-                             title=f"{cfg.env.task}: {cfg.job_name}", bc_reference=state["bc_success"])
-        return res
-
-    # ------------------------------------------------------------------ Phase 1: BC pre-training
-    if oc.bc_pretrain and not state["bc_done"]:
-        if demo_buffer is None:
-            raise ValueError("bc_pretrain needs demos in the dataset.")
-        bc_steps = oc.bc_steps if oc.bc_steps is not None else 2 * len(demos) * episode_length
-        policy.set_phase("bc")
-        trainer.set_data_mixer(BalancedMixer(SequenceBuffer(1, [image_key], online.image_shape, online.state_dim,
-                                                            online.action_dim), demo_buffer,
-                                             DemoShareSchedule("fixed", 1.0), spec, seed=cfg.seed))
-        t0 = time.perf_counter()
-        for _ in tqdm(range(bc_steps), desc="phase 1: BC pre-training"):
-            last_losses = trainer.training_step().losses
-        timer.add("bc", t0)
-        policy.sync_target()
-        policy.set_phase("tdmpc")
-        state["bc_done"] = True
-        # The BC-only policy (prior, no planning): the reference the online phase must beat.
-        state["bc_success"] = run_eval("bc_step_000000", use_prior=True, std=0.0)["success_rate"]
-        print(f"BC-only policy success: {100 * state['bc_success']:.0f}% over {oc.eval_episodes} episodes")
+# ---------------------------------------------------------------------------------------------------- phases
+def bc_pretrain(run: Run) -> None:
+    """Phase 1: BC on D_demo alone (bc_steps updates), then eval the BC-only policy (prior, no planning)."""
+    oc, policy, online = run.oc, run.policy, run.online
+    if run.demo_buffer is None:
+        raise ValueError("bc_pretrain needs demos in the dataset.")
+    bc_steps = oc.bc_steps if oc.bc_steps is not None else 2 * len(run.demos) * run.episode_length
+    policy.set_phase("bc")
+    run.trainer.set_data_mixer(BalancedMixer(SequenceBuffer(1, [run.image_key], online.image_shape, online.state_dim,
+                                                            online.action_dim), run.demo_buffer,
+                                             DemoShareSchedule("fixed", 1.0), run.spec, seed=run.cfg.seed))
+    t0 = time.perf_counter()
+    for _ in tqdm(range(bc_steps), desc="phase 1: BC pre-training"):
+        run.last_losses = run.trainer.training_step().losses
+    run.timer.add("bc", t0)
+    policy.sync_target()
     policy.set_phase("tdmpc")
-    trainer.set_data_mixer(mixer)
+    run.state.bc_done = True
+    # The BC-only policy: the reference the online phase must beat.
+    run.state.bc_success = evaluate(run, "bc_step_000000", use_prior=True, std=0.0)["success_rate"]
+    print(f"BC-only policy success: {100 * run.state.bc_success:.0f}% over {oc.eval_episodes} episodes")
 
-    # ------------------------------------------------------------------ Seeding + Phase 2
-    seed_actor = (PolicyActor(policy, pre, post, use_prior=True, std=oc.seed_noise_std) if oc.bc_pretrain
-                  else RandomActor(base_env.action_space.shape[0], cfg.seed + state["episodes"]))
-    pbar = tqdm(total=oc.agent_steps, initial=state["step"], desc="agent steps", dynamic_ncols=True)
-    eval_success = None
-    while state["step"] < oc.agent_steps:
-        seeding = state["step"] < oc.seed_steps
-        act = seed_actor if seeding else actor
-        policy.train()
-        agent_step = iter(range(state["step"], state["step"] + episode_length + 1))
 
-        def on_step():  # the planner's horizon and std schedules follow the agent step
-            policy.set_training_step(next(agent_step))
+def seed_actor(run: Run):
+    """Seeding acts with the BC prior + N(0, seed_noise_std) after phase 1, with uniform random actions without it."""
+    if run.oc.bc_pretrain:
+        return PolicyActor(run.policy, run.pre, run.post, use_prior=True, std=run.oc.seed_noise_std)
+    return RandomActor(run.env.unwrapped.action_space.shape[0], run.cfg.seed + run.state.episodes)
 
-        ep = run_episode(env, act, seed=cfg.seed * 1_000_003 + state["episodes"], timer=timer, on_step=on_step)
-        t0 = time.perf_counter()
-        labelled = rewards.label(ep.frames, ep.goal, ep.sparse_rewards, ep.dense_rewards)
-        timer.add("vip", t0)
-        online.add_episode({image_key: _to_chw(ep.frames[:-1])}, ep.states[:-1], ep.actions, labelled.reward,
+
+def collect_episode(run: Run, act) -> tuple[Episode, LabelledRewards]:
+    """One episode in the env; fill in r = r_vip (+ r_sparse) and add it to D_online."""
+    state, policy = run.state, run.policy
+    policy.train()
+    agent_step = iter(range(state.step, state.step + run.episode_length + 1))
+
+    def on_step():  # the planner's horizon and std schedules follow the agent step
+        policy.set_training_step(next(agent_step))
+
+    ep = run_episode(run.env, act, seed=run.cfg.seed * 1_000_003 + state.episodes, timer=run.timer, on_step=on_step)
+    t0 = time.perf_counter()
+    labelled = run.rewards.label(ep.frames, ep.goal, ep.sparse_rewards, ep.dense_rewards)
+    run.timer.add("vip", t0)
+    run.online.add_episode({run.image_key: _to_chw(ep.frames[:-1])}, ep.states[:-1], ep.actions, labelled.reward,
                            labelled.sparse, labelled.vip, ep.successes,
                            goal=np.ascontiguousarray(ep.goal.transpose(2, 0, 1)))
-        state["step"] += len(ep)
-        state["episodes"] += 1
-        pbar.update(len(ep))
+    state.step += len(ep)
+    state.episodes += 1
+    return ep, labelled
 
-        # Updates: seed_steps at once when seeding ends, then episode_length x utd after every episode.
-        n_updates = 0
-        if state["step"] >= oc.seed_steps:
-            # (without seeding, the first episode gets its episode_length x utd updates like every other)
-            seeded_now = not state["seeded"] and oc.seed_steps > 0
-            n_updates = oc.seed_steps if seeded_now else int(round(len(ep) * oc.utd))
-            state["seeded"] = True
-        t0 = time.perf_counter()
-        for _ in range(n_updates):
-            mixer.set_step(state["step"])
-            last_losses = trainer.training_step().losses
-        state["updates"] += n_updates
-        timer.add("update", t0)
 
-        row = {"step": state["step"], "episode": state["episodes"], "wall_s": round(wall(), 1),
-               "phase": "seed" if seeding else "tdmpc", "return": float(ep.sparse_rewards.sum()),
-               "vip_return": float(labelled.vip.sum()), "success": ep.success,
-               "demo_share": mixer.schedule(state["step"]) if oc.uses_demos_online else 0.0,
-               "updates": state["updates"], **{f"loss_{k}": v for k, v in last_losses.items()},
-               **{f"s_{k}": round(v, 2) for k, v in timer.seconds.items()}}
-        _append_csv(out / "train_log.csv", row, TRAIN_FIELDS)
-        if wandb_logger is not None:
-            wandb_logger.log_dict({k: float(v) for k, v in row.items() if k != "phase"}, step=state["step"])
-        if state["step"] >= state["next_eval"] or state["step"] >= oc.agent_steps:
-            eval_success = run_eval(f"step_{state['step']:06d}")["success_rate"]
-            while state["next_eval"] <= state["step"]:
-                state["next_eval"] += oc.eval_freq
-        pbar.set_postfix(ep_success=int(ep.success), eval=None if eval_success is None else f"{eval_success:.0%}")
-        if state["step"] >= state["next_save"] or state["step"] >= oc.agent_steps:
-            state["wall_s"] = wall()
-            state["mixer_rng"] = mixer.rng.bit_generator.state
-            save_online_checkpoint(out, state["step"], oc.agent_steps, cfg, policy, optimizer, scheduler, pre, post,
-                                   online if oc.save_buffer else None, state)
-            while state["next_save"] <= state["step"]:
-                state["next_save"] += oc.save_freq
-    pbar.close()
+def updates_due(run: Run, episode_len: int) -> int:
+    """Updates after an episode: none while seeding, seed_steps at once when it ends, then episode_length x utd
+    (without seeding, the first episode gets its episode_length x utd like every other)."""
+    state, oc = run.state, run.oc
+    if state.step < oc.seed_steps:
+        return 0
+    seeded_now = not state.seeded and oc.seed_steps > 0
+    state.seeded = True
+    return oc.seed_steps if seeded_now else int(round(episode_len * oc.utd))
 
+
+def update(run: Run, n_updates: int) -> None:
+    """n TD-MPC updates on batches mixing D_demo and D_online (demo share at the current agent step)."""
+    t0 = time.perf_counter()
+    run.mixer.set_step(run.state.step)
+    for _ in range(n_updates):
+        run.last_losses = run.trainer.training_step().losses
+    run.state.updates += n_updates
+    run.timer.add("update", t0)
+
+
+def log_episode(run: Run, ep: Episode, labelled: LabelledRewards, seeding: bool) -> None:
+    state = run.state
+    row = {"step": state.step, "episode": state.episodes, "wall_s": round(run.wall(), 1),
+           "phase": "seed" if seeding else "tdmpc", "return": float(ep.sparse_rewards.sum()),
+           "vip_return": float(labelled.vip.sum()), "success": ep.success,
+           "demo_share": run.mixer.schedule(state.step) if run.oc.uses_demos_online else 0.0,
+           "updates": state.updates, **{f"loss_{k}": v for k, v in run.last_losses.items()},
+           **{f"s_{k}": round(v, 2) for k, v in run.timer.seconds.items()}}
+    _append_csv(run.out / "train_log.csv", row, TRAIN_FIELDS)
+    if run.wandb_logger is not None:
+        run.wandb_logger.log_dict({k: float(v) for k, v in row.items() if k != "phase"}, step=state.step)
+
+
+def evaluate(run: Run, tag: str, **select_kwargs) -> dict:
+    """eval_episodes on the held-out seeds (planning, or the prior with use_prior=True); eval_log.csv, curve, videos."""
+    cfg, oc, state = run.cfg, run.oc, run.state
+    t0 = time.perf_counter()
+    if not run.eval_envs:  # the first eval_videos envs render videos at eval_video_size
+        for i in range(min(oc.eval_batch or oc.eval_episodes, oc.eval_episodes)):
+            size = max(oc.eval_video_size, cfg.env.image_size) if i < oc.eval_videos else None
+            run.eval_envs.append(gym.make(cfg.env.gym_id, disable_env_checker=True,
+                                          **{**cfg.env.gym_kwargs, "render_size": size}))
+    eval_actor = PolicyActor(run.policy, run.pre, run.post, **select_kwargs)
+    res = evaluate_episodes(run.eval_envs, eval_actor, oc.eval_episodes, oc.eval_seed, run.out / "eval" / tag,
+                            oc.eval_videos, desc=f"eval {tag}")
+    run.timer.add("eval", t0)
+    row = {"step": state.step, "wall_s": round(run.wall(), 1), "phase": tag.split("_")[0],
+           "success_rate": res["success_rate"], "avg_return": res["avg_return"],
+           "avg_dense_return": round(res["avg_dense_return"], 2), "n_episodes": oc.eval_episodes}
+    _append_csv(run.out / "eval_log.csv", row, EVAL_FIELDS)
+    if run.wandb_logger is not None:
+        run.wandb_logger.log_dict({k: v for k, v in row.items() if k != "phase"}, step=state.step, mode="eval")
+        for video in res["videos"][:1]:
+            run.wandb_logger.log_video(video, state.step, mode="eval")
+    plot_learning_curves({cfg.job_name or "run": run.out / "eval_log.csv"}, run.out / "learning_curve.png",
+                         title=f"{cfg.env.task}: {cfg.job_name}", bc_reference=state.bc_success)
+    return res
+
+
+def checkpoint(run: Run) -> None:
+    """LeRobot's checkpoint layout + D_online + online_state.json (the LoopState)."""
+    state = run.state
+    state.wall_s = run.wall()
+    state.mixer_rng = run.mixer.rng.bit_generator.state
+    save_online_checkpoint(run.out, state.step, run.oc.agent_steps, run.cfg, run.policy, run.optimizer, run.scheduler,
+                           run.pre, run.post, run.online if run.oc.save_buffer else None, state.to_dict())
+
+
+def _due(step: int, next_at: int, every: int) -> int:
+    """The next multiple-of-`every` milestone after `step`, from `next_at` on."""
+    while next_at <= step:
+        next_at += every
+    return next_at
+
+
+def finish(run: Run, eval_success: float | None) -> dict:
+    state, wall = run.state, run.wall()
     summary = {
-        "agent_steps": state["step"], "episodes": state["episodes"], "updates": state["updates"],
-        "wall_s": round(wall(), 1), "agent_steps_per_s": round(state["step"] / max(wall(), 1e-9), 2),
-        "time_split_s": {k: round(v, 1) for k, v in timer.seconds.items()},
+        "agent_steps": state.step, "episodes": state.episodes, "updates": state.updates,
+        "wall_s": round(wall, 1), "agent_steps_per_s": round(state.step / max(wall, 1e-9), 2),
+        "time_split_s": {k: round(v, 1) for k, v in run.timer.seconds.items()},
         "peak_rss_mib": round(resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024, 1),
-        "bc_success": state["bc_success"], "final_eval_success": eval_success,
-        "buffer_frames": len(online),
+        "bc_success": state.bc_success, "final_eval_success": eval_success,
+        "buffer_frames": len(run.online),
     }
-    (out / "summary.json").write_text(json.dumps(summary, indent=2))
-    for e in (env, *eval_envs):
+    (run.out / "summary.json").write_text(json.dumps(summary, indent=2))
+    for e in (run.env, *run.eval_envs):
         e.close()
     return summary
+
+
+# ---------------------------------------------------------------------------------------------------- Algorithm 1
+def train(cfg: GCVRLTrainConfig) -> dict:
+    run = make_run(cfg, check_inputs(cfg))
+    start(run)
+    oc, state = run.oc, run.state
+    if oc.bc_pretrain and not state.bc_done:
+        bc_pretrain(run)  # Phase 1
+    run.policy.set_phase("tdmpc")
+    run.trainer.set_data_mixer(run.mixer)
+    seeder = seed_actor(run)
+    pbar = tqdm(total=oc.agent_steps, initial=state.step, desc="agent steps", dynamic_ncols=True)
+    eval_success = None
+    while state.step < oc.agent_steps:  # Seeding, then Phase 2
+        seeding = state.step < oc.seed_steps
+        ep, labelled = collect_episode(run, seeder if seeding else run.actor)
+        pbar.update(len(ep))
+        update(run, updates_due(run, len(ep)))
+        log_episode(run, ep, labelled, seeding)
+        last = state.step >= oc.agent_steps
+        if state.step >= state.next_eval or last:
+            eval_success = evaluate(run, f"step_{state.step:06d}")["success_rate"]
+            state.next_eval = _due(state.step, state.next_eval, oc.eval_freq)
+        pbar.set_postfix(ep_success=int(ep.success), eval=None if eval_success is None else f"{eval_success:.0%}")
+        if state.step >= state.next_save or last:
+            checkpoint(run)
+            state.next_save = _due(state.step, state.next_save, oc.save_freq)
+    pbar.close()
+    return finish(run, eval_success)
