@@ -2,7 +2,7 @@
 
 MuJoCo fixes its GL backend at `import mujoco` from the MUJOCO_GL variable, so the choice has to happen first.
 We prefer EGL (Mesa llvmpipe in software, or a GPU driver) and fall back to OSMesa; both were measured at the same
-speed on a 2-core CPU (../shared/notes/adroit-probe.md).
+speed on a 2-core CPU.
 """
 
 from __future__ import annotations

@@ -6,9 +6,9 @@ each out on a planning copy of the model made after reset (the per-episode rando
 score it with the task's dense reward terms (`costs.py`), take the softmax-weighted mean, execute its first action
 through the env (same action repeat), shift the mean by one step.
 
-Settings measured on a 2-core CPU (shared/notes/adroit-probe.md): horizon 20 env steps, 64 samples, noise 0.3,
+Settings measured on a 2-core CPU: horizon 20 env steps, 64 samples, noise 0.3,
 temperature 10, 4 knots solved door and hammer. Here the horizon counts agent steps (action repeat 2), so
-horizon 10 looks as far ahead (0.2 s) as the probe's 20 env steps and costs the same per plan.
+horizon 10 looks as far ahead (0.2 s) as those 20 env steps and costs the same per plan.
 """
 
 from __future__ import annotations

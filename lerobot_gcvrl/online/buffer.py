@@ -49,7 +49,7 @@ class SequenceBuffer:
     """
 
     def __init__(self, capacity: int, image_keys: list[str], image_shape: tuple[int, int, int], state_dim: int,
-                 action_dim: int, store_goal: bool = True):
+                 action_dim: int):
         if capacity < 1:
             raise ValueError(f"capacity must be >= 1, got {capacity}")
         if len(image_shape) != 3 or image_shape[0] != 3:
@@ -58,7 +58,6 @@ class SequenceBuffer:
         self.image_keys = list(image_keys)
         self.image_shape = tuple(image_shape)
         self.state_dim, self.action_dim = state_dim, action_dim
-        self.store_goal = store_goal
         self.images = {k: np.zeros((capacity, *image_shape), np.uint8) for k in self.image_keys}
         self.states = np.zeros((capacity, state_dim), np.float32)
         self.actions = np.zeros((capacity, action_dim), np.float32)
@@ -85,11 +84,6 @@ class SequenceBuffer:
     @property
     def oldest_frame(self) -> int:
         return max(0, self.total_frames - self.capacity)
-
-    def nbytes(self) -> int:
-        arrays = [*self.images.values(), self.states, self.actions, self.rewards, self.sparse_rewards,
-                  self.vip_rewards, self.successes, self.episode_of]
-        return sum(a.nbytes for a in arrays) + sum(g.nbytes for g in self.goals)
 
     @staticmethod
     def bytes_needed(capacity, image_keys, image_shape, state_dim, action_dim) -> int:
@@ -118,10 +112,9 @@ class SequenceBuffer:
                 raise ValueError(f"{name}: expected shape {shape}, got {np.shape(arr)}.")
             if not np.all(np.isfinite(arr)):
                 raise ValueError(f"{name} contain NaN or inf.")
-        if self.store_goal:
-            if goal is None or goal.dtype != np.uint8 or goal.shape != self.image_shape:
-                raise ValueError(f"goal: expected uint8 {self.image_shape}, got "
-                                 f"{None if goal is None else (goal.dtype, goal.shape)}.")
+        if goal is None or goal.dtype != np.uint8 or goal.shape != self.image_shape:
+            raise ValueError(f"goal: expected uint8 {self.image_shape}, got "
+                             f"{None if goal is None else (goal.dtype, goal.shape)}.")
         ep = self.num_episodes
         slots = (self.total_frames + np.arange(T)) % self.capacity
         for k, v in images.items():
@@ -136,23 +129,15 @@ class SequenceBuffer:
         self.steps_to_end[slots] = T - 1 - np.arange(T)
         self.episode_starts.append(self.total_frames)
         self.episode_lengths.append(T)
-        self.goals.append(goal if self.store_goal else np.zeros((0,), np.uint8))
+        self.goals.append(goal)
         self.total_frames += T
         return ep
-
-    def set_rewards(self, rewards: np.ndarray) -> None:
-        """Overwrite the training reward of every live frame (relabelling, in slot order of `live_frames`)."""
-        self.rewards[self._slot(self.live_frames())] = rewards
 
     def live_frames(self) -> np.ndarray:
         return np.arange(self.oldest_frame, self.total_frames)
 
     def _slot(self, frames: np.ndarray) -> np.ndarray:
         return frames % self.capacity
-
-    def episode_frames(self, ep: int) -> np.ndarray:
-        start = self.episode_starts[ep]
-        return np.arange(start, start + self.episode_lengths[ep])
 
     # ----------------------------------------------------------------------------------------- sampling
     def sample(self, batch_size: int, spec: WindowSpec, rng: np.random.Generator,
@@ -187,11 +172,10 @@ class SequenceBuffer:
         for k in self.image_keys:
             batch[k] = torch.from_numpy(self.images[k][obs_idx]).float().div_(255.0)
             batch[f"{k}_is_pad"] = obs_pad
-        if self.store_goal:
-            goals = np.stack([self.goals[e] for e in eps])  # (B, 3, H, W)
-            g = torch.from_numpy(goals).float().div_(255.0)
-            batch[GOAL_KEY] = g[:, None].expand(-1, len(spec.observation), -1, -1, -1)
-            batch[f"{GOAL_KEY}_is_pad"] = obs_pad
+        goals = np.stack([self.goals[e] for e in eps])  # (B, 3, H, W)
+        g = torch.from_numpy(goals).float().div_(255.0)
+        batch[GOAL_KEY] = g[:, None].expand(-1, len(spec.observation), -1, -1, -1)
+        batch[f"{GOAL_KEY}_is_pad"] = obs_pad
         batch[STATE_KEY] = torch.from_numpy(self.states[obs_idx])
         batch[f"{STATE_KEY}_is_pad"] = obs_pad
         act_idx, act_pad = query(spec.action)
@@ -217,8 +201,8 @@ class SequenceBuffer:
                       episode_starts=np.asarray(self.episode_starts, np.int64),
                       episode_lengths=np.asarray(self.episode_lengths, np.int64),
                       meta=np.asarray([self.capacity, self.total_frames, self.state_dim, self.action_dim,
-                                       int(self.store_goal), *self.image_shape], np.int64))
-        if self.store_goal and self.goals:
+                                       1, *self.image_shape], np.int64))  # 1: goals stored (always)
+        if self.goals:
             arrays["goals"] = np.stack(self.goals)
         tmp = path.with_name(f".{path.name}.tmp{os.getpid()}")
         with open(tmp, "wb") as f:
@@ -232,11 +216,11 @@ class SequenceBuffer:
         """Read a saved buffer. `capacity` larger than the saved one grows it (a resumed run given more agent steps
         keeps every frame) when nothing was evicted yet; otherwise the saved capacity stays."""
         with np.load(path) as z:
-            saved_capacity, total, state_dim, action_dim, store_goal, *shape = z["meta"].tolist()
+            saved_capacity, total, state_dim, action_dim, _goals_stored, *shape = z["meta"].tolist()
             capacity = capacity if capacity is not None and capacity > saved_capacity and total <= saved_capacity \
                 else saved_capacity
             keys = [k[len("img::"):] for k in z.files if k.startswith("img::")]
-            buf = cls(capacity, keys, tuple(shape), state_dim, action_dim, bool(store_goal))
+            buf = cls(capacity, keys, tuple(shape), state_dim, action_dim)
             buf.total_frames = total
             live = buf._slot(buf.live_frames())
             for k in keys:
@@ -246,5 +230,5 @@ class SequenceBuffer:
                 getattr(buf, name)[live] = z[name]
             buf.episode_starts = z["episode_starts"].tolist()
             buf.episode_lengths = z["episode_lengths"].tolist()
-            buf.goals = list(z["goals"]) if "goals" in z.files else [np.zeros((0,), np.uint8)] * len(buf.episode_starts)
+            buf.goals = list(z["goals"]) if "goals" in z.files else []
         return buf

@@ -57,7 +57,6 @@ class BalancedMixer(DataMixer):
         self.rng = np.random.default_rng(seed)
         self.drop_n_last_frames = drop_n_last_frames
         self.step = 0  # agent step driving the schedule; the loop sets it
-        self.last_demo_count = 0
 
     def set_step(self, step: int) -> None:
         self.step = int(step)
@@ -72,7 +71,6 @@ class BalancedMixer(DataMixer):
 
     def sample(self, batch_size: int) -> dict[str, torch.Tensor]:
         n_demo = self.demo_count(batch_size)
-        self.last_demo_count = n_demo
         parts = []
         if n_demo > 0:
             parts.append(self.demo.sample(n_demo, self.spec, self.rng, self.drop_n_last_frames))

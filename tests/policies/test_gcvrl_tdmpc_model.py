@@ -7,7 +7,7 @@ import torch
 from conftest import ACTION_DIM, GOAL_KEY, IMAGE_KEY, IMG, STATE_DIM, fixed_batches, tiny_config
 
 from lerobot_gcvrl.policies.gcvrl_tdmpc.modeling_gcvrl_tdmpc import GCVRLTDMPCPolicy
-from lerobot_gcvrl.policies.gcvrl_tdmpc.world_model import conv_layout, random_shift
+from lerobot_gcvrl.policies.gcvrl_tdmpc.world_model import conv_layout
 
 
 def _obs(b=1):
@@ -108,15 +108,6 @@ def test_schedules():
     assert policy.plan_horizon == 3 and policy.plan_min_std == pytest.approx(0.05)
     policy.set_training_step(10**6)
     assert policy.plan_horizon == 5
-
-
-def test_random_shift_keeps_shape_and_shifts():
-    torch.manual_seed(0)
-    x = torch.arange(2 * 6 * 8 * 8, dtype=torch.float32).view(2, 6, 8, 8)
-    y = random_shift(x, 2)
-    assert y.shape == x.shape and not torch.equal(x, y)
-    # every output row is a (clamped) row of the input, so values stay inside the input's range
-    assert y.min() >= x.min() and y.max() <= x.max()
 
 
 def test_padded_steps_are_masked(tiny_dataset_root):

@@ -206,29 +206,11 @@ class TargetModel(nn.Module):
         self.q.load_state_dict(model.q.state_dict())
 
 
-def _shift_index(n: int, h: int, w: int, pad: int, device) -> Tensor:
-    """(n, 1, h*w) flat pixel indices of a random integer shift in [-pad, pad] with edge clamping: the same as DrQ's
-    replicate-pad by `pad` + random crop, without materialising the padded image."""
-    shift = torch.randint(-pad, pad + 1, (n, 2), device=device)
-    rows = (torch.arange(h, device=device)[None] + shift[:, :1]).clamp_(0, h - 1)
-    cols = (torch.arange(w, device=device)[None] + shift[:, 1:]).clamp_(0, w - 1)
-    return (rows[:, :, None] * w + cols[:, None, :]).view(n, 1, h * w)
-
-
-def random_shift(image: Tensor, pad: int) -> Tensor:
-    """DrQ random shift of (N, C, H, W); all channels of a sample (its stacked frames) share the shift."""
-    if pad <= 0:
-        return image
-    n, c, h, w = image.shape
-    idx = _shift_index(n, h, w, pad, image.device).expand(n, c, h * w)
-    return image.reshape(n, c, h * w).gather(2, idx).view(n, c, h, w)
-
-
 def _replicate_padded(
     frames: Tensor, pad: int, dtype: torch.dtype, channels_last: bool, reuse: Tensor | None = None
-) -> Tensor:
-    """(B, T, C, h, w) -> logical (B, T, C, h+2p, w+2p) replicate-padded copy in `dtype`, stored (B, h+2p, w+2p, T, C)
-    if channels_last. One pass over the frames that also casts and changes the layout. `reuse`: a previous result
+) -> tuple[Tensor, Tensor]:
+    """(B, T, C, h, w) -> (padded, storage): `padded` is the logical (B, T, C, h+2p, w+2p) replicate-padded copy in
+    `dtype`, a view of `storage`, which is laid out (B, h+2p, w+2p, T, C) if channels_last. One pass over the frames that also casts and changes the layout. `reuse`: a previous result
     to overwrite if it has the same shape, dtype and device (saves page-faulting ~100 MB of fresh memory per call)."""
     b, t, c, h, w = frames.shape
     hp, wp = h + 2 * pad, w + 2 * pad
