@@ -234,7 +234,7 @@ def plot_value_vs_progress(task: str, episodes: list[HeldoutEpisode], curves: di
     colours = dict(zip(KINDS, ("tab:green", "tab:blue", "tab:gray", "tab:orange", "tab:red")))
     models = list(curves)
     goals = sorted({g for m in models for g in curves[m]}, key=lambda g: GOALS.index(g) if g in GOALS else 99)
-    fig, axes = plt.subplots(len(models), len(goals), figsize=(3.3 * len(goals), 2.9 * len(models)), dpi=80,
+    fig, axes = plt.subplots(len(models), len(goals), figsize=(4.2 * len(goals), 3.0 * len(models)), dpi=80,
                              squeeze=False)
     for r, model in enumerate(models):
         for c, goal in enumerate(goals):
@@ -249,8 +249,9 @@ def plot_value_vs_progress(task: str, episodes: list[HeldoutEpisode], curves: di
                                np.concatenate([curves[model][goal][i] for i in idx]), s=4, alpha=0.5,
                                color=colours[kind], label=kind, lw=0)
             agg = results[model]["goals"][goal]
-            ax.set_title(f"{model} | goal {goal}\nrho {agg['per_seed'][0]['rho_progress']:.2f}, "
-                         f"AUC {agg['per_seed'][0]['auc_value_return']:.2f} (seed 1 of {agg['n_seeds']})", fontsize=8)
+            first = agg["per_seed"][0]
+            ax.set_title(f"{model}\ngoal {goal}: rho {first['rho_progress']:.2f}, pairs {first['pair_accuracy']:.2f}, "
+                         f"AUC {first['auc_value_return']:.2f} (seed 1/{agg['n_seeds']})", fontsize=7)
             if r == len(models) - 1:
                 ax.set_xlabel(progress_label, fontsize=8)
             if c == 0:

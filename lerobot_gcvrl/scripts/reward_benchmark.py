@@ -115,7 +115,8 @@ def run_cmd(args) -> None:
                           "n_episodes": len(episodes), "n_successful": ok, "episodes": summary(episodes)}}
     merge_results(args.output_dir / f"{args.task}.json", header, results)
     plot = args.plot or args.output_dir / f"{args.task}.png"
-    plot_value_vs_progress(args.task, episodes, curves, results, plot, PROGRESS_DEFINITION[args.task])
+    short = {"door": "door hinge angle (rad)", "hammer": "-(nail to goal) (m)", "pen": "-(angle to target) (rad)"}
+    plot_value_vs_progress(args.task, episodes, curves, results, plot, short[args.task])
     if not args.no_readme:
         update_readme_table(args.output_dir / "README.md", args.output_dir)
     print(f"wrote {args.output_dir / (args.task + '.json')} and {plot}")
