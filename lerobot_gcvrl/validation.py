@@ -17,6 +17,8 @@ import os
 import sys
 from pathlib import Path
 
+from lerobot_gcvrl.features import GOAL_KEY, IMAGE_KEY, STATE_KEY
+
 
 class GCVRLInputError(ValueError):
     """A bad input (dataset, env options, checkpoint, goal image) found before any work was done. The CLIs print its
@@ -193,14 +195,12 @@ def check_dataset_matches_env(root: str | Path, env_cfg, info: dict | None = Non
     """The dataset at `root` must be data of the env's task: same state and action sizes (and sim-state size when
     given, and image shapes when `check_images`, i.e. when the policy is built from the dataset's images as in
     lerobot-train; lerobot-gcvrl-train re-renders the demos at the env's size)."""
-    from lerobot_gcvrl.envs.configs import GOAL_KEY, IMAGE_KEY
-
     root = Path(root)
     if info is None:
         info = _read_json(root / "meta" / "info.json", "every LeRobotDataset has one")
     feats = info["features"]
     env_task = env_cfg.task
-    env_feats = {"observation.state": _shape(env_cfg.features["agent_pos"]),
+    env_feats = {STATE_KEY: _shape(env_cfg.features["agent_pos"]),
                  "action": _shape(env_cfg.features["action"])}
     if check_images:
         env_feats[IMAGE_KEY] = _shape(env_cfg.features["pixels/image"])
@@ -218,7 +218,7 @@ def check_dataset_matches_env(root: str | Path, env_cfg, info: dict | None = Non
         mismatched.append(f"sim_state has shape {_shape(feats['sim_state'])} in the dataset but ({sim_state_size},) "
                           f"in the {env_task} env")
     recorded = dataset_task(root)
-    data_task = recorded or _task_of_shapes(_shape(feats.get("observation.state")), _shape(feats.get("action")))
+    data_task = recorded or _task_of_shapes(_shape(feats.get(STATE_KEY)), _shape(feats.get("action")))
     if (recorded is not None and recorded != env_task) or mismatched:
         detail = "; ".join(mismatched) if mismatched else "the feature shapes agree but the recorded task differs"
         if data_task and data_task != env_task:
@@ -253,7 +253,7 @@ def check_policy_matches_env(policy_cfg, env_cfg, source: str = "The policy") ->
         if len(want) == 3:
             hint = f"--env.image_size={want[-1]}"
         else:
-            dims = STATE_DIMS if key == "observation.state" else ACTION_DIMS
+            dims = STATE_DIMS if key == STATE_KEY else ACTION_DIMS
             task = next((t for t, d in dims.items() if (d,) == want), None)
             hint = f"--env.task={task}" if task else "--env.task=<the task it was trained on>"
         if hint not in hints:

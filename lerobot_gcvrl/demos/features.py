@@ -2,15 +2,10 @@
 
 from __future__ import annotations
 
+from lerobot_gcvrl.features import GOAL_KEY, IMAGE_KEY, SIM_STATE_KEY, STATE_KEY  # noqa: F401  (the one definition)
+
 FPS = 50  # control rate: 1 / (0.01 s x action repeat 2)
 ROBOT_TYPE = "adroit_hand"
-IMAGE_KEY = "observation.images.image"
-GOAL_KEY = "observation.images.goal"
-STATE_KEY = "observation.state"
-# Not an observation.* key on purpose: LeRobot turns every observation.* float feature into a STATE policy input
-# (lerobot.utils.feature_utils.dataset_to_policy_features) and the learner must never see privileged sim state.
-# Keys outside observation./action are skipped by policies but kept in the dataset for re-rendering.
-SIM_STATE_KEY = "sim_state"
 META_FILE = "meta/gcvrl_demos.json"  # how the demos were made (seeds, expert settings, per-episode stats, layout)
 
 

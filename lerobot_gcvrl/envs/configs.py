@@ -10,10 +10,10 @@ from lerobot.envs.configs import EnvConfig
 from lerobot.utils.constants import ACTION, OBS_STATE
 
 from lerobot_gcvrl.envs import ACTION_DIMS, EPISODE_LENGTHS, GYM_IDS, STATE_DIMS
+from lerobot_gcvrl.features import GOAL_KEY, IMAGE_KEY
 
 CAMERAS = ("view_1", "fixed", "vil_camera", "free")
-SUCCESS_THRESHOLDS = ("modem", "gymnasium")
-IMAGE_KEY, GOAL_KEY = "observation.images.image", "observation.images.goal"
+SUCCESS_THRESHOLD_NAMES = ("modem", "gymnasium")  # the keys of envs.tasks.SUCCESS_THRESHOLDS (no MuJoCo import here)
 log = logging.getLogger(__name__)
 
 
@@ -45,9 +45,9 @@ class GCVRLAdroitEnvConfig(EnvConfig):
             raise _invalid(f"Unknown gcvrl_adroit task {self.task!r}; choose one of {sorted(GYM_IDS)}.")
         if self.camera not in CAMERAS:
             raise _invalid(f"Unknown camera {self.camera!r}; choose one of {list(CAMERAS)}.")
-        if self.success_threshold not in SUCCESS_THRESHOLDS:
+        if self.success_threshold not in SUCCESS_THRESHOLD_NAMES:
             raise _invalid(
-                f"Unknown success_threshold {self.success_threshold!r}; choose one of {list(SUCCESS_THRESHOLDS)}."
+                f"Unknown success_threshold {self.success_threshold!r}; choose one of {list(SUCCESS_THRESHOLD_NAMES)}."
             )
         if self.image_size < 8:
             raise _invalid(f"image_size must be >= 8, got {self.image_size}.")

@@ -23,7 +23,8 @@ SUCCESS_THRESHOLDS = {
 PEN_MAX_DIST, PEN_MIN_ORIEN = 0.075, 0.95  # same in both
 
 
-def _qadr(model: mujoco.MjModel, joint: str) -> int:
+def qpos_address(model: mujoco.MjModel, joint: str) -> int:
+    """Index in qpos of a named joint."""
     return int(model.jnt_qposadr[mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_JOINT, joint)])
 
 
@@ -48,7 +49,7 @@ def pen_proprio(inner) -> np.ndarray:
 
 # ----------------------------------------------------------------------------- task progress and success
 def door_progress(inner) -> dict[str, float]:
-    return {"door_hinge": float(inner.data.qpos[_qadr(inner.model, "door_hinge")])}
+    return {"door_hinge": float(inner.data.qpos[qpos_address(inner.model, "door_hinge")])}
 
 
 def hammer_progress(inner) -> dict[str, float]:
@@ -80,13 +81,13 @@ def pen_success(p: dict, th: dict) -> bool:
 def door_goal_state(inner) -> None:
     """Door swung open past every success angle (hinge at its 1.57 rad stop, latch turned) at this episode's door."""
     qpos = inner.data.qpos
-    qpos[_qadr(inner.model, "door_hinge")] = 1.57
-    qpos[_qadr(inner.model, "latch")] = 1.0
+    qpos[qpos_address(inner.model, "door_hinge")] = 1.57
+    qpos[qpos_address(inner.model, "latch")] = 1.0
 
 
 def hammer_goal_state(inner) -> None:
     """Nail driven home (slide at its 0.09 m stop) in this episode's board."""
-    inner.data.qpos[_qadr(inner.model, "nail_dir")] = 0.09
+    inner.data.qpos[qpos_address(inner.model, "nail_dir")] = 0.09
 
 
 def _intrinsic_xyz_angles(rot: np.ndarray) -> np.ndarray:
@@ -108,9 +109,9 @@ def pen_goal_state(inner) -> None:
     mujoco.mju_quat2Mat(target, model.body_quat[inner.target_obj_body_id])
     rel = rest.reshape(3, 3).T @ target.reshape(3, 3)
     for name in ("OBJTx", "OBJTy", "OBJTz"):
-        qpos[_qadr(model, name)] = 0.0
+        qpos[qpos_address(model, name)] = 0.0
     for name, angle in zip(("OBJRx", "OBJRy", "OBJRz"), _intrinsic_xyz_angles(rel)):
-        qpos[_qadr(model, name)] = angle
+        qpos[qpos_address(model, name)] = angle
 
 
 @dataclass(frozen=True)

@@ -17,6 +17,8 @@ from typing import Callable
 import mujoco
 import numpy as np
 
+from lerobot_gcvrl.envs.tasks import qpos_address
+
 
 def _site_id(model: mujoco.MjModel, name: str) -> int:
     return mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_SITE, name)
@@ -26,12 +28,8 @@ def _body_id(model: mujoco.MjModel, name: str) -> int:
     return mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_BODY, name)
 
 
-def _qadr(model: mujoco.MjModel, joint: str) -> int:
-    return int(model.jnt_qposadr[mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_JOINT, joint)])
-
-
 def door_reward(model: mujoco.MjModel) -> Callable[[mujoco.MjData], float]:
-    grasp, handle, hinge = _site_id(model, "S_grasp"), _site_id(model, "S_handle"), _qadr(model, "door_hinge")
+    grasp, handle, hinge = _site_id(model, "S_grasp"), _site_id(model, "S_handle"), qpos_address(model, "door_hinge")
 
     def reward(data: mujoco.MjData) -> float:
         angle = data.qpos[hinge]

@@ -20,8 +20,7 @@ from pathlib import Path
 import numpy as np
 import torch
 
-GOAL_KEY = "observation.images.goal"
-STATE_KEY = "observation.state"
+from lerobot_gcvrl.features import GOAL_KEY, STATE_KEY
 
 
 @dataclass(frozen=True)

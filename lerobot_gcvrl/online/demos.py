@@ -14,9 +14,7 @@ import numpy as np
 import torch
 from tqdm import tqdm
 
-SIM_STATE_KEY = "sim_state"
-IMAGE_KEY = "observation.images.image"
-GOAL_KEY = "observation.images.goal"
+from lerobot_gcvrl.features import GOAL_KEY, IMAGE_KEY, SIM_STATE_KEY, STATE_KEY
 
 
 @dataclass
@@ -53,7 +51,7 @@ def load_demo_episodes(dataset, env=None, max_episodes: int | None = None) -> li
     for ep in tqdm(episodes, desc="loading demos", leave=False):
         rows = np.flatnonzero(ep_index == ep)
         cols = hf.select(rows.tolist()).with_format("numpy")
-        states = np.asarray(cols["observation.state"], np.float32)
+        states = np.asarray(cols[STATE_KEY], np.float32)
         actions = np.asarray(cols["action"], np.float32)
         rewards = np.asarray(cols["next.reward"], np.float32).reshape(-1)
         success = np.asarray(cols["next.success"], bool).reshape(-1)

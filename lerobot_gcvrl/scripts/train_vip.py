@@ -16,6 +16,7 @@ import argparse
 import json
 from pathlib import Path
 
+from lerobot_gcvrl.features import IMAGE_KEY
 from lerobot_gcvrl.rewards.vip_training import VIPTrainingConfig, save_training_run, train_vip
 
 SYNTH_TRAIN_SEED0 = 0  # seeds 0.. for training episodes; eval_vip_reward uses seeds from 1000 on (held out)
@@ -26,7 +27,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--dataset", action="append", default=[], help="LeRobotDataset root folder (repeatable)")
     p.add_argument("--repo-id", default=None, help="repo id of --dataset (default: local/<folder name>)")
     p.add_argument("--train-episodes", type=int, nargs="*", default=None, help="dataset episodes to train on")
-    p.add_argument("--image-key", default="observation.images.image")
+    p.add_argument("--image-key", default=IMAGE_KEY)
     p.add_argument("--synthetic-door", type=int, default=0, help="number of state-interpolated door episodes")
     p.add_argument("--random-episodes", type=int, default=0, help="number of random-policy episodes (env task)")
     p.add_argument("--task", default="door", help="env task for --random-episodes")

@@ -75,3 +75,11 @@ def test_lerobot_make_env_and_preprocess_observation_match_the_features():
         assert done.all()
     finally:
         vec.close()
+
+
+def test_success_threshold_names_are_the_tasks_thresholds():
+    """The env config lists the names without importing MuJoCo; envs.tasks holds the values: the same keys."""
+    from lerobot_gcvrl.envs.configs import SUCCESS_THRESHOLD_NAMES
+    from lerobot_gcvrl.envs.tasks import SUCCESS_THRESHOLDS
+
+    assert SUCCESS_THRESHOLD_NAMES == tuple(SUCCESS_THRESHOLDS)

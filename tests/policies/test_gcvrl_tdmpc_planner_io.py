@@ -6,7 +6,7 @@ import torch
 from conftest import ACTION_DIM, GOAL_KEY, IMAGE_KEY, IMG, STATE_DIM, tiny_config
 
 from lerobot_gcvrl.policies.gcvrl_tdmpc.modeling_gcvrl_tdmpc import GCVRLTDMPCPolicy
-from lerobot_gcvrl.policies.gcvrl_tdmpc.planner import MPPIConfig, estimate_value, plan
+from lerobot_gcvrl.policies.gcvrl_tdmpc.planner import PlannerConfig, estimate_value, plan
 
 
 class QuadraticModel:
@@ -31,7 +31,7 @@ class QuadraticModel:
 def test_mppi_beats_random_sampling_at_equal_budget():
     torch.manual_seed(0)
     model = QuadraticModel()
-    cfg = MPPIConfig(horizon=5, iterations=6, num_samples=128, num_elites=16, num_pi_trajs=4, min_std=0.05)
+    cfg = PlannerConfig(horizon=5, iterations=6, num_samples=128, num_elites=16, num_pi_trajs=4, min_std=0.05)
     z = torch.zeros(4, 6)
     action, mean = plan(model, z, cfg, explore=False)
     assert action.shape == (4, 6) and mean.shape == (4, 5, 6)

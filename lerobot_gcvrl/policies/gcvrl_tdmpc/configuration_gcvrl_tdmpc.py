@@ -13,6 +13,7 @@ from dataclasses import dataclass, field
 
 from lerobot.configs import FeatureType, NormalizationMode, PreTrainedConfig
 
+from lerobot_gcvrl.features import GOAL_KEY
 from lerobot_gcvrl.policies.gcvrl_tdmpc.optim import FusedAdamConfig
 
 PHASES = ("bc", "tdmpc")
@@ -29,7 +30,7 @@ class GCVRLTDMPCConfig(PreTrainedConfig):
     # episode, e.g. pen). When off, the goal key is ignored even if it is among the input features.
     use_goal_image: bool = False
     # Key of the goal image. It is never treated as a camera; every other VISUAL input feature is a camera.
-    goal_image_key: str = "observation.images.goal"
+    goal_image_key: str = GOAL_KEY
     # Images arrive in [0, 1] (MoDem's x/255), state raw (MoDem feeds raw proprioception), actions already in
     # [-1, 1]: all identity. Set STATE to MEAN_STD if a state feature is badly scaled.
     normalization_mapping: dict[str, NormalizationMode] = field(

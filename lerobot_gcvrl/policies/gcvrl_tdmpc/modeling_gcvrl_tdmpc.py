@@ -23,7 +23,7 @@ from lerobot.utils.constants import ACTION, OBS_STATE, REWARD
 
 from lerobot_gcvrl.policies.gcvrl_tdmpc import losses
 from lerobot_gcvrl.policies.gcvrl_tdmpc.configuration_gcvrl_tdmpc import PHASES, GCVRLTDMPCConfig
-from lerobot_gcvrl.policies.gcvrl_tdmpc.planner import MPPIConfig, plan
+from lerobot_gcvrl.policies.gcvrl_tdmpc.planner import PlannerConfig, plan
 from lerobot_gcvrl.policies.gcvrl_tdmpc.world_model import (
     TargetModel,
     WorldModel,
@@ -185,9 +185,9 @@ class GCVRLTDMPCPolicy(PreTrainedPolicy):
         return self.model.encode(image, state)
 
     # ---------------------------------------------------------------- acting
-    def _mppi_config(self) -> MPPIConfig:
+    def _planner_config(self) -> PlannerConfig:
         c = self.config
-        return MPPIConfig(
+        return PlannerConfig(
             horizon=self.plan_horizon,
             iterations=c.iterations,
             num_samples=c.num_samples,
@@ -212,7 +212,7 @@ class GCVRLTDMPCPolicy(PreTrainedPolicy):
                 action = self.model.pi(z, noise, self.config.prior_noise_clip)
             else:
                 action, self._prev_mean = plan(
-                    self.model, z, self._mppi_config(), prev_mean=self._prev_mean, explore=self.training
+                    self.model, z, self._planner_config(), prev_mean=self._prev_mean, explore=self.training
                 )
         return action.float().clamp(-1.0, 1.0)
 

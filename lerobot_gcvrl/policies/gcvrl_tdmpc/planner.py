@@ -17,7 +17,9 @@ from lerobot_gcvrl.policies.gcvrl_tdmpc.world_model import WorldModel
 
 
 @dataclass
-class MPPIConfig:
+class PlannerConfig:
+    """Settings of one latent MPPI plan (the policy builds it from its config: GCVRLTDMPCPolicy._planner_config)."""
+
     horizon: int = 5
     iterations: int = 8
     num_samples: int = 512
@@ -32,7 +34,7 @@ class MPPIConfig:
     discount: float = 0.99
 
 
-def estimate_value(model: WorldModel, z: Tensor, actions: Tensor, cfg: MPPIConfig) -> Tensor:
+def estimate_value(model: WorldModel, z: Tensor, actions: Tensor, cfg: PlannerConfig) -> Tensor:
     """z (M, L), actions (M, T, A) -> (M,) discounted reward + terminal min Q."""
     value = torch.zeros(z.shape[0], device=z.device, dtype=torch.float32)
     discount = 1.0
@@ -48,7 +50,7 @@ def estimate_value(model: WorldModel, z: Tensor, actions: Tensor, cfg: MPPIConfi
 def plan(
     model: WorldModel,
     z: Tensor,
-    cfg: MPPIConfig,
+    cfg: PlannerConfig,
     prev_mean: Tensor | None = None,
     explore: bool = False,
 ) -> tuple[Tensor, Tensor]:
