@@ -17,46 +17,48 @@ VIP_MODES = ("value", "delta")
 
 @dataclass
 class OnlineConfig:
-    agent_steps: int = 100_000  # interaction budget in agent steps (after action repeat 2), as the paper's 100K
+    # Interaction budget in agent steps (after action repeat 2), as the paper's 100K.
+    agent_steps: int = 100_000
     # --- Phase 1: BC pre-training on the demos -------------------------------------------------------------
-    bc_pretrain: bool = True  # (a) is the only configuration without it
-    bc_steps: int | None = None  # gradient steps; None = 2 x demos x episode length (MoDem: door 1000)
-    # --- Seeding ----------------------------------------------------------------------------------------------
-    seed_steps: int = 5_000  # first agent steps act with the BC prior + noise (random actions without BC) ...
-    seed_noise_std: float = 0.05  # ... pi(z) + N(0, std), MoDem's min_std; then seed_steps updates at once
+    bc_pretrain: bool = True  # BC pre-training of pi on the demos first; (a) is the only configuration without it
+    bc_steps: int | None = None  # BC gradient steps; None = 2 x demos x episode length (MoDem: door 1000)
+    # Seeding: the first seed_steps agent steps act with the BC prior + N(0, seed_noise_std) (uniform random
+    # actions without BC); then seed_steps updates at once. 0 = no seeding: the first episode already plans.
+    seed_steps: int = 5_000
+    seed_noise_std: float = 0.05  # std of the seeding actions' Gaussian noise around pi(z) (MoDem's min_std)
     # --- Phase 2: interactive TD-MPC -------------------------------------------------------------------------
     utd: float = 1.0  # updates per agent step, done after each episode (MoDem: episode_length per episode)
     # --- Rewards of every transition: r = vip_weight * r_vip + sparse_weight * r_sparse ----------------------
-    use_vip_reward: bool = True
-    vip_weight: float = 1.0
-    use_sparse_reward: bool = True
-    sparse_weight: float = 1.0
+    use_vip_reward: bool = True  # add the VIP reward r_vip (needs vip_path)
+    vip_weight: float = 1.0  # weight of r_vip in r
+    use_sparse_reward: bool = True  # add the env's sparse reward r_sparse (0 on success, -1 otherwise)
+    sparse_weight: float = 1.0  # weight of r_sparse in r
     vip_path: str | None = None  # VIP weights: local checkpoint (official .pt or ours), official URL or hub repo id
     vip_mode: str = "value"  # "value": V(s_t+1; g); "delta": V(s_t+1; g) - V(s_t; g)
     # Scale of r_vip. None = automatic: 1 / (range of V over the demo frames), so VIP rewards are O(1) like the
     # sparse reward whatever the embedding's scale.
     vip_scale: float | None = None
-    vip_batch_size: int = 64  # frames per embedding call
+    vip_batch_size: int = 64  # frames per VIP embedding call
     # Diagnostic, not the method: train on the simulator's hand-written dense reward (info["dense_reward"]) instead
     # of VIP/sparse, to tell "the learner cannot learn at this budget" from "the reward is too weak". Demos carry
     # no dense reward, so it needs bc_pretrain=false and demo_schedule=none (TD-MPC's own setting).
     oracle_dense_reward: bool = False
-    # --- Balanced sampling ------------------------------------------------------------------------------------
-    demo_schedule: str = "linear"  # none (a-c) | fixed (RLPD 0.5) | linear (MoDem 0.75 -> 0.25 over 50K)
-    demo_share_start: float = 0.75
-    demo_share_end: float = 0.25
-    demo_share_steps: int = 50_000
+    # --- Balanced sampling (uniform within each buffer) -------------------------------------------------------
+    demo_schedule: str = "linear"  # demo share of each batch: none (a-c) | fixed (RLPD 0.5) | linear (MoDem)
+    demo_share_start: float = 0.75  # demo share at agent step 0 (the constant share of "fixed")
+    demo_share_end: float = 0.25  # demo share from demo_share_steps on ("linear" only)
+    demo_share_steps: int = 50_000  # agent steps over which "linear" goes from start to end
     # --- Buffer ----------------------------------------------------------------------------------------------
-    buffer_capacity: int | None = None  # agent steps; None = agent_steps (nothing is ever evicted)
+    buffer_capacity: int | None = None  # online buffer size in agent steps; None = agent_steps (nothing is evicted)
     # --- Eval, logs, checkpoints (all in agent steps; eval and checkpoints happen at episode ends) ----------
-    eval_freq: int = 5_000
-    eval_episodes: int = 10
+    eval_freq: int = 5_000  # evaluate every eval_freq agent steps (and at the end; after phase 1 the BC policy)
+    eval_episodes: int = 10  # episodes per eval
     eval_videos: int = 2  # mp4s per eval (policy view | goal image)
     eval_video_size: int = 224  # px of eval videos (rendered from the same states, whatever the policy's view)
     # Eval episodes planned at once as one batch (one env each); 0 = all eval_episodes at once, 1 = one by one.
     eval_batch: int = 0
     eval_seed: int = 100_000  # eval episodes use seeds eval_seed + i, never seen in training
-    save_freq: int = 10_000
+    save_freq: int = 10_000  # checkpoint every save_freq agent steps (and at the end); checkpoints/last = newest
     save_buffer: bool = True  # keep the online buffer in checkpoints, so --resume continues with it
 
     def __post_init__(self):
