@@ -53,10 +53,13 @@ def test_end_to_end_run_through_the_cli(tiny_door_dataset, tiny_vip, tmp_path):
     summary = json.loads((out / "summary.json").read_text())
     assert summary["agent_steps"] == 4 * EPISODE_LENGTH and summary["buffer_frames"] == 4 * EPISODE_LENGTH
     assert summary["updates"] == 4 * EPISODE_LENGTH  # seed_steps at once, then one per agent step
-    assert 0.0 <= summary["bc_success"] <= 1.0
     assert set(summary["time_split_s"]) >= {"env", "act", "vip", "update", "bc", "eval"}
     evals = list(csv.DictReader(open(out / "eval_log.csv")))
     assert [int(r["step"]) for r in evals] == [0, 12, 24]
+    assert [r["phase"] for r in evals] == ["bc", "step", "step"]
+    # bc_success is the BC-only policy's eval (step 0); the last eval is the summary's final success
+    assert summary["bc_success"] == float(evals[0]["success_rate"])
+    assert summary["final_eval_success"] == float(evals[-1]["success_rate"])
     assert all(r["avg_dense_return"] not in ("", "nan") for r in evals)  # analysis-only progress measure
     assert (out / "learning_curve.png").stat().st_size > 1000
     (video,) = (out / "eval" / "step_000024" / "videos").glob("eval_episode_0_*.mp4")  # _success / _fail
@@ -90,8 +93,11 @@ def test_checkpoint_loads_in_lerobot_eval(tiny_door_dataset, tiny_vip, tmp_path)
                         f"--output_dir={eval_out}"], capture_output=True, text=True, timeout=600,
                        env={**os.environ, "OMP_NUM_THREADS": "1"})
     assert r.returncode == 0, r.stderr[-4000:]
-    info = json.loads((eval_out / "eval_info.json").read_text())
-    assert "pc_success" in json.dumps(info)
+    overall = json.loads((eval_out / "eval_info.json").read_text())["overall"]
+    # one episode of EPISODE_LENGTH steps in our env: the tiny policy never opens the door, so every step's sparse
+    # reward is -1
+    assert overall["n_episodes"] == 1 and overall["pc_success"] == 0.0
+    assert overall["avg_sum_reward"] == pytest.approx(-EPISODE_LENGTH)
 
 
 @pytest.mark.parametrize("flags,expect", [
