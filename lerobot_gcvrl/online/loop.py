@@ -43,7 +43,7 @@ from lerobot_gcvrl.online.checkpoint import load_online_state, resumable_checkpo
 from lerobot_gcvrl.online.configuration import GCVRLTrainConfig, OnlineConfig
 from lerobot_gcvrl.online.demos import load_demo_episodes
 from lerobot_gcvrl.online.mixer import BalancedMixer, DemoShareSchedule
-from lerobot_gcvrl.online.plots import plot_learning_curves
+from lerobot_gcvrl.online.plots import plot_learning_curves, write_csv
 from lerobot_gcvrl.online.rewards import LabelledRewards, TransitionRewards
 from lerobot_gcvrl.online.rollout import Episode, PolicyActor, Timer, run_episode
 from lerobot_gcvrl.online.rollout import evaluate as evaluate_episodes
@@ -71,12 +71,7 @@ def _migrate_csv(path: Path, fields: list[str], max_step: int | None = None) -> 
         return
     if len(old_rows) < len(rows):
         log.warning("%s: dropping %d rows beyond the checkpoint's step %d", path, len(rows) - len(old_rows), max_step)
-    tmp = path.with_name(f".{path.name}.tmp")
-    with open(tmp, "w", newline="") as f:
-        writer = csv.DictWriter(f, fieldnames=fields, extrasaction="ignore")
-        writer.writeheader()
-        writer.writerows(old_rows)
-    tmp.replace(path)
+    write_csv(path, old_rows, fields)
 
 
 def _append_csv(path: Path, row: dict, fields: list[str]) -> None:

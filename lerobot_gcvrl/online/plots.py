@@ -11,6 +11,18 @@ def read_csv(path: Path) -> list[dict]:
         return list(csv.DictReader(f))
 
 
+def write_csv(path: Path, rows: list[dict], fields: list[str]) -> Path:
+    """Rows under `fields` (extra keys ignored), written to a temp file and renamed into place."""
+    path = Path(path)
+    tmp = path.with_name(f".{path.name}.tmp")
+    with open(tmp, "w", newline="") as f:
+        writer = csv.DictWriter(f, fieldnames=fields, extrasaction="ignore")
+        writer.writeheader()
+        writer.writerows(rows)
+    tmp.replace(path)
+    return path
+
+
 def _pyplot():
     import matplotlib
 

@@ -17,7 +17,7 @@ from pathlib import Path
 
 import numpy as np
 
-from lerobot_gcvrl.online.plots import _pyplot, _save_atomically, _style_success_axis, t95
+from lerobot_gcvrl.online.plots import _pyplot, _save_atomically, _style_success_axis, t95, write_csv
 from lerobot_gcvrl.sweep.grid import CONFIGS, LABELS, TASKS, Cell, CellState
 
 EVAL_COLUMNS = ["step", "wall_s", "success_rate", "avg_return", "avg_dense_return", "n_episodes"]
@@ -36,12 +36,7 @@ def gather(cells: list[Cell], states: dict[Cell, CellState], root: Path, out: Pa
             continue
         dest = Path(out) / cell.task / cell.config / f"seed_{cell.seed}.csv"
         dest.parent.mkdir(parents=True, exist_ok=True)
-        tmp = dest.with_name(f".{dest.name}.tmp")
-        with open(tmp, "w", newline="") as f:
-            w = csv.DictWriter(f, fieldnames=EVAL_COLUMNS, extrasaction="ignore")
-            w.writeheader()
-            w.writerows(rows)
-        tmp.replace(dest)
+        write_csv(dest, rows, EVAL_COLUMNS)
         st = states[cell]
         info = {"status": st.status, "checkpoint_step": st.step, "target_steps": st.target,
                 "gathered": time.strftime("%Y-%m-%d %H:%M UTC", time.gmtime())}
