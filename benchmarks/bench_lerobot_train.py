@@ -43,9 +43,8 @@ TRAIN_ENTRY = r"""
 import sys
 if sys.argv[1] == "before":
     from lerobot_gcvrl.policies.gcvrl_tdmpc.configuration_gcvrl_tdmpc import GCVRLTDMPCConfig as C
-    C.observation_delta_indices = property(lambda s: list(range(1 - s.frame_stack, s.horizon + 1)))
-    C.action_delta_indices = property(lambda s: list(range(s.horizon)))
-    C.reward_delta_indices = property(lambda s: list(range(s.horizon)))
+    from lerobot_gcvrl.policies.gcvrl_tdmpc.windows import WindowSpec
+    C.window = property(lambda s: WindowSpec.for_phase(s.frame_stack, s.horizon, "tdmpc"))
 sys.argv = ["lerobot-train", *sys.argv[2:]]
 from lerobot.scripts.lerobot_train import main
 main()

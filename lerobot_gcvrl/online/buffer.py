@@ -14,30 +14,13 @@ as in LeRobot datasets. Each episode also stores its goal image once. When full,
 from __future__ import annotations
 
 import os
-from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
 import torch
 
 from lerobot_gcvrl.features import GOAL_KEY, STATE_KEY
-
-
-@dataclass(frozen=True)
-class WindowSpec:
-    """Frame offsets of a training window, as a policy's observation/action/reward delta indices give them."""
-
-    observation: tuple[int, ...]
-    action: tuple[int, ...]
-    reward: tuple[int, ...]
-
-    @classmethod
-    def from_policy_config(cls, config) -> "WindowSpec":
-        def idx(v, default):
-            return tuple(default if v is None else v)
-
-        return cls(idx(config.observation_delta_indices, [0]), idx(config.action_delta_indices, [0]),
-                   idx(config.reward_delta_indices, [0]))
+from lerobot_gcvrl.policies.gcvrl_tdmpc.windows import WindowSpec
 
 
 class SequenceBuffer:
@@ -177,10 +160,10 @@ class SequenceBuffer:
         batch[f"{GOAL_KEY}_is_pad"] = obs_pad
         batch[STATE_KEY] = torch.from_numpy(self.states[obs_idx])
         batch[f"{STATE_KEY}_is_pad"] = obs_pad
-        act_idx, act_pad = query(spec.action)
+        act_idx, act_pad = query(spec.action or (0,))  # None (no window): frame 0's own, as a 1-step window
         batch["action"] = torch.from_numpy(self.actions[act_idx])
         batch["action_is_pad"] = act_pad
-        rew_idx, rew_pad = query(spec.reward)
+        rew_idx, rew_pad = query(spec.reward or (0,))
         batch["next.reward"] = torch.from_numpy(self.rewards[rew_idx])
         batch["next.reward_is_pad"] = rew_pad
         batch["episode_index"] = torch.from_numpy(eps)

@@ -38,7 +38,7 @@ from lerobot.utils.random_utils import set_seed
 from tqdm import tqdm
 
 from lerobot_gcvrl.online.algorithm import TDMPCAlgorithm, TDMPCAlgorithmConfig
-from lerobot_gcvrl.online.buffer import SequenceBuffer, WindowSpec
+from lerobot_gcvrl.online.buffer import SequenceBuffer
 from lerobot_gcvrl.online.checkpoint import load_online_state, resumable_checkpoint, save_online_checkpoint
 from lerobot_gcvrl.online.configuration import GCVRLTrainConfig, OnlineConfig
 from lerobot_gcvrl.online.demos import load_demo_episodes
@@ -47,6 +47,7 @@ from lerobot_gcvrl.online.plots import plot_learning_curves, write_csv
 from lerobot_gcvrl.online.rewards import LabelledRewards, TransitionRewards
 from lerobot_gcvrl.online.rollout import Episode, PolicyActor, Timer, run_episode
 from lerobot_gcvrl.online.rollout import evaluate as evaluate_episodes
+from lerobot_gcvrl.policies.gcvrl_tdmpc.windows import WindowSpec
 from lerobot_gcvrl.validation import check_dataset_matches_env, check_dataset_root, check_policy_matches_env
 
 log = logging.getLogger(__name__)
@@ -216,7 +217,7 @@ def make_run(cfg: GCVRLTrainConfig, dataset_info: dict | None) -> Run:
     # Windows of the tdmpc phase whatever phase the config starts in (a bc-phase config, e.g. a lerobot-train BC
     # checkpoint, asks for BC's shorter windows); phase 1 reads its o_0 stack and a_0 from the same windows.
     policy.set_phase("tdmpc")
-    spec = WindowSpec.from_policy_config(policy.config)
+    spec = policy.config.window
     if dataset_info is not None:
         check_dataset_matches_env(cfg.dataset.root, cfg.env, dataset_info, sim_state_size=base_env.sim_state_size)
 

@@ -15,7 +15,8 @@ import numpy as np
 import torch
 from lerobot.rl import DataMixer
 
-from lerobot_gcvrl.online.buffer import SequenceBuffer, WindowSpec
+from lerobot_gcvrl.online.buffer import SequenceBuffer
+from lerobot_gcvrl.policies.gcvrl_tdmpc.windows import WindowSpec
 
 SCHEDULES = ("none", "fixed", "linear")
 

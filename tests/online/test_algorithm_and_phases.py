@@ -10,10 +10,11 @@ import torch
 
 import lerobot_gcvrl  # noqa: F401  (registers gcvrl_tdmpc)
 from lerobot_gcvrl.online.algorithm import NonFiniteLossError, TDMPCAlgorithm, TDMPCAlgorithmConfig
-from lerobot_gcvrl.online.buffer import SequenceBuffer, WindowSpec
+from lerobot_gcvrl.online.buffer import SequenceBuffer
 from lerobot_gcvrl.online.configuration import OnlineConfig
 from lerobot_gcvrl.online.loop import LoopState, updates_due
 from lerobot_gcvrl.online.mixer import BalancedMixer, DemoShareSchedule
+from lerobot_gcvrl.policies.gcvrl_tdmpc.windows import WindowSpec
 
 IMG, STATE_DIM, ACTION_DIM = 16, 30, 28
 IMAGE_KEY, GOAL_KEY = "observation.images.image", "observation.images.goal"

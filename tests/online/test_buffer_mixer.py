@@ -4,8 +4,9 @@ import numpy as np
 import pytest
 import torch
 
-from lerobot_gcvrl.online.buffer import GOAL_KEY, SequenceBuffer, WindowSpec
+from lerobot_gcvrl.online.buffer import GOAL_KEY, SequenceBuffer
 from lerobot_gcvrl.online.mixer import BalancedMixer, DemoShareSchedule
+from lerobot_gcvrl.policies.gcvrl_tdmpc.windows import WindowSpec
 
 IMG = "observation.images.image"
 SPEC = WindowSpec(observation=(-1, 0, 1, 2, 3), action=(0, 1, 2), reward=(0, 1, 2))

@@ -30,6 +30,13 @@ def test_delta_indices_per_phase(frame_stack, horizon):
     assert td.observation_delta_indices == list(range(1 - frame_stack, horizon + 1))
     assert td.action_delta_indices == list(range(horizon))
     assert td.reward_delta_indices == list(range(horizon))
+    # One definition: the delta indices, the replay buffer's spec and the policy's slices all come from config.window.
+    from lerobot_gcvrl.policies.gcvrl_tdmpc.windows import WindowSpec
+
+    for cfg in (bc, td):
+        assert WindowSpec.from_policy_config(cfg) == cfg.window
+        assert cfg.window.index(0) == frame_stack - 1  # o_0's stack ends here, in either phase
+    assert td.window.index(1) == frame_stack and td.window.index(horizon) == len(td.observation_delta_indices) - 1
 
 
 def _lerobot_train_dataset(root, config):

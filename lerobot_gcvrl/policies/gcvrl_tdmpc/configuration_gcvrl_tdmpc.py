@@ -15,6 +15,7 @@ from lerobot.configs import FeatureType, NormalizationMode, PreTrainedConfig
 
 from lerobot_gcvrl.features import GOAL_KEY
 from lerobot_gcvrl.policies.gcvrl_tdmpc.optim import FusedAdamConfig
+from lerobot_gcvrl.policies.gcvrl_tdmpc.windows import WindowSpec
 
 PHASES = ("bc", "tdmpc")
 
@@ -24,7 +25,7 @@ PHASES = ("bc", "tdmpc")
 class GCVRLTDMPCConfig(PreTrainedConfig):
     # --- Inputs ----------------------------------------------------------------------------------------------
     # Frames stacked channel-wise into the image encoder (MoDem: 2). The observation window therefore starts at
-    # -(frame_stack - 1); lerobot pads (repeats frame 0) at an episode start, which is MoDem's reset behaviour.
+    # -(frame_stack - 1) (windows.py); lerobot pads (repeats frame 0) at an episode start, MoDem's reset behaviour.
     frame_stack: int = 2
     # Feed the episode's goal image to the encoder as extra channels (off = MoDem; needed when the goal changes per
     # episode, e.g. pen). When off, the goal key is ignored even if it is among the input features.
@@ -143,20 +144,24 @@ class GCVRLTDMPCConfig(PreTrainedConfig):
             if ft.type is FeatureType.ENV:
                 raise ValueError(f"observation.environment_state ({key}) is not supported; use observation.state.")
 
-    # The windows depend on the phase. "tdmpc": frames -(frame_stack-1) .. H (frame stacks o_0 .. o_H), a_0 .. a_{H-1},
-    # r_0 .. r_{H-1}. "bc" uses only the stack of o_0 and a_0, so it asks for frames -(frame_stack-1) .. 0 and no
-    # action/reward windows (the frame's own a_0 and r_0 come as (B, A) / (B,)): lerobot-train then decodes
-    # frame_stack frames per video instead of frame_stack + H (observation indices apply to every observation.* key,
-    # goal video included). Whoever samples "tdmpc" windows must read them with phase="tdmpc".
+    # The training window of the current phase (windows.py). Whoever samples "tdmpc" windows must read them with
+    # phase="tdmpc".
+    @property
+    def window(self) -> WindowSpec:
+        return WindowSpec.for_phase(self.frame_stack, self.horizon, self.phase)
+
     @property
     def observation_delta_indices(self) -> list[int]:
-        last = 0 if self.phase == "bc" else self.horizon
-        return list(range(1 - self.frame_stack, last + 1))
+        return list(self.window.observation)
 
     @property
     def action_delta_indices(self) -> list[int] | None:
-        return None if self.phase == "bc" else list(range(self.horizon))
+        return _as_list(self.window.action)
 
     @property
     def reward_delta_indices(self) -> list[int] | None:
-        return None if self.phase == "bc" else list(range(self.horizon))
+        return _as_list(self.window.reward)
+
+
+def _as_list(offsets: tuple[int, ...] | None) -> list[int] | None:
+    return None if offsets is None else list(offsets)

@@ -1,6 +1,6 @@
 """`gcvrl_tdmpc`: the LeRobot-facing glue around the world model (world_model.py), MPPI (planner.py) and losses (losses.py).
 
-Batch contract of `forward` (lerobot-train's delta_timestamps format, see the config's *_delta_indices):
+Batch contract of `forward` (lerobot-train's delta_timestamps format, the config's `window`, windows.py):
   every camera key and observation.state: (B, frame_stack + H, ...) = frames -(frame_stack-1) .. H
   action (B, H, A); next.reward (B, H); `<key>_is_pad` (B, T) masks; optional `weights` (B,) PER weights.
   Images float in [0, 1]. In the "bc" phase shorter windows also work (only o_0 and a_0 are used).
@@ -167,7 +167,8 @@ class GCVRLTDMPCPolicy(PreTrainedPolicy):
         if self.state_key is not None:
             state = batch[self.state_key]
             state = state[:, None] if state.ndim == 2 else state
-            state = state[:, fs - 1 : fs - 1 + stacks.shape[1]]
+            first = self.config.window.index(0)  # o_0's state: the last frame of its stack
+            state = state[:, first : first + stacks.shape[1]]
         return stacks, state
 
     def _encode_single(self, batch: dict[str, Tensor]) -> Tensor:
@@ -260,7 +261,6 @@ class GCVRLTDMPCPolicy(PreTrainedPolicy):
 
     def _valid_mask(self, batch: dict[str, Tensor], horizon: int) -> Tensor:
         """(B, H) 1 while a_t, r_t and o_{t+1} are real (not padding past the episode end)."""
-        fs = self.config.frame_stack
         b = batch[ACTION].shape[0]
         valid = torch.ones(b, horizon, dtype=torch.bool, device=batch[ACTION].device)
         for key in (f"{ACTION}_is_pad", f"{REWARD}_is_pad"):
@@ -268,5 +268,6 @@ class GCVRLTDMPCPolicy(PreTrainedPolicy):
                 valid &= ~batch[key][:, :horizon].bool()
         obs_pad_key = f"{self.camera_keys[0]}_is_pad"
         if obs_pad_key in batch:
-            valid &= ~batch[obs_pad_key][:, fs : fs + horizon].bool()
+            first = self.config.window.index(1)  # o_1 .. o_H
+            valid &= ~batch[obs_pad_key][:, first : first + horizon].bool()
         return valid.long().cumprod(dim=1).bool()
