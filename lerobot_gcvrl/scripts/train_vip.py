@@ -30,7 +30,12 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--image-key", default=IMAGE_KEY)
     p.add_argument("--synthetic-door", type=int, default=0, help="number of state-interpolated door episodes")
     p.add_argument("--random-episodes", type=int, default=0, help="number of random-policy episodes (env task)")
-    p.add_argument("--task", default="door", help="env task for --random-episodes")
+    p.add_argument("--object-progress", type=int, default=0,
+                   help="number of object-progress videos (rewards/object_progress.py): the --task object moves to "
+                        "its goal while the hand takes random poses of the first --dataset's demos")
+    p.add_argument("--redraw", type=float, default=0.5,
+                   help="per-frame probability that an object-progress video draws a new demo pose")
+    p.add_argument("--task", default="door", help="env task for --random-episodes and --object-progress")
     p.add_argument("--env-image-size", type=int, default=84)
     p.add_argument("--episode-length", type=int, default=None, help="env-made episodes' length (default: task's)")
     p.add_argument("--append-goal", type=int, default=0,
@@ -106,6 +111,10 @@ def collect_videos(args) -> tuple[list, list[str], int]:
             videos.append(_with_goal(ep, args.append_goal, getattr(args, "append_goal_source", "env")))
             sources.append(ep.source)
     n_dataset = len(videos)
+    if getattr(args, "object_progress", 0):
+        videos_op, sources_op = object_progress_videos(args)
+        videos += videos_op
+        sources += sources_op
     if args.synthetic_door or args.random_episodes:
         import lerobot_gcvrl  # noqa: F401  (sets MUJOCO_GL before mujoco loads)
         from lerobot_gcvrl.envs.adroit import GoalImageAdroitEnv
@@ -126,8 +135,36 @@ def collect_videos(args) -> tuple[list, list[str], int]:
                 sources.append(ep.source)
             env.close()
     if not videos:
-        raise SystemExit("No training data: pass --dataset and/or --synthetic-door / --random-episodes.")
+        raise SystemExit("No training data: pass --dataset and/or --synthetic-door / --random-episodes / --object-progress.")
     return videos, sources, n_dataset
+
+
+def object_progress_videos(args) -> tuple[list, list[str]]:
+    """--object-progress videos on env seeds SYNTH_TRAIN_SEED0.., each ending with --append-goal goal images."""
+    if not args.dataset:
+        raise SystemExit("--object-progress needs --dataset: its videos take the hand poses of the demos.")
+    from tqdm import tqdm
+
+    import lerobot_gcvrl  # noqa: F401  (sets MUJOCO_GL before mujoco loads)
+    from lerobot.datasets.lerobot_dataset import LeRobotDataset
+
+    from lerobot_gcvrl.envs.adroit import GoalImageAdroitEnv
+    from lerobot_gcvrl.rewards.object_progress import demo_qpos, object_progress_episode
+
+    root = Path(args.dataset[0])
+    env = GoalImageAdroitEnv(task=args.task, image_size=args.env_image_size)
+    try:
+        poses = demo_qpos(LeRobotDataset(args.repo_id or f"local/{root.name}", root=root), env)
+    except ValueError as err:
+        env.close()
+        raise SystemExit(f"--object-progress: {err} (is --task {args.task} right?)") from None
+    videos, sources = [], []
+    for i in tqdm(range(args.object_progress), desc=f"object-progress videos ({args.task})"):
+        ep = object_progress_episode(env, poses, SYNTH_TRAIN_SEED0 + i, args.episode_length, redraw=args.redraw)
+        videos.append(_with_goal(ep, args.append_goal, getattr(args, "append_goal_source", "env")))
+        sources.append(ep.source)
+    env.close()
+    return videos, sources
 
 
 def video_weights(n_videos: int, n_dataset: int, demo_share: float | None) -> list[float] | None:
@@ -187,7 +224,8 @@ def main(argv: list[str] | None = None) -> None:
     videos, sources, n_dataset = collect_videos(args)
     weights = video_weights(len(videos), n_dataset, args.demo_share)
     config.extra = {"videos": sources, "demo_share": args.demo_share, "until_success": args.until_success,
-                    "append_goal": args.append_goal, "append_goal_source": args.append_goal_source}
+                    "append_goal": args.append_goal, "append_goal_source": args.append_goal_source,
+                    "object_progress": args.object_progress, "redraw": args.redraw}
     print(f"Training VIP ResNet-{config.size} at {config.image_size} px on {len(videos)} videos "
           f"({sum(len(v) for v in videos)} frames) for {config.steps} steps.")
     if args.ensemble_seeds:
