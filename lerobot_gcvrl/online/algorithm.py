@@ -23,7 +23,9 @@ class NonFiniteLossError(FloatingPointError):
 @RLAlgorithmConfig.register_subclass("gcvrl_tdmpc")
 @dataclass
 class TDMPCAlgorithmConfig(RLAlgorithmConfig):
-    grad_clip_norm: float = 10.0
+    # No default of its own: the policy's optimizer_grad_clip_norm is the one setting (it also fills the optimizer
+    # preset's grad_clip_norm, which lerobot-train clips with).
+    grad_clip_norm: float
 
     @classmethod
     def from_policy_config(cls, policy_cfg) -> "TDMPCAlgorithmConfig":

@@ -25,7 +25,9 @@ class OnlineConfig:
     # Seeding: the first seed_steps agent steps act with the BC prior + N(0, seed_noise_std) (uniform random
     # actions without BC); then seed_steps updates at once. 0 = no seeding: the first episode already plans.
     seed_steps: int = 5_000
-    seed_noise_std: float = 0.05  # std of the seeding actions' Gaussian noise around pi(z) (MoDem's min_std)
+    # Std of the seeding actions' Gaussian noise around pi(z); None = the policy's prior noise (policy.prior_std,
+    # itself None = policy.min_std, MoDem's 0.05).
+    seed_noise_std: float | None = None
     # --- Phase 2: interactive TD-MPC -------------------------------------------------------------------------
     utd: float = 1.0  # updates per agent step, done after each episode (MoDem: episode_length per episode)
     # --- Rewards of every transition: r = vip_weight * r_vip + sparse_weight * r_sparse ----------------------

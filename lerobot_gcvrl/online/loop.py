@@ -295,7 +295,8 @@ def bc_pretrain(run: Run) -> None:
 
 
 def seed_actor(run: Run):
-    """Seeding acts with the BC prior + N(0, seed_noise_std) after phase 1, with uniform random actions without it."""
+    """Seeding acts with the BC prior + N(0, seed_noise_std) after phase 1 (None: the policy's prior noise, in the
+    train mode collect_episode sets), with uniform random actions without it."""
     if run.oc.bc_pretrain:
         return PolicyActor(run.policy, run.pre, run.post, use_prior=True, std=run.oc.seed_noise_std)
     return RandomActor(run.env.unwrapped.action_space.shape[0], run.cfg.seed + run.state.episodes)

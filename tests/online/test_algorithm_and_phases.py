@@ -77,7 +77,8 @@ def test_update_takes_one_clipped_gradient_step_and_moves_the_target():
 def test_update_stops_before_the_step_on_a_non_finite_loss():
     policy = _policy()
     mixer = _mixer(policy)
-    algo = TDMPCAlgorithm(policy, torch.optim.SGD(policy.get_optim_params(), lr=1.0), TDMPCAlgorithmConfig())
+    algo = TDMPCAlgorithm(policy, torch.optim.SGD(policy.get_optim_params(), lr=1.0),
+                          TDMPCAlgorithmConfig.from_policy_config(policy.config))
     batch = mixer.sample(4)
     batch["next.reward"] = torch.full_like(batch["next.reward"], float("nan"))
     before = _flat(policy.model)

@@ -101,11 +101,32 @@ def test_select_action_modes_and_reset():
     assert policy.predict_action_chunk(obs).shape == (3, 1, ACTION_DIM)
 
 
+def _prior_action(policy, obs, seed, **kwargs):
+    policy.reset()
+    torch.manual_seed(seed)
+    return policy.select_action(obs, use_prior=True, **kwargs)
+
+
+def test_prior_noise_is_min_std_unless_overridden():
+    """One noise setting: the train-mode prior (seeding) uses min_std unless prior_std overrides it; eval: none."""
+    torch.manual_seed(0)
+    obs = _obs(3)
+    policy = GCVRLTDMPCPolicy(tiny_config(min_std=0.2)).train()
+    assert policy.config.prior_std is None
+    default = _prior_action(policy, obs, 5)
+    assert torch.equal(default, _prior_action(policy, obs, 5, std=0.2))
+    assert not torch.equal(default, _prior_action(policy, obs, 5, std=0.05))
+    policy.config.prior_std = 0.05
+    assert torch.equal(_prior_action(policy, obs, 5), _prior_action(policy, obs, 5, std=0.05))
+    policy.eval()
+    assert torch.equal(_prior_action(policy, obs, 5), _prior_action(policy, obs, 6, std=0.0))
+
+
 def test_schedules():
     policy = GCVRLTDMPCPolicy(tiny_config(horizon=5))
-    assert policy.plan_horizon == 1 and policy.plan_min_std == pytest.approx(0.1)
+    assert policy.plan_horizon == 1 and policy.plan_std_floor == pytest.approx(0.1)
     policy.set_training_step(12500)
-    assert policy.plan_horizon == 3 and policy.plan_min_std == pytest.approx(0.05)
+    assert policy.plan_horizon == 3 and policy.plan_std_floor == pytest.approx(0.05)
     policy.set_training_step(10**6)
     assert policy.plan_horizon == 5
 

@@ -6,7 +6,8 @@ import torch
 from conftest import ACTION_DIM, GOAL_KEY, IMAGE_KEY, IMG, STATE_DIM, tiny_config
 
 from lerobot_gcvrl.policies.gcvrl_tdmpc.modeling_gcvrl_tdmpc import GCVRLTDMPCPolicy
-from lerobot_gcvrl.policies.gcvrl_tdmpc.planner import PlannerConfig, estimate_value, plan
+from lerobot_gcvrl.policies.gcvrl_tdmpc.configuration_gcvrl_tdmpc import GCVRLTDMPCConfig
+from lerobot_gcvrl.policies.gcvrl_tdmpc.planner import estimate_value, plan
 
 
 class QuadraticModel:
@@ -31,9 +32,9 @@ class QuadraticModel:
 def test_mppi_beats_random_sampling_at_equal_budget():
     torch.manual_seed(0)
     model = QuadraticModel()
-    cfg = PlannerConfig(horizon=5, iterations=6, num_samples=128, num_elites=16, num_pi_trajs=4, min_std=0.05)
+    cfg = GCVRLTDMPCConfig(iterations=6, num_samples=128, num_elites=16, num_pi_trajs=4)
     z = torch.zeros(4, 6)
-    action, mean = plan(model, z, cfg, explore=False)
+    action, mean = plan(model, z, cfg, horizon=5, std_floor=0.05, explore=False)
     assert action.shape == (4, 6) and mean.shape == (4, 5, 6)
     assert action.abs().max() <= 1.0 and mean.abs().max() <= 1.0
     mppi_value = estimate_value(model, z, mean, cfg)  # (4,)
@@ -42,15 +43,20 @@ def test_mppi_beats_random_sampling_at_equal_budget():
     rand_value = estimate_value(model, z[:, None].expand(4, budget, 6).reshape(-1, 6), rand.view(-1, 5, 6), cfg)
     best_random = rand_value.view(4, budget).max(dim=1).values
     assert (mppi_value > best_random).all(), (mppi_value, best_random)
-    explore, _ = plan(model, z, cfg, prev_mean=mean, explore=True)
+    explore, _ = plan(model, z, cfg, horizon=5, std_floor=0.05, prev_mean=mean, explore=True)
     assert explore.abs().max() <= 1.0
 
 
-def test_mppi_on_policy_world_model_stays_in_bounds():
+def test_mppi_on_policy_world_model_samples_in_bounds_and_plans():
+    """The final clamp of plan() and select_action() would hide out-of-range samples, so look at the planner's own
+    mean (a weighted average of its samples, never clamped): in [-1, 1] only if every sample was. And the plan must
+    be a plan: eval acts on the mean's first action, whose sequence beats doing nothing and the policy prior."""
     torch.manual_seed(0)
     policy = GCVRLTDMPCPolicy(tiny_config(horizon=5))
     policy.set_training_step(10**6)
-    with torch.no_grad():  # large weights would push unclamped actions far out of range
+    with torch.no_grad():  # large weights push the elites to the bounds: unclamped samples would leave them
+        torch.nn.init.normal_(policy.model.reward[-1].weight)  # zero-initialised heads: every plan would score 0
+        torch.nn.init.normal_(policy.model.q.w3)
         for p in policy.model.parameters():
             p.mul_(5.0)
     obs = {
@@ -58,9 +64,21 @@ def test_mppi_on_policy_world_model_stays_in_bounds():
         GOAL_KEY: torch.rand(2, 3, IMG, IMG),
         "observation.state": torch.randn(2, STATE_DIM),
     }
-    for _ in range(3):
-        a = policy.select_action(obs)
-        assert torch.isfinite(a).all() and a.abs().max() <= 1.0
+    cfg, h = policy.config, policy.plan_horizon
+    with torch.no_grad():
+        z = policy.model.encode(torch.cat([obs[IMAGE_KEY]] * cfg.frame_stack, dim=1), obs["observation.state"])
+    prev = None
+    for _ in range(3):  # warm starts too
+        action, mean = plan(policy.model, z, cfg, h, policy.plan_std_floor, prev_mean=prev)
+        assert torch.isfinite(mean).all() and mean.abs().max() <= 1.0 + 1e-6
+        assert torch.equal(action, mean[:, 0])
+        value = estimate_value(policy.model, z, mean, cfg)
+        assert (value > estimate_value(policy.model, z, torch.zeros_like(mean), cfg)).all()
+        prior = torch.stack([policy.model.pi(z)] * h, dim=1)  # pi(z_0) repeated: the prior's first action plan
+        assert (value > estimate_value(policy.model, z, prior, cfg)).all()
+        prev = mean
+    a = policy.train().select_action(obs)  # exploring: the elite's action + noise, clamped at the end
+    assert torch.isfinite(a).all() and a.abs().max() <= 1.0 and not torch.equal(a, mean[:, 0])
 
 
 def test_save_load_round_trip_identical_actions(tmp_path):

@@ -87,13 +87,16 @@ class GCVRLTDMPCConfig(PreTrainedConfig):
     temperature: float = 0.5  # elite weights exp(temperature * (v - max v))
     momentum: float = 0.1  # mean <- momentum * mean + (1 - momentum) * elite mean
     max_std: float = 2.0  # initial sampling std (and its upper clamp)
-    min_std: float = 0.05  # noise std of pi in rollouts, TD targets and the policy loss
+    # Noise std of pi in planning rollouts, TD targets and the policy loss: the one exploration-noise setting (MoDem's
+    # min_std); prior_std and online.seed_noise_std default to it.
+    min_std: float = 0.05
     prior_noise_clip: float = 0.3  # pi's Gaussian noise is clipped to +-this (TruncatedNormal as TD-MPC)
     # Linear schedules (init, final, duration in agent steps) on policy.set_training_step(step):
     horizon_schedule: tuple[float, float, float] = (1.0, 5.0, 25000.0)  # planning horizon 1 -> 5
     std_schedule: tuple[float, float, float] = (0.1, 0.05, 12500.0)  # lower clamp of the MPPI std 0.1 -> 0.05
-    # Noise std of select_action(..., use_prior=True) in train mode (MoDem seeding: pi(z) + N(0, 0.05), clipped).
-    prior_std: float = 0.05
+    # Noise std of select_action(..., use_prior=True) in train mode (MoDem seeding: pi(z) + clipped N(0, min_std)).
+    # None = min_std; a number overrides it (older checkpoints store 0.05, the same value).
+    prior_std: float | None = None
 
     # --- CPU speed (not MoDem settings; results are unchanged up to precision) ------------------------------
     bf16_autocast: bool = False  # run convs/matmuls in bfloat16 (fast on AMX CPUs / GPUs); losses stay fp32

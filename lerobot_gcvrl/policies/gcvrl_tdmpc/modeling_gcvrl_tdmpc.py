@@ -8,7 +8,7 @@ After `forward` in the "tdmpc" phase, `policy.last_priorities` (B,) holds sum_t 
 
 Acting: `select_action(obs)` on single-step observations (B, 3, h, w) / (B, S): MPPI (train mode: explore; eval mode:
 the mean), or the policy prior with `use_prior=True` (or config.use_mpc=False): pi(z) + clipped N(0, std) noise, std =
-`std` argument, else config.prior_std in train mode and 0 in eval mode.
+`std` argument, else config.prior_std (None = config.min_std) in train mode and 0 in eval mode.
 """
 
 from __future__ import annotations
@@ -23,7 +23,7 @@ from lerobot.utils.constants import ACTION, OBS_STATE, REWARD
 
 from lerobot_gcvrl.policies.gcvrl_tdmpc import losses
 from lerobot_gcvrl.policies.gcvrl_tdmpc.configuration_gcvrl_tdmpc import PHASES, GCVRLTDMPCConfig
-from lerobot_gcvrl.policies.gcvrl_tdmpc.planner import PlannerConfig, plan
+from lerobot_gcvrl.policies.gcvrl_tdmpc.planner import plan
 from lerobot_gcvrl.policies.gcvrl_tdmpc.world_model import (
     TargetModel,
     WorldModel,
@@ -109,7 +109,8 @@ class GCVRLTDMPCPolicy(PreTrainedPolicy):
         return max(1, int(min(self.config.horizon, linear_schedule(self.config.horizon_schedule, step))))
 
     @property
-    def plan_min_std(self) -> float:
+    def plan_std_floor(self) -> float:
+        """Lower clamp of MPPI's sampling std (std_schedule; not config.min_std, pi's noise)."""
         return linear_schedule(self.config.std_schedule, int(self.training_step))
 
     def update(self) -> None:
@@ -186,36 +187,26 @@ class GCVRLTDMPCPolicy(PreTrainedPolicy):
         return self.model.encode(image, state)
 
     # ---------------------------------------------------------------- acting
-    def _planner_config(self) -> PlannerConfig:
-        c = self.config
-        return PlannerConfig(
-            horizon=self.plan_horizon,
-            iterations=c.iterations,
-            num_samples=c.num_samples,
-            num_elites=c.num_elites,
-            num_pi_trajs=c.num_pi_trajs,
-            temperature=c.temperature,
-            momentum=c.momentum,
-            min_std=self.plan_min_std,
-            max_std=c.max_std,
-            pi_std=c.min_std,
-            pi_clip=c.prior_noise_clip,
-            discount=c.discount,
-        )
-
     @torch.no_grad()
     def select_action(self, batch: dict[str, Tensor], use_prior: bool | None = None, std: float | None = None):
         """One action (B, A) in [-1, 1] for single-step observations. See the module docstring for the modes."""
         with self._autocast():
             z = self._encode_single(batch)
             if use_prior or (use_prior is None and not self.config.use_mpc):
-                noise = std if std is not None else (self.config.prior_std if self.training else 0.0)
-                action = self.model.pi(z, noise, self.config.prior_noise_clip)
+                action = self.model.pi(z, self._prior_noise(std), self.config.prior_noise_clip)
             else:
-                action, self._prev_mean = plan(
-                    self.model, z, self._planner_config(), prev_mean=self._prev_mean, explore=self.training
-                )
+                action, self._prev_mean = plan(self.model, z, self.config, self.plan_horizon, self.plan_std_floor,
+                                               prev_mean=self._prev_mean, explore=self.training)
         return action.float().clamp(-1.0, 1.0)
+
+    def _prior_noise(self, std: float | None) -> float:
+        """Noise std of the prior's action: the caller's, else pi's own (prior_std, None = min_std) in train mode and
+        none in eval mode."""
+        if std is not None:
+            return std
+        if not self.training:
+            return 0.0
+        return self.config.min_std if self.config.prior_std is None else self.config.prior_std
 
     @torch.no_grad()
     def predict_action_chunk(self, batch: dict[str, Tensor], **kwargs) -> Tensor:

@@ -3,46 +3,32 @@
 Value of an action sequence: sum_t gamma^t R(z_t, a_t) + gamma^H min(Q1, Q2)(z_H, pi(z_H)).
 Samples: `num_samples` from N(mean, std) clamped to [-1, 1], plus `num_pi_trajs` rollouts of the policy prior (drawn
 once per plan and reused across iterations, so their value is computed once). The top `num_elites` are weighted by
-exp(temperature (v - max v)); the mean moves with momentum, the std is clamped to [min_std, max_std].
+exp(temperature (v - max v)); the mean moves with momentum, the std is clamped to [std_floor, max_std].
+The settings are the policy config's own fields (no copy of them); horizon and std_floor follow its schedules.
 """
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from typing import TYPE_CHECKING
 
 import torch
 from torch import Tensor
 
 from lerobot_gcvrl.policies.gcvrl_tdmpc.world_model import WorldModel
 
-
-@dataclass
-class PlannerConfig:
-    """Settings of one latent MPPI plan (the policy builds it from its config: GCVRLTDMPCPolicy._planner_config)."""
-
-    horizon: int = 5
-    iterations: int = 8
-    num_samples: int = 512
-    num_elites: int = 64
-    num_pi_trajs: int = 25
-    temperature: float = 0.5
-    momentum: float = 0.1
-    min_std: float = 0.05  # lower clamp of the sampling std (MoDem's std schedule)
-    max_std: float = 2.0
-    pi_std: float = 0.05  # noise of pi in rollouts (TD-MPC: cfg.min_std)
-    pi_clip: float = 0.3
-    discount: float = 0.99
+if TYPE_CHECKING:
+    from lerobot_gcvrl.policies.gcvrl_tdmpc.configuration_gcvrl_tdmpc import GCVRLTDMPCConfig
 
 
-def estimate_value(model: WorldModel, z: Tensor, actions: Tensor, cfg: PlannerConfig) -> Tensor:
-    """z (M, L), actions (M, T, A) -> (M,) discounted reward + terminal min Q."""
+def estimate_value(model: WorldModel, z: Tensor, actions: Tensor, cfg: GCVRLTDMPCConfig) -> Tensor:
+    """z (M, L), actions (M, T, A) -> (M,) discounted reward + terminal min Q (pi's noise: cfg.min_std)."""
     value = torch.zeros(z.shape[0], device=z.device, dtype=torch.float32)
     discount = 1.0
     for t in range(actions.shape[1]):
         z, r = model.next(z, actions[:, t])
         value = value + discount * r.float()
         discount *= cfg.discount
-    q = model.Q(z, model.pi(z, cfg.pi_std, cfg.pi_clip)).float()
+    q = model.Q(z, model.pi(z, cfg.min_std, cfg.prior_noise_clip)).float()
     return value + discount * q.min(dim=0).values
 
 
@@ -50,18 +36,23 @@ def estimate_value(model: WorldModel, z: Tensor, actions: Tensor, cfg: PlannerCo
 def plan(
     model: WorldModel,
     z: Tensor,
-    cfg: PlannerConfig,
+    cfg: GCVRLTDMPCConfig,
+    horizon: int,
+    std_floor: float,
     prev_mean: Tensor | None = None,
     explore: bool = False,
 ) -> tuple[Tensor, Tensor]:
     """Plan from latents z (B, L). Returns (action (B, A) in [-1, 1], final mean (B, T, A) for warm starts).
 
+    cfg: the policy's GCVRLTDMPCConfig (iterations, num_samples, num_elites, num_pi_trajs, temperature, momentum,
+    max_std, discount; pi's noise min_std and prior_noise_clip). horizon and std_floor (the lower clamp of the
+    sampling std) are the values of the policy's schedules at this step.
     prev_mean: the previous call's mean; shifted by one step as the initial mean (warm start).
     explore=False (eval): act on the mean's first action. explore=True (train): sample one elite by its score and add
     std * N(0, 1) noise, as TD-MPC.
     """
     b, latent = z.shape
-    horizon, a_dim = cfg.horizon, model.action_dim
+    a_dim = model.action_dim
     n, p = cfg.num_samples, cfg.num_pi_trajs
 
     # Policy-prior trajectories and their values (fixed across iterations).
@@ -71,7 +62,7 @@ def plan(
         acts = []
         zt = zp
         for _ in range(horizon):
-            a = model.pi(zt, cfg.pi_std, cfg.pi_clip)
+            a = model.pi(zt, cfg.min_std, cfg.prior_noise_clip)
             acts.append(a)
             zt, _ = model.next(zt, a)
         pi_actions = torch.stack(acts, dim=1).float().view(b, p, horizon, a_dim)
@@ -102,7 +93,7 @@ def plan(
         w = score[:, :, None, None]
         elite_mean = (w * elite_actions).sum(dim=1)
         elite_std = ((w * (elite_actions - elite_mean[:, None]) ** 2).sum(dim=1)).sqrt()
-        std = elite_std.clamp(cfg.min_std, cfg.max_std)
+        std = elite_std.clamp(std_floor, cfg.max_std)
         mean = cfg.momentum * mean + (1.0 - cfg.momentum) * elite_mean
 
     if explore:
