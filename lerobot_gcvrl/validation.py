@@ -161,12 +161,11 @@ def check_dataset_root(root: str | Path | None, repo_id: str | None = None) -> d
 
 # ------------------------------------------------------------------------------------------------ features
 def _task_of_shapes(state: tuple | None, action: tuple | None) -> str | None:
-    from lerobot_gcvrl.envs import ACTION_DIMS, STATE_DIMS
+    from lerobot_gcvrl.envs.task_table import task_of_sizes
 
-    for task in STATE_DIMS:
-        if state == (STATE_DIMS[task],) and action == (ACTION_DIMS[task],):
-            return task
-    return None
+    if state is None or action is None or len(state) != 1 or len(action) != 1:
+        return None
+    return task_of_sizes(state[0], action[0])
 
 
 def dataset_task(root: str | Path) -> str | None:
@@ -238,7 +237,7 @@ def check_policy_matches_env(policy_cfg, env_cfg, source: str = "The policy") ->
     """A trained policy's feature shapes (its config.json) must be what the env gives and takes."""
     from lerobot.envs.utils import env_to_policy_features
 
-    from lerobot_gcvrl.envs import ACTION_DIMS, STATE_DIMS
+    from lerobot_gcvrl.envs.task_table import task_of_sizes
 
     env_feats = env_to_policy_features(env_cfg)
     trained = {**(policy_cfg.input_features or {}), **(policy_cfg.output_features or {})}
@@ -253,8 +252,8 @@ def check_policy_matches_env(policy_cfg, env_cfg, source: str = "The policy") ->
         if len(want) == 3:
             hint = f"--env.image_size={want[-1]}"
         else:
-            dims = STATE_DIMS if key == STATE_KEY else ACTION_DIMS
-            task = next((t for t, d in dims.items() if (d,) == want), None)
+            size = {"state_dim" if key == STATE_KEY else "action_dim": want[0]} if len(want) == 1 else None
+            task = task_of_sizes(**size) if size else None
             hint = f"--env.task={task}" if task else "--env.task=<the task it was trained on>"
         if hint not in hints:
             hints.append(hint)

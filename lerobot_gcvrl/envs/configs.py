@@ -9,11 +9,11 @@ from lerobot.configs import FeatureType, PolicyFeature
 from lerobot.envs.configs import EnvConfig
 from lerobot.utils.constants import ACTION, OBS_STATE
 
-from lerobot_gcvrl.envs import ACTION_DIMS, EPISODE_LENGTHS, GYM_IDS, STATE_DIMS
+from lerobot_gcvrl.envs.task_table import SUCCESS_THRESHOLDS, TASK_TABLE
 from lerobot_gcvrl.features import GOAL_KEY, IMAGE_KEY
 
 CAMERAS = ("view_1", "fixed", "vil_camera", "free")
-SUCCESS_THRESHOLD_NAMES = ("modem", "gymnasium")  # the keys of envs.tasks.SUCCESS_THRESHOLDS (no MuJoCo import here)
+SUCCESS_THRESHOLD_NAMES = tuple(SUCCESS_THRESHOLDS)  # modem, gymnasium
 log = logging.getLogger(__name__)
 
 
@@ -41,8 +41,8 @@ class GCVRLAdroitEnvConfig(EnvConfig):
     features_map: dict[str, str] = field(default_factory=dict)
 
     def __post_init__(self):
-        if self.task not in GYM_IDS:
-            raise _invalid(f"Unknown gcvrl_adroit task {self.task!r}; choose one of {sorted(GYM_IDS)}.")
+        if self.task not in TASK_TABLE:
+            raise _invalid(f"Unknown gcvrl_adroit task {self.task!r}; choose one of {sorted(TASK_TABLE)}.")
         if self.camera not in CAMERAS:
             raise _invalid(f"Unknown camera {self.camera!r}; choose one of {list(CAMERAS)}.")
         if self.success_threshold not in SUCCESS_THRESHOLD_NAMES:
@@ -51,12 +51,13 @@ class GCVRLAdroitEnvConfig(EnvConfig):
             )
         if self.image_size < 8:
             raise _invalid(f"image_size must be >= 8, got {self.image_size}.")
+        info = TASK_TABLE[self.task]
         if self.episode_length is None:
-            self.episode_length = EPISODE_LENGTHS[self.task]
+            self.episode_length = info.episode_length
         size = (self.image_size, self.image_size, 3)
         self.features = {
-            ACTION: PolicyFeature(type=FeatureType.ACTION, shape=(ACTION_DIMS[self.task],)),
-            "agent_pos": PolicyFeature(type=FeatureType.STATE, shape=(STATE_DIMS[self.task],)),
+            ACTION: PolicyFeature(type=FeatureType.ACTION, shape=(info.action_dim,)),
+            "agent_pos": PolicyFeature(type=FeatureType.STATE, shape=(info.state_dim,)),
             "pixels/image": PolicyFeature(type=FeatureType.VISUAL, shape=size),
             "pixels/goal": PolicyFeature(type=FeatureType.VISUAL, shape=size),
         }
@@ -83,7 +84,7 @@ class GCVRLAdroitEnvConfig(EnvConfig):
 
     @property
     def gym_id(self) -> str:
-        return GYM_IDS[self.task]
+        return TASK_TABLE[self.task].gym_id
 
     @property
     def gym_kwargs(self) -> dict:

@@ -1,4 +1,5 @@
-"""Per-task facts of the three Adroit tasks: simulator class, proprioception, success tests and goal states.
+"""The simulator side of the three Adroit tasks: simulator class, proprioception, success tests and goal states
+(what needs no MuJoCo, e.g. episode lengths and sizes, is in the task table, task_table.py).
 
 Everything here reads or writes a gymnasium-robotics Adroit env (`inner`) through its MuJoCo model and data.
 The learner never sees privileged state: `proprioception` is the only state it gets, the goal comes from an image.
@@ -15,11 +16,8 @@ from gymnasium_robotics.envs.adroit_hand.adroit_door import AdroitHandDoorEnv
 from gymnasium_robotics.envs.adroit_hand.adroit_hammer import AdroitHandHammerEnv
 from gymnasium_robotics.envs.adroit_hand.adroit_pen import AdroitHandPenEnv
 
-# Success thresholds. "modem" = mj_envs v0 as MoDem used them; "gymnasium" = gymnasium-robotics v1.
-SUCCESS_THRESHOLDS = {
-    "modem": {"door_hinge": 1.0, "nail": 0.02},
-    "gymnasium": {"door_hinge": 1.35, "nail": 0.01},
-}
+from lerobot_gcvrl.envs.task_table import SUCCESS_THRESHOLDS, TASK_TABLE, TaskInfo  # noqa: F401 (re-exported)
+
 PEN_MAX_DIST, PEN_MIN_ORIEN = 0.075, 0.95  # same in both
 
 
@@ -116,30 +114,39 @@ def pen_goal_state(inner) -> None:
 
 @dataclass(frozen=True)
 class TaskSpec:
+    """The simulator side of a task; episode length, sizes and description come from the task table."""
+
     name: str
     sim_class: type
-    episode_length: int  # agent steps (MoDem, after action repeat 2)
-    state_dim: int
     proprioception: Callable
     progress: Callable
     success: Callable
     goal_state: Callable
     # Model fields randomised at reset (they live in the model, not in qpos): saved with the sim state.
     randomised: tuple[tuple[str, str], ...]  # (model attribute, body name)
-    description: str
+
+    @property
+    def info(self) -> TaskInfo:
+        return TASK_TABLE[self.name]
+
+    @property
+    def episode_length(self) -> int:
+        return self.info.episode_length
+
+    @property
+    def state_dim(self) -> int:
+        return self.info.state_dim
+
+    @property
+    def description(self) -> str:
+        return self.info.description
 
 
 TASKS: dict[str, TaskSpec] = {
-    "door": TaskSpec(
-        "door", AdroitHandDoorEnv, 100, 30, door_proprio, door_progress, door_success, door_goal_state,
-        (("body_pos", "frame"),), "Undo the latch and swing the door open.",
-    ),
-    "hammer": TaskSpec(
-        "hammer", AdroitHandHammerEnv, 125, 36, hammer_proprio, hammer_progress, hammer_success,
-        hammer_goal_state, (("body_pos", "nail_board"),), "Pick up the hammer and drive the nail into the board.",
-    ),
-    "pen": TaskSpec(
-        "pen", AdroitHandPenEnv, 50, 24, pen_proprio, pen_progress, pen_success, pen_goal_state,
-        (("body_quat", "target"),), "Rotate the pen in the hand to the orientation shown in the goal image.",
-    ),
+    "door": TaskSpec("door", AdroitHandDoorEnv, door_proprio, door_progress, door_success, door_goal_state,
+                     (("body_pos", "frame"),)),
+    "hammer": TaskSpec("hammer", AdroitHandHammerEnv, hammer_proprio, hammer_progress, hammer_success,
+                       hammer_goal_state, (("body_pos", "nail_board"),)),
+    "pen": TaskSpec("pen", AdroitHandPenEnv, pen_proprio, pen_progress, pen_success, pen_goal_state,
+                    (("body_quat", "target"),)),
 }

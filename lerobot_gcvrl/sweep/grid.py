@@ -18,7 +18,9 @@ import sys
 from dataclasses import dataclass
 from pathlib import Path
 
-TASKS = ("door", "hammer", "pen")
+from lerobot_gcvrl.envs.task_table import TASK_TABLE
+
+TASKS = tuple(TASK_TABLE)  # door, hammer, pen
 CONFIGS = ("a_sparse", "b_bc", "c_vip", "d_balanced", "e_vip_only")
 LABELS = {
     "a_sparse": "(a) sparse TD-MPC",

@@ -77,9 +77,24 @@ def test_lerobot_make_env_and_preprocess_observation_match_the_features():
         vec.close()
 
 
-def test_success_threshold_names_are_the_tasks_thresholds():
-    """The env config lists the names without importing MuJoCo; envs.tasks holds the values: the same keys."""
-    from lerobot_gcvrl.envs.configs import SUCCESS_THRESHOLD_NAMES
-    from lerobot_gcvrl.envs.tasks import SUCCESS_THRESHOLDS
+def test_one_task_table_without_mujoco():
+    """The task table (task_table.py) is the one definition of the tasks' gym ids, lengths, sizes and success
+    thresholds: the env config, the input checks and the sweep read it without importing MuJoCo, and the simulator
+    side (envs.tasks) has exactly its tasks."""
+    import subprocess
+    import sys
 
-    assert SUCCESS_THRESHOLD_NAMES == tuple(SUCCESS_THRESHOLDS)
+    code = ("import sys, lerobot_gcvrl.envs.configs, lerobot_gcvrl.validation, lerobot_gcvrl.sweep.grid; "
+            "assert 'mujoco' not in sys.modules, 'mujoco imported'")
+    subprocess.run([sys.executable, "-c", code], check=True)
+
+    from lerobot_gcvrl.envs.configs import SUCCESS_THRESHOLD_NAMES
+    from lerobot_gcvrl.envs.task_table import SUCCESS_THRESHOLDS, TASK_TABLE
+    from lerobot_gcvrl.envs.tasks import SUCCESS_THRESHOLDS as SIM_THRESHOLDS
+    from lerobot_gcvrl.envs.tasks import TASKS
+    from lerobot_gcvrl.sweep.grid import TASKS as SWEEP_TASKS
+
+    assert SUCCESS_THRESHOLD_NAMES == tuple(SUCCESS_THRESHOLDS) and SIM_THRESHOLDS is SUCCESS_THRESHOLDS
+    assert tuple(TASKS) == tuple(TASK_TABLE) == SWEEP_TASKS == ("door", "hammer", "pen")
+    for name, spec in TASKS.items():
+        assert spec.info is TASK_TABLE[name] and spec.episode_length == TASK_TABLE[name].episode_length
