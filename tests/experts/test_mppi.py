@@ -59,9 +59,22 @@ def test_planning_copy_carries_episode_randomisation(env):
 
 
 def test_pen_drop_detector():
+    """In the hand after reset: not dropped. Lowered by 0.2 m (to the table): dropped. min_z just above or below
+    the pen's height decides, so the detector reads the pen's height and nothing else."""
     env = GoalImageAdroitEnv(task="pen", image_size=16)
     env.reset(seed=0)
-    assert not pen_dropped(env.model, env.data)
+    model, data = env.model, env.data
+    assert not pen_dropped(model, data)
+    pen = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_BODY, "Object")
+    height = float(data.xpos[pen][2])
+    assert pen_dropped(model, data, min_z=height + 0.01) and not pen_dropped(model, data, min_z=height - 0.01)
+    # The pen's slide joints live in its rotated body frame: move it along the one that points up in the world.
+    joints = [mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_JOINT, n) for n in ("OBJTx", "OBJTy", "OBJTz")]
+    up = max(joints, key=lambda j: abs(data.xaxis[j][2]))
+    data.qpos[int(model.jnt_qposadr[up])] -= 0.2 * np.sign(data.xaxis[up][2])
+    mujoco.mj_forward(model, data)
+    assert data.xpos[pen][2] == pytest.approx(height - 0.2, abs=1e-3)
+    assert pen_dropped(model, data)
     env.close()
 
 
