@@ -45,10 +45,26 @@ def test_vip_loss_matches_the_official_formula(num_negatives):
 
 
 def test_vip_loss_gradient_pulls_start_towards_goal():
-    emb = torch.randn(8, 4, 3, requires_grad=True)
-    loss, _ = vip_loss(emb, num_negatives=0, l1weight=0, l2weight=0)
+    """The gradient Eq. 3 must have, per embedding: the start term pulls e_0 straight towards its goal with weight
+    (1 - gamma) / B; the TD term pulls s_1 towards the goal and pushes s_0 away, each by its softmax weight w_i of
+    exp(-(r + gamma V(s_1) - V(s_0))). A descent step lowers the loss."""
+    gamma, b = 0.98, 8
+    emb = torch.randn(b, 4, 3, dtype=torch.float64, generator=torch.Generator().manual_seed(0), requires_grad=True)
+    loss, _ = vip_loss(emb, gamma, num_negatives=0, l1weight=0, l2weight=0)
     loss.backward()
-    assert torch.isfinite(emb.grad).all() and emb.grad.abs().sum() > 0
+    e0, eg, s0, s1 = emb.detach().unbind(1)
+
+    def unit(x):  # d ||x - g|| / dx
+        return (x - eg) / torch.linalg.vector_norm(x - eg, dim=-1, keepdim=True)
+
+    v0, v1 = -torch.linalg.vector_norm(s0 - eg, dim=-1), -torch.linalg.vector_norm(s1 - eg, dim=-1)
+    x = torch.exp(-(-1.0 + gamma * v1 - v0))
+    w = (x / (b * (1e-8 + x.mean())))[:, None]
+    torch.testing.assert_close(emb.grad[:, 0], (1 - gamma) / b * unit(e0))
+    torch.testing.assert_close(emb.grad[:, 2], -w * unit(s0))
+    torch.testing.assert_close(emb.grad[:, 3], gamma * w * unit(s1))
+    stepped, _ = vip_loss(emb.detach() - 0.05 * emb.grad, gamma, num_negatives=0, l1weight=0, l2weight=0)
+    assert stepped < loss
 
 
 def test_sampling_follows_the_official_buffer():
