@@ -185,7 +185,13 @@ def test_gcvrl_eval_cli_writes_success_json_and_videos(tiny_door_dataset, tiny_v
                         *common], capture_output=True, text=True, timeout=600)
     assert r.returncode == 0, r.stderr[-4000:]
     info = json.loads((ev / "eval_info.json").read_text())
-    assert info["n_episodes"] == 2 and len(info["episodes"]) == 2 and 0 <= info["success_rate"] <= 1
+    eps = info["episodes"]
+    assert info["n_episodes"] == 2 and len(eps) == 2 and eps[1]["seed"] == eps[0]["seed"] + 1
+    # the summary is the episodes' mean, each episode ran its full length with the sparse reward (success - 1 a step)
+    assert info["success_rate"] == pytest.approx(np.mean([e["success"] for e in eps]))
+    assert info["avg_return"] == pytest.approx(np.mean([e["return"] for e in eps]))
+    assert all(e["length"] == EPISODE_LENGTH and -EPISODE_LENGTH <= e["return"] <= 0 for e in eps)
+    assert all(e["success"] == (e["first_success_step"] is not None) for e in eps)
     assert all(-0.1 < e["final_door_hinge"] < 1.8 and np.isfinite(e["dense_return"]) for e in info["episodes"])
     assert next((ev / "videos").glob("eval_episode_0_*.mp4")).stat().st_size > 0
     assert not list((ev / "videos").glob("eval_episode_1*.mp4"))

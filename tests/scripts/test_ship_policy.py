@@ -144,7 +144,11 @@ def test_shipped_folder_runs_in_lerobot_eval(shipped, tmp_path):
                         *info["env_flags"], "--eval.n_episodes=1", "--eval.batch_size=1", f"--output_dir={out}"],
                        capture_output=True, text=True, timeout=600, env=ENV)
     assert r.returncode == 0, r.stderr[-4000:]
-    assert "pc_success" in (out / "eval_info.json").read_text()
+    overall = json.loads((out / "eval_info.json").read_text())["overall"]
+    # one full episode of our env through LeRobot's rollout: the tiny (a) policy never opens the door (0/3 in the
+    # card too), so each step's sparse reward is -1
+    assert overall["n_episodes"] == 1 and overall["pc_success"] == 0.0
+    assert overall["avg_sum_reward"] == pytest.approx(-EPISODE_LENGTH)
 
 
 def test_reship_with_force_gives_the_same_numbers(shipped, tiny_checkpoint):
