@@ -1,4 +1,6 @@
-"""Learning-curve figure: eval success rate vs agent steps (and wall clock), one line per run."""
+"""Learning-curve figures (eval success vs agent steps and wall clock, one line per run; seed groups with 95 % CIs)
+and the CSV and figure helpers the sweep's gathering shares (read_csv, write_csv, pyplot, style_success_axis,
+save_figure, t95, mean_ci95)."""
 
 from __future__ import annotations
 
@@ -23,7 +25,8 @@ def write_csv(path: Path, rows: list[dict], fields: list[str]) -> Path:
     return path
 
 
-def _pyplot():
+def pyplot():
+    """matplotlib's pyplot on the Agg backend (headless; imported only when a figure is drawn)."""
     import matplotlib
 
     matplotlib.use("Agg")
@@ -32,19 +35,21 @@ def _pyplot():
     return plt
 
 
-def _style_success_axis(ax) -> None:
+def style_success_axis(ax) -> None:
+    """The y axis every success figure shares: eval success in %, 0-100 with a margin, light grid."""
     ax.set_ylabel("eval success (%)")
     ax.set_ylim(-5, 105)
     ax.grid(alpha=0.3)
 
 
-def _save_atomically(fig, out_png: Path) -> Path:
+def save_figure(fig, out_png: Path) -> Path:
+    """Lay out, write to a temp file and rename into place (a reader never sees half a PNG); closes the figure."""
     out_png = Path(out_png)
     out_png.parent.mkdir(parents=True, exist_ok=True)
     tmp = out_png.with_name(f".{out_png.stem}.tmp.png")
     fig.tight_layout()
     fig.savefig(tmp, dpi=110)
-    _pyplot().close(fig)
+    pyplot().close(fig)
     tmp.replace(out_png)
     return out_png
 
@@ -55,7 +60,7 @@ def plot_learning_curves(runs: dict[str, Path], out_png: Path, title: str = "", 
     logs = {label: read_csv(Path(p)) for label, p in runs.items()}
     logs = {k: v for k, v in logs.items() if v}
     has_dense = any(r.get("avg_dense_return") not in (None, "") for rows in logs.values() for r in rows)
-    fig, axes = _pyplot().subplots(1, 3 if has_dense else 2, figsize=(15 if has_dense else 10, 3.6))
+    fig, axes = pyplot().subplots(1, 3 if has_dense else 2, figsize=(15 if has_dense else 10, 3.6))
     ax_steps, ax_time = axes[0], axes[1]
     for label, rows in logs.items():
         steps = [int(r["step"]) for r in rows]
@@ -74,14 +79,14 @@ def plot_learning_curves(runs: dict[str, Path], out_png: Path, title: str = "", 
     ax_steps.set_xlabel("agent steps")
     ax_time.set_xlabel("wall clock (min)")
     for ax in (ax_steps, ax_time):
-        _style_success_axis(ax)
+        style_success_axis(ax)
     if has_dense:
         axes[2].set_xlabel("agent steps")
         axes[2].set_ylabel("simulator dense return (analysis only)")
         axes[2].grid(alpha=0.3)
     ax_steps.legend(fontsize=8)
     fig.suptitle(title)
-    return _save_atomically(fig, out_png)
+    return save_figure(fig, out_png)
 
 
 # Two-sided 95 % Student-t critical values by degrees of freedom (n seeds - 1); the normal 1.96 beyond 30.
@@ -110,14 +115,14 @@ def mean_ci95(curves: list[dict[int, float]]) -> tuple[list[int], list[float], l
 
 def plot_seed_groups(groups: dict[str, list[Path]], out_png: Path, title: str = "") -> Path:
     """Fig. 3 style: per configuration, mean eval success over seeds with a shaded 95 % confidence interval."""
-    fig, ax = _pyplot().subplots(figsize=(5.5, 3.6))
+    fig, ax = pyplot().subplots(figsize=(5.5, 3.6))
     for label, paths in groups.items():
         curves = [{int(r["step"]): 100 * float(r["success_rate"]) for r in read_csv(Path(p))} for p in paths]
         steps, mean, half = mean_ci95(curves)
         ax.plot(steps, mean, label=f"{label} (n={len(curves)})")
         ax.fill_between(steps, [m - h for m, h in zip(mean, half)], [m + h for m, h in zip(mean, half)], alpha=0.2)
     ax.set_xlabel("agent steps")
-    _style_success_axis(ax)
+    style_success_axis(ax)
     ax.legend(fontsize=8)
     ax.set_title(title)
-    return _save_atomically(fig, out_png)
+    return save_figure(fig, out_png)

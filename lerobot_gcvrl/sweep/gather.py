@@ -17,7 +17,7 @@ from pathlib import Path
 
 import numpy as np
 
-from lerobot_gcvrl.online.plots import _pyplot, _save_atomically, _style_success_axis, t95, write_csv
+from lerobot_gcvrl.online.plots import pyplot, save_figure, style_success_axis, t95, write_csv
 from lerobot_gcvrl.sweep.grid import CONFIGS, LABELS, TASKS, Cell, CellState
 
 EVAL_COLUMNS = ["step", "wall_s", "success_rate", "avg_return", "avg_dense_return", "n_episodes"]
@@ -172,7 +172,7 @@ def plot_fig3(results: dict[tuple[str, str], list[Curve]], out_png: Path, title:
     """One panel per task, one curve per configuration: mean over finished seeds with a shaded 95 % CI; cells with
     only runs in progress are drawn dashed (mean over the steps all of them reached)."""
     tasks = list(TASKS)  # every panel, as the paper draws it, even before its runs exist
-    fig, axes = _pyplot().subplots(1, max(len(tasks), 1), figsize=(5 * max(len(tasks), 1), 3.8), squeeze=False)
+    fig, axes = pyplot().subplots(1, max(len(tasks), 1), figsize=(5 * max(len(tasks), 1), 3.8), squeeze=False)
     colors = dict(zip(CONFIGS, ["tab:gray", "tab:blue", "tab:orange", "tab:green", "tab:red"]))
     for ax, task in zip(axes[0], tasks):
         for config in CONFIGS:
@@ -195,13 +195,13 @@ def plot_fig3(results: dict[tuple[str, str], list[Curve]], out_png: Path, title:
         ax.set_xlabel("agent steps")
         if budgets and task in budgets:
             ax.set_xlim(0, budgets[task])
-        _style_success_axis(ax)
+        style_success_axis(ax)
         if ax.get_lines():
             ax.legend(fontsize=7, loc="upper left")
         else:
             ax.text(0.5, 0.5, "no runs yet", ha="center", va="center", transform=ax.transAxes, color="gray")
     fig.suptitle(title)
-    return _save_atomically(fig, out_png)
+    return save_figure(fig, out_png)
 
 
 def _fmt(ms: tuple[float, float]) -> str:
