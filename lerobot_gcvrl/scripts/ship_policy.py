@@ -278,14 +278,10 @@ def success_strip(video: Path, out: Path, n_frames: int = 6, height: int = 160) 
 
 
 # ------------------------------------------------------------------------------------------------ card
-def card_text(info: dict) -> str:
-    e = info["eval"]
-    lo, hi = e["wilson_ci95"]
-    env, name = info["env"], info["name"]
-    flags = " ".join(info["env_flags"])
-    seeds = f"{e['seed']}-{e['seed'] + e['episodes'] - 1}"
+def _card_front_matter(info: dict) -> str:
+    """The hub's YAML header: license, library, pipeline tag, tags and the demo dataset."""
     meta = {"license": "apache-2.0", "library_name": "lerobot", "pipeline_tag": "robotics",
-            "tags": ["robotics", "lerobot", "gcvrl_tdmpc", "adroit", env["task"], "goal-conditioned",
+            "tags": ["robotics", "lerobot", "gcvrl_tdmpc", "adroit", info["env"]["task"], "goal-conditioned",
                      "reinforcement-learning"], "model_name": "gcvrl_tdmpc"}
     if info.get("dataset_repo_id"):
         meta["datasets"] = [info["dataset_repo_id"]]
@@ -296,17 +292,30 @@ def card_text(info: dict) -> str:
         else:
             yaml.append(f"{k}: {v}")
     yaml.append("---")
-    strip = f"\n![a successful held-out episode]({STRIP})\n" if info.get("strip") else ""
-    online = info.get("online") or {}
+    return "\n".join(yaml)
+
+
+def _training_summary(online: dict) -> str:
+    """What the policy learned from, in words: demos or not, and its online rewards."""
     demos = "from five demonstrations" if online.get("bc_pretrain") or online.get("demo_schedule") != "none" \
         else "without demonstrations"
     rewards = [r for r, on in (("a VIP goal-image reward", online.get("use_vip_reward")),
                                ("the sparse success reward", online.get("use_sparse_reward"))) if on]
-    reward = f"{demos} with {' + '.join(rewards) or 'no online reward'}, no hand-written dense reward"
+    return f"{demos} with {' + '.join(rewards) or 'no online reward'}, no hand-written dense reward"
+
+
+def card_text(info: dict) -> str:
+    e = info["eval"]
+    lo, hi = e["wilson_ci95"]
+    env, name = info["env"], info["name"]
+    flags = " ".join(info["env_flags"])
+    seeds = f"{e['seed']}-{e['seed'] + e['episodes'] - 1}"
+    strip = f"\n![a successful held-out episode]({STRIP})\n" if info.get("strip") else ""
+    reward = _training_summary(info.get("online") or {})
     rows = "\n".join(f"| {r['seed']} | {'yes' if r['success'] else 'no'} | {r.get('first_success_step') or '–'} | "
                      + (f"{r['final_door_hinge']:.2f} |" if "final_door_hinge" in r else "– |")
                      for r in info["episodes"])
-    return "\n".join(yaml) + f"""
+    return _card_front_matter(info) + f"""
 
 # {name}: goal-conditioned visual RL on Adroit {env['task']} (gcvrl_tdmpc)
 
@@ -365,6 +374,42 @@ LeRobot's pretrained_model layout: `config.json`, `model.safetensors`, `policy_p
 
 
 # ------------------------------------------------------------------------------------------------ ship
+def _ship_info(name: str, src: Path, train_cfg: dict, result: dict, episodes: int, seed: int, eval_dir: Path,
+               has_strip: bool, train_command: str | None, machine: str | None) -> dict:
+    """ship_info.json (and the card's numbers): the env, the training run, the eval and each episode."""
+    eps = result["episodes"]
+    successes = sum(bool(e["success"]) for e in eps)
+    firsts = [e["first_success_step"] for e in eps if e["first_success_step"] is not None]
+    env = _env_config(train_cfg)
+    stat = (src / "model.safetensors").stat()
+    return {
+        "name": name,
+        "policy_type": "gcvrl_tdmpc",
+        "env": {k: getattr(env, k) for k in ENV_FIELDS},
+        "env_flags": env_flags(train_cfg),
+        "success_rule": SUCCESS_RULES.get((env.task, env.success_threshold), env.success_threshold),
+        "config": _config_label(train_cfg.get("online")),
+        "online": {k: (train_cfg.get("online") or {}).get(k) for k in
+                   ("agent_steps", "bc_pretrain", "use_vip_reward", "use_sparse_reward", "demo_schedule")},
+        "agent_steps": _checkpoint_step(src),
+        "seed": train_cfg.get("seed"),
+        "train_wall_min": _train_wall_min(src),
+        "dataset_repo_id": (train_cfg.get("dataset") or {}).get("repo_id"),
+        "train_command": train_command or _train_command(src, train_cfg),
+        "source": str(src.resolve()),
+        "checkpoint_date": dt.datetime.fromtimestamp(stat.st_mtime, dt.timezone.utc).strftime("%Y-%m-%d %H:%M UTC"),
+        "eval_date": dt.datetime.now(dt.timezone.utc).strftime("%Y-%m-%d %H:%M UTC"),
+        "eval_machine": machine or machine_description(),
+        "eval": {"episodes": episodes, "successes": successes, "success_rate": successes / episodes,
+                 "wilson_ci95": list(wilson_interval(successes, episodes)), "seed": seed,
+                 "mean_first_success_step": round(sum(firsts) / len(firsts), 1) if firsts else None,
+                 "avg_return": result["avg_return"], "eval_s": round(result["eval_s"], 1),
+                 "videos_dir": str(Path(eval_dir).resolve() / "videos") if result["videos"] else None},
+        "strip": STRIP if has_strip else None,
+        "episodes": [{k: v for k, v in e.items() if k != "video"} for e in eps],
+    }
+
+
 def ship(src: Path, name: str, policies_dir: Path, episodes: int, seed: int, eval_dir: Path, videos: int | None,
          video_size: int, batch: int, force: bool, device: str | None = None, train_command: str | None = None,
          machine: str | None = None) -> Path:
@@ -396,40 +441,12 @@ def ship(src: Path, name: str, policies_dir: Path, episodes: int, seed: int, eva
               flush=True)
         result = evaluate_folder(tmp, train_cfg, episodes, seed, Path(eval_dir), videos, video_size, batch, device)
         eps = result["episodes"]
-        successes = sum(bool(e["success"]) for e in eps)
-        firsts = [e["first_success_step"] for e in eps if e["first_success_step"] is not None]
         strip = None
         success_video = next((e["video"] for e in eps if e["success"] and e.get("video")), None)
         if success_video:
             strip = success_strip(Path(success_video), tmp / STRIP)
-        env = _env_config(train_cfg)
-        stat = (src / "model.safetensors").stat()
-        info = {
-            "name": name,
-            "policy_type": "gcvrl_tdmpc",
-            "env": {k: getattr(env, k) for k in ENV_FIELDS},
-            "env_flags": env_flags(train_cfg),
-            "success_rule": SUCCESS_RULES.get((env.task, env.success_threshold), env.success_threshold),
-            "config": _config_label(train_cfg.get("online")),
-            "online": {k: (train_cfg.get("online") or {}).get(k) for k in
-                       ("agent_steps", "bc_pretrain", "use_vip_reward", "use_sparse_reward", "demo_schedule")},
-            "agent_steps": _checkpoint_step(src),
-            "seed": train_cfg.get("seed"),
-            "train_wall_min": _train_wall_min(src),
-            "dataset_repo_id": (train_cfg.get("dataset") or {}).get("repo_id"),
-            "train_command": train_command or _train_command(src, train_cfg),
-            "source": str(src.resolve()),
-            "checkpoint_date": dt.datetime.fromtimestamp(stat.st_mtime, dt.timezone.utc).strftime("%Y-%m-%d %H:%M UTC"),
-            "eval_date": dt.datetime.now(dt.timezone.utc).strftime("%Y-%m-%d %H:%M UTC"),
-            "eval_machine": machine or machine_description(),
-            "eval": {"episodes": episodes, "successes": successes, "success_rate": successes / episodes,
-                     "wilson_ci95": list(wilson_interval(successes, episodes)), "seed": seed,
-                     "mean_first_success_step": round(sum(firsts) / len(firsts), 1) if firsts else None,
-                     "avg_return": result["avg_return"], "eval_s": round(result["eval_s"], 1),
-                     "videos_dir": str(Path(eval_dir).resolve() / "videos") if result["videos"] else None},
-            "strip": STRIP if strip else None,
-            "episodes": [{k: v for k, v in e.items() if k != "video"} for e in eps],
-        }
+        info = _ship_info(name, src, train_cfg, result, episodes, seed, Path(eval_dir), strip is not None,
+                          train_command, machine)
         (tmp / EVAL_INFO).write_text(json.dumps({**{k: v for k, v in result.items() if k != "videos"},
                                                  "episodes": info["episodes"]}, indent=2) + "\n")
         (tmp / SHIP_INFO).write_text(json.dumps({k: v for k, v in info.items() if k != "episodes"}, indent=2) + "\n")
