@@ -7,7 +7,8 @@ Observations follow LeRobot's env conventions, so `lerobot.envs.utils.preprocess
 
 Control follows MoDem: action repeat 2, fixed-length episodes (door 100, hammer 125, pen 50 agent steps), sparse
 reward `success - 1` per agent step. The simulator's dense reward is reported in `info["dense_reward"]` for analysis
-only (gymnasium-robotics 1.4.2 has a sign bug in its door/hammer palm terms; nothing here trains on it).
+only (gymnasium-robotics 1.4.2 has a sign bug in its door/hammer palm terms); `info["oracle_reward"]` is the same with
+that sign corrected (mj_envs' reward), which only the `oracle_dense_reward` diagnostic trains on.
 """
 
 from __future__ import annotations
@@ -197,23 +198,48 @@ class GoalImageAdroitEnv(gym.Env):
             raise RuntimeError("Call reset() before step().")
         if self._t >= self.episode_length:
             raise RuntimeError(f"The episode ended after {self.episode_length} steps; call reset().")
-        ctrl = self._validate_action(action)
-        dense = 0.0
-        for _ in range(self.action_repeat):
-            _, r, _, _, _ = self.sim.step(ctrl)
-            dense += float(r)
-        # mj_step leaves positions one substep behind qpos; recompute them so that the frame, the proprioception and
-        # the success test all show the stored state (re-rendering a saved state then gives the same pixels). The
-        # dynamics are unchanged: the next mj_step recomputes everything from qpos, qvel and the warm start.
-        mujoco.mj_forward(self.model, self.data)
+        dense, oracle = self._simulate(self._validate_action(action))
         self._t += 1
         progress = self.task_progress()
         success = self.spec_task.success(progress, SUCCESS_THRESHOLDS[self.success_threshold])
         self._sticky = self._sticky or success
         reward = float(success) - 1.0  # MoDem's sparse reward, per agent step
         truncated = self._t >= self.episode_length
-        info = {"is_success": success, "success_sticky": self._sticky, "dense_reward": dense, **progress}
+        info = {"is_success": success, "success_sticky": self._sticky, "dense_reward": dense,
+                "oracle_reward": oracle, **progress}
         return self._observation(), reward, False, truncated, info
+
+    def _simulate(self, ctrl: np.ndarray) -> tuple[float, float]:
+        """Apply one agent action (action_repeat sim steps); returns the sim's dense reward as gymnasium-robotics
+        1.4.2 computes it, and the same with its door/hammer palm-term sign corrected (`oracle_reward`)."""
+        dense = oracle = 0.0
+        for _ in range(self.action_repeat):
+            _, r, _, _, _ = self.sim.step(ctrl)
+            dense += float(r)
+            oracle += float(r) + self._palm_term_correction()
+        # mj_step leaves positions one substep behind qpos; recompute them so that the frame, the proprioception and
+        # the success test all show the stored state (re-rendering a saved state then gives the same pixels). The
+        # dynamics are unchanged: the next mj_step recomputes everything from qpos, qvel and the warm start.
+        mujoco.mj_forward(self.model, self.data)
+        return dense, oracle
+
+    def _palm_term_correction(self) -> float:
+        """gymnasium-robotics 1.4.2 rewards +0.1 x (palm-to-handle / palm-to-hammer distance) where mj_envs (and
+        MoDem) penalise it by -0.1 x the same distance; adding -0.2 x it gives mj_envs' term. Reads the positions
+        the sim's own reward just used (before mj_forward). Pen's reward has no such term."""
+        sim, data = self.sim, self.data
+        if self.task == "door":
+            return -0.2 * float(np.linalg.norm(data.site_xpos[sim.grasp_site_id] - data.site_xpos[sim.handle_site_id]))
+        if self.task == "hammer":
+            return -0.2 * float(np.linalg.norm(data.site_xpos[sim.S_grasp_site_id] - data.xpos[sim.obj_body_id]))
+        return 0.0
+
+    def oracle_reward_of(self, sim_state: np.ndarray, action) -> float:
+        """The corrected dense reward (info["oracle_reward"]) of taking `action` from `sim_state`: how the
+        oracle_dense_reward diagnostic labels demo transitions, which store states and actions but no dense
+        reward. Leaves the sim in the resulting state; the episode's step count is untouched."""
+        self.set_sim_state(sim_state)
+        return self._simulate(self._validate_action(action))[1]
 
     def camera_frame(self) -> np.ndarray:
         """The policy camera's view of the current sim state (image_size), rendered now."""

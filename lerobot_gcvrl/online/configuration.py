@@ -41,9 +41,10 @@ class OnlineConfig:
     # sparse reward whatever the embedding's scale.
     vip_scale: float | None = None
     vip_batch_size: int = 64  # frames per VIP embedding call
-    # Diagnostic, not the method: train on the simulator's hand-written dense reward (info["dense_reward"]) instead
-    # of VIP/sparse, to tell "the learner cannot learn at this budget" from "the reward is too weak". Demos carry
-    # no dense reward, so it needs bc_pretrain=false and demo_schedule=none (TD-MPC's own setting).
+    # Diagnostic, not the method: train on the simulator's hand-written dense reward with its door/hammer palm-term
+    # sign corrected (info["oracle_reward"]) in place of VIP, to tell "the learner cannot learn at this budget" from
+    # "the reward is too weak": with (d)'s other settings it is the ceiling of what a perfect reward buys. Demo
+    # transitions get it by replaying their stored sim states; the sparse reward may be added (use_sparse_reward).
     oracle_dense_reward: bool = False
     # --- Balanced sampling (uniform within each buffer) -------------------------------------------------------
     demo_schedule: str = "linear"  # demo share of each batch: none (a-c) | fixed (RLPD 0.5) | linear (MoDem)
@@ -77,10 +78,9 @@ class OnlineConfig:
             raise ValueError("online.seed_steps and online.utd must be >= 0.")
         if not (self.use_vip_reward or self.use_sparse_reward or self.oracle_dense_reward):
             raise ValueError("At least one of online.use_vip_reward and online.use_sparse_reward must be on.")
-        if self.oracle_dense_reward and (self.bc_pretrain or self.demo_schedule != "none" or self.use_vip_reward
-                                         or self.use_sparse_reward):
-            raise ValueError("online.oracle_dense_reward=true (a diagnostic) trains on the dense reward alone: set "
-                             "bc_pretrain=false, demo_schedule=none, use_vip_reward=false, use_sparse_reward=false.")
+        if self.oracle_dense_reward and self.use_vip_reward:
+            raise ValueError("online.oracle_dense_reward=true (a diagnostic) replaces the VIP reward: set "
+                             "online.use_vip_reward=false (use_sparse_reward may stay on, as in (d)).")
         self.schedule()  # validates the shares
 
     def schedule(self) -> DemoShareSchedule:

@@ -25,6 +25,8 @@ class DemoEpisode:
     actions: np.ndarray  # (T, A) float32
     sparse_rewards: np.ndarray  # (T,) float32
     successes: np.ndarray  # (T,) bool
+    # (T,) the env's corrected dense reward of each transition, replayed from the sim states (oracle diagnostic).
+    oracle_rewards: np.ndarray | None = None
 
     def __len__(self) -> int:
         return len(self.actions)
@@ -38,15 +40,21 @@ def _resize(frames: torch.Tensor, size: int) -> np.ndarray:
     return x.round().clamp(0, 255).to(torch.uint8).permute(0, 2, 3, 1).numpy()
 
 
-def load_demo_episodes(dataset, env=None, max_episodes: int | None = None) -> list[DemoEpisode]:
+def load_demo_episodes(dataset, env=None, max_episodes: int | None = None,
+                       oracle_rewards: bool = False) -> list[DemoEpisode]:
     """Episodes of a LeRobotDataset (uint8 items) in `env`'s view when sim states are stored, else resized videos.
 
     `env`: a GoalImageAdroitEnv with the learner's task, camera and image size (required for re-rendering).
+    `oracle_rewards`: also replay each stored (state, action) in the env for its corrected dense reward (the
+    oracle_dense_reward diagnostic); needs sim states.
     """
     hf = dataset.hf_dataset
     ep_index = np.asarray(hf["episode_index"])
     episodes = sorted(set(ep_index.tolist()))[:max_episodes]
     has_sim_state = SIM_STATE_KEY in dataset.meta.features and env is not None
+    if oracle_rewards and not has_sim_state:
+        raise ValueError(f"Dataset {dataset.repo_id} has no {SIM_STATE_KEY!r} per frame (or no env was given): "
+                         "online.oracle_dense_reward cannot label its transitions.")
     out = []
     for ep in tqdm(episodes, desc="loading demos", leave=False):
         rows = np.flatnonzero(ep_index == ep)
@@ -61,6 +69,8 @@ def load_demo_episodes(dataset, env=None, max_episodes: int | None = None) -> li
             for s in sim:
                 env.set_sim_state(s)
                 frames.append(env.camera_frame())
+            oracle = (np.array([env.oracle_reward_of(s, a) for s, a in zip(sim, actions)], np.float32)
+                      if oracle_rewards else None)
             env.set_sim_state(sim[0])
             goal = env.render_goal_state()
             frames = np.stack(frames)
@@ -68,7 +78,8 @@ def load_demo_episodes(dataset, env=None, max_episodes: int | None = None) -> li
             items = [dataset[int(i)] for i in rows]
             frames = _resize(torch.stack([it[IMAGE_KEY] for it in items]), _size(env, items))
             goal = _resize(items[0][GOAL_KEY][None], frames.shape[1])[0]
-        out.append(DemoEpisode(frames, goal, states, actions, rewards, success))
+        out.append(DemoEpisode(frames, goal, states, actions, rewards, success,
+                               oracle if has_sim_state else None))
     if not out:
         raise ValueError(f"Dataset {dataset.repo_id} has no episodes.")
     return out

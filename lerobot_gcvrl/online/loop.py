@@ -223,7 +223,8 @@ def make_run(cfg: GCVRLTrainConfig, dataset_info: dict | None) -> Run:
 
     rewards = TransitionRewards(oc, device=device)
     need_demos = oc.bc_pretrain or oc.uses_demos_online
-    demos = load_demo_episodes(dataset, base_env) if need_demos or rewards.needs_calibration else []
+    demos = (load_demo_episodes(dataset, base_env, oracle_rewards=oc.oracle_dense_reward)
+             if need_demos or rewards.needs_calibration else [])
     if rewards.needs_calibration:
         rewards.calibrate(demos)
     image_key = policy.config.camera_keys[0]
@@ -313,7 +314,7 @@ def collect_episode(run: Run, act) -> tuple[Episode, LabelledRewards]:
 
     ep = run_episode(run.env, act, seed=run.cfg.seed * 1_000_003 + state.episodes, timer=run.timer, on_step=on_step)
     t0 = time.perf_counter()
-    labelled = run.rewards.label(ep.frames, ep.goal, ep.sparse_rewards, ep.dense_rewards)
+    labelled = run.rewards.label(ep.frames, ep.goal, ep.sparse_rewards, ep.oracle_rewards)
     run.timer.add("vip", t0)
     run.online.add_episode({run.image_key: _to_chw(ep.frames[:-1])}, ep.states[:-1], ep.actions, labelled.reward,
                            labelled.sparse, labelled.vip, ep.successes,

@@ -49,8 +49,9 @@ class TransitionRewards:
         return (self.vip.episode_rewards(frames, goal) * self.scale).astype(np.float32)
 
     def label(self, frames: np.ndarray, goal: np.ndarray, sparse: np.ndarray,
-              dense: np.ndarray | None = None) -> LabelledRewards:
-        """`dense`: the simulator's dense reward, used only by the oracle_dense_reward diagnostic."""
+              oracle: np.ndarray | None = None) -> LabelledRewards:
+        """`oracle`: the corrected dense reward of each transition (env info["oracle_reward"]), used only by the
+        oracle_dense_reward diagnostic."""
         sparse = np.asarray(sparse, np.float32)
         if len(frames) != len(sparse) + 1:
             raise ValueError(f"{len(sparse)} transitions need {len(sparse) + 1} frames, got {len(frames)}.")
@@ -61,12 +62,13 @@ class TransitionRewards:
         if self.cfg.use_sparse_reward:
             reward += self.cfg.sparse_weight * sparse
         if self.cfg.oracle_dense_reward:
-            if dense is None or len(dense) != len(sparse) or not np.all(np.isfinite(dense)):
-                raise ValueError("oracle_dense_reward needs the env's finite dense reward of every transition.")
-            reward += np.asarray(dense, np.float32)
+            if oracle is None or len(oracle) != len(sparse) or not np.all(np.isfinite(oracle)):
+                raise ValueError("oracle_dense_reward needs the env's finite oracle reward of every transition (demos: "
+                                 "a dataset with sim states).")
+            reward += np.asarray(oracle, np.float32)
         return LabelledRewards(reward.astype(np.float32), vip, sparse)
 
     def label_demo(self, demo) -> LabelledRewards:
         """A demo stores o_0 .. o_{T-1}: its last transition reuses o_{T-1} as the next frame."""
         frames = np.concatenate([demo.frames, demo.frames[-1:]])
-        return self.label(frames, demo.goal, demo.sparse_rewards)
+        return self.label(frames, demo.goal, demo.sparse_rewards, demo.oracle_rewards)

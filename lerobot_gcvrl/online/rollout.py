@@ -29,6 +29,8 @@ class Episode:
     # For analysis only (never trained on): the simulator's dense reward and task progress (e.g. door_hinge) per step.
     dense_rewards: np.ndarray | None = None
     progress: dict[str, np.ndarray] = field(default_factory=dict)
+    # The corrected dense reward (info["oracle_reward"]): what the oracle_dense_reward diagnostic trains on.
+    oracle_rewards: np.ndarray | None = None
 
     def __len__(self) -> int:
         return len(self.actions)
@@ -101,7 +103,7 @@ def run_episode(env, act: Callable[[dict], np.ndarray], seed: int, record_video:
     if hasattr(act, "reset"):
         act.reset()
     frames, states, actions, rewards, successes = [obs["pixels"]["image"]], [obs["agent_pos"]], [], [], []
-    dense, progress = [], defaultdict(list)
+    dense, oracle, progress = [], [], defaultdict(list)
     progress_keys = tuple(base.task_progress()) if hasattr(base, "task_progress") else ()
     goal = obs["pixels"]["goal"]
     video = [_video_frame(env)] if record_video else None
@@ -120,6 +122,7 @@ def run_episode(env, act: Callable[[dict], np.ndarray], seed: int, record_video:
         rewards.append(reward)
         successes.append(bool(info["is_success"]))
         dense.append(float(info.get("dense_reward", np.nan)))
+        oracle.append(float(info.get("oracle_reward", np.nan)))
         for key in progress_keys:
             progress[key].append(float(info[key]))
         if record_video:
@@ -127,7 +130,8 @@ def run_episode(env, act: Callable[[dict], np.ndarray], seed: int, record_video:
         done = terminated or truncated
     return Episode(np.stack(frames), goal, np.stack(states), np.stack(actions).astype(np.float32),
                    np.asarray(rewards, np.float32), np.asarray(successes), seed, video,
-                   np.asarray(dense, np.float32), {k: np.asarray(v, np.float32) for k, v in progress.items()})
+                   np.asarray(dense, np.float32), {k: np.asarray(v, np.float32) for k, v in progress.items()},
+                   np.asarray(oracle, np.float32))
 
 
 def run_episodes(envs: list, actor: PolicyActor, seeds: list[int], n_videos: int = 0) -> list[Episode]:

@@ -21,7 +21,7 @@ import sys
 from pathlib import Path
 
 from lerobot_gcvrl.sweep.gather import gather, load_results, plot_fig3, write_table
-from lerobot_gcvrl.sweep.grid import (CONFIG_DIR, CONFIGS, DEFAULT_ROOT, TASKS, cell_state, make_grid, target_steps, uses_vip,
+from lerobot_gcvrl.sweep.grid import (ALL_CONFIGS, CONFIG_DIR, CONFIGS, DEFAULT_ROOT, TASKS, cell_state, make_grid, target_steps, uses_vip,
                                       vip_command, vip_ready)
 from lerobot_gcvrl.sweep.jobs import SlurmOptions, TrainJob, VIPJob, make_executor, run_local, submit_slurm
 
@@ -36,7 +36,7 @@ def _grid_args(p: argparse.ArgumentParser) -> None:
     p.add_argument("--root", type=Path, default=None, help=f"sweep root (default {DEFAULT_ROOT}/<name>)")
     p.add_argument("--name", default="fig3_cpu", help="sweep name, the root's last folder (default fig3_cpu)")
     p.add_argument("--tasks", nargs="+", default=list(TASKS), choices=TASKS)
-    p.add_argument("--configs", nargs="+", default=list(CONFIGS), choices=CONFIGS)
+    p.add_argument("--configs", nargs="+", default=list(CONFIGS), choices=ALL_CONFIGS)
     p.add_argument("--seeds", nargs="+", type=int, default=[1, 2])
     p.add_argument("--scale", choices=("cpu", "paper"), default="cpu",
                    help="configs/<task>/<config>_cpu.json (default) or the paper-scale <config>.json")

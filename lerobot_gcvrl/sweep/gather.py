@@ -18,7 +18,7 @@ from pathlib import Path
 import numpy as np
 
 from lerobot_gcvrl.online.plots import pyplot, save_figure, style_success_axis, t95, write_csv
-from lerobot_gcvrl.sweep.grid import CONFIGS, LABELS, TASKS, Cell, CellState
+from lerobot_gcvrl.sweep.grid import ALL_CONFIGS, LABELS, TASKS, Cell, CellState
 
 EVAL_COLUMNS = ["step", "wall_s", "success_rate", "avg_return", "avg_dense_return", "n_episodes"]
 
@@ -173,9 +173,9 @@ def plot_fig3(results: dict[tuple[str, str], list[Curve]], out_png: Path, title:
     only runs in progress are drawn dashed (mean over the steps all of them reached)."""
     tasks = list(TASKS)  # every panel, as the paper draws it, even before its runs exist
     fig, axes = pyplot().subplots(1, max(len(tasks), 1), figsize=(5 * max(len(tasks), 1), 3.8), squeeze=False)
-    colors = dict(zip(CONFIGS, ["tab:gray", "tab:blue", "tab:orange", "tab:green", "tab:red"]))
+    colors = dict(zip(ALL_CONFIGS, ["tab:gray", "tab:blue", "tab:orange", "tab:green", "tab:red", "black"]))
     for ax, task in zip(axes[0], tasks):
-        for config in CONFIGS:
+        for config in ALL_CONFIGS:  # the diagnostics only where they were run
             curves = results.get((task, config), [])
             done = [c for c in curves if c.finished]
             use, ls = (done, "-") if done else (curves, "--")
@@ -260,7 +260,7 @@ def write_table(results: dict[tuple[str, str], list[Curve]], budgets: dict[str, 
              "| task | configuration | finished seeds (running) | success at end (%) | at half budget (%) | "
              "AUC (mean success, %) |", "|---|---|---|---|---|---|"]
     for task in TASKS:
-        for config in CONFIGS:
+        for config in ALL_CONFIGS:
             curves = results.get((task, config), [])
             if not curves:
                 continue

@@ -28,7 +28,11 @@ LABELS = {
     "c_vip": "(c) + VIP reward",
     "d_balanced": "(d) + balanced sampling",
     "e_vip_only": "(e) (d) without sparse reward",
+    "oracle_d": "ceiling: (d) with the simulator's dense reward for VIP",
 }
+# Not Fig. 3's: diagnostic cells run by the same engine (issue 11's ceiling, configs/<task>/oracle_d_cpu.json).
+DIAGNOSTICS = ("oracle_d",)
+ALL_CONFIGS = CONFIGS + DIAGNOSTICS
 SCALES = {"cpu": "_cpu", "paper": ""}  # configs/<task>/<config><suffix>.json
 DEFAULT_ROOT = Path(os.environ.get("LEROBOT_GCVRL_SWEEP_ROOT", Path.home() / "lerobot_gcvrl_sweeps"))
 REPO_ROOT = Path(__file__).resolve().parents[2]
@@ -55,8 +59,8 @@ def make_grid(tasks, configs, seeds) -> list[Cell]:
         if t not in TASKS:
             raise ValueError(f"Unknown task {t!r}; choose from {list(TASKS)}.")
     for c in configs:
-        if c not in CONFIGS:
-            raise ValueError(f"Unknown configuration {c!r}; choose from {list(CONFIGS)}.")
+        if c not in ALL_CONFIGS:
+            raise ValueError(f"Unknown configuration {c!r}; choose from {list(ALL_CONFIGS)}.")
     return [Cell(t, c, int(s)) for t in tasks for c in configs for s in seeds]
 
 

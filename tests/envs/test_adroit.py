@@ -195,3 +195,36 @@ def test_render_size_for_videos():
     assert env.render().shape == (96, 96, 3)
     assert env.metadata["render_fps"] == 50
     env.close()
+
+
+@pytest.mark.parametrize("task", ["door", "hammer", "pen"])
+def test_oracle_reward_corrects_the_palm_term_and_replays_from_stored_states(task):
+    """info["oracle_reward"] = the sim's dense reward with gymnasium-robotics 1.4.2's +0.1 x palm distance turned
+    into mj_envs' -0.1 x palm distance (door: to the handle, hammer: to the hammer; pen has no such term), and
+    oracle_reward_of(state, action) gives the same number from a stored state (how demos are labelled)."""
+    env = GoalImageAdroitEnv(task, image_size=16)
+    sim = env.sim
+    rng = np.random.default_rng(0)
+    env.reset(seed=3)
+    states, actions, infos = [], [], []
+    for _ in range(5):
+        states.append(env.get_sim_state())
+        actions.append(rng.uniform(-1, 1, env.action_space.shape).astype(np.float32))
+        infos.append(env.step(actions[-1])[-1])
+    states.append(env.get_sim_state())
+
+    def palm_distance(state):
+        env.set_sim_state(state)
+        palm = env.data.site_xpos[sim.grasp_site_id if task == "door" else sim.S_grasp_site_id]
+        target = env.data.site_xpos[sim.handle_site_id] if task == "door" else env.data.xpos[sim.obj_body_id]
+        return float(np.linalg.norm(palm - target))
+
+    for t, (a, info) in enumerate(zip(actions, infos)):
+        if task == "pen":
+            assert info["oracle_reward"] == info["dense_reward"]
+        else:
+            # two sim steps per agent step, each -0.2 x the palm distance of that sim step: ~0.2 x (before + after)
+            before, after = palm_distance(states[t]), palm_distance(states[t + 1])
+            assert info["dense_reward"] - info["oracle_reward"] == pytest.approx(0.2 * (before + after), rel=0.1)
+        assert env.oracle_reward_of(states[t], a) == pytest.approx(info["oracle_reward"], abs=1e-9)
+    env.close()

@@ -58,11 +58,23 @@ def test_bad_online_option_is_a_clear_error(tmp_path):
     assert any("cosine" in m and "'none', 'fixed', 'linear'" in m for m in chain), chain
 
 
-def test_oracle_dense_reward_is_a_diagnostic_that_excludes_the_method_rewards():
+def test_oracle_dense_reward_is_a_diagnostic_that_replaces_the_vip_reward():
     from lerobot_gcvrl.online.configuration import OnlineConfig
 
     ok = OnlineConfig(oracle_dense_reward=True, bc_pretrain=False, demo_schedule="none", use_vip_reward=False,
                       use_sparse_reward=False)
     assert ok.oracle_dense_reward
-    with pytest.raises(ValueError, match="oracle_dense_reward"):
-        OnlineConfig(oracle_dense_reward=True)  # defaults = (d): BC, demos, VIP + sparse
+    # the ceiling run: (d)'s BC pre-training, balanced sampling and sparse reward, the oracle in place of VIP
+    ceiling = OnlineConfig(oracle_dense_reward=True, use_vip_reward=False)
+    assert ceiling.bc_pretrain and ceiling.uses_demos_online and ceiling.use_sparse_reward
+    with pytest.raises(ValueError, match="replaces the VIP reward"):
+        OnlineConfig(oracle_dense_reward=True)  # defaults = (d): VIP on
+
+
+@pytest.mark.parametrize("task", ["door", "hammer"])
+def test_oracle_ceiling_configs_are_d_with_the_oracle_in_place_of_vip(task):
+    """configs/<task>/oracle_d_cpu.json (issue 11's ceiling run) = d_balanced_cpu.json but for the reward."""
+    oracle, d = parse(CONFIGS / task / "oracle_d_cpu.json").online, parse(CONFIGS / task / "d_balanced_cpu.json").online
+    assert oracle.oracle_dense_reward and not oracle.use_vip_reward and oracle.use_sparse_reward
+    differ = {k for k in vars(d) if getattr(d, k) != getattr(oracle, k)}
+    assert differ <= {"oracle_dense_reward", "use_vip_reward", "vip_path"}, differ

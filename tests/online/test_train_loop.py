@@ -106,6 +106,8 @@ def test_checkpoint_loads_in_lerobot_eval(tiny_door_dataset, tiny_vip, tmp_path)
     (dict(use_vip_reward=True, use_sparse_reward=False), "vip"),
     (dict(use_vip_reward=False, use_sparse_reward=False, oracle_dense_reward=True, bc_pretrain=False,
           demo_schedule="none"), "dense"),
+    # the ceiling diagnostic with (d)'s other settings: demos (labelled by replaying their sim states) + sparse
+    (dict(use_vip_reward=False, use_sparse_reward=True, oracle_dense_reward=True), "dense"),
 ])
 def test_reward_flags_change_what_is_stored(tiny_door_dataset, tiny_vip, tmp_path, flags, expect):
     from lerobot_gcvrl.online.buffer import SequenceBuffer

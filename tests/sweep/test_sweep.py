@@ -67,6 +67,22 @@ def test_dry_run_prints_vip_jobs_first_and_starts_nothing(tmp_path, capsys):
     assert not (root / "runs").exists()
 
 
+def test_ceiling_diagnostic_cells_run_without_vip(tmp_path, capsys):
+    """--configs oracle_d: issue 11's ceiling runs (configs/<task>/oracle_d_cpu.json) through the same engine, with
+    no VIP job and no --online.vip_path; gathered, they get their own row in the table."""
+    root = tmp_path / "sweep"
+    assert sweep_main(["run", "--root", str(root), "--tasks", "door", "--configs", "oracle_d", "--seeds", "1",
+                       "--dry-run"]) == 0
+    lines = [ln for ln in capsys.readouterr().out.splitlines() if ln.startswith("  [")]
+    assert len(lines) == 1 and "configs/door/oracle_d_cpu.json" in lines[0] and "vip" not in lines[0].lower()
+    d = tmp_path / "gathered" / "door" / "oracle_d"
+    d.mkdir(parents=True)
+    (d / "seed_1.csv").write_text("step,success_rate\n1000,0.2\n2000,0.4\n")
+    (d / "seed_1.json").write_text(json.dumps({"status": "done"}))
+    table = write_table(load_results(tmp_path / "gathered"), {"door": 2000}, tmp_path / "README.md").read_text()
+    assert "| door | ceiling: (d) with the simulator's dense reward for VIP | 1 (0) | 40 " in table
+
+
 def test_grid_rejects_unknown_names():
     with pytest.raises(ValueError, match="Unknown configuration 'f_best'"):
         make_grid(["door"], ["f_best"], [1])
