@@ -43,9 +43,24 @@ def prune_buffers(run_dir: Path) -> int:
     return freed
 
 
+def lower_session_priority(nice: int, autogroup: Path = Path("/proc/self/autogroup")) -> bool:
+    """Give this process's whole session (Linux autogroup) the nice value `nice`; True if it took.
+
+    With autogroup scheduling on (the default on desktop and many cloud kernels), `nice` only orders processes
+    inside one session: a niced sweep started with setsid still takes an equal share of the CPU against an
+    interactive session's work. Raising the session's own nice makes the sweep yield to everything else, as
+    --nice promises. A no-op where autogroups do not exist."""
+    try:
+        autogroup.write_text(str(int(nice)))
+    except OSError:
+        return False
+    return True
+
+
 def _run_logged(cmd: list[str], log_file: Path, nice: int) -> None:
     log_file.parent.mkdir(parents=True, exist_ok=True)
     if nice:
+        lower_session_priority(nice)
         cmd = ["nice", "-n", str(nice), *cmd]
     with open(log_file, "a") as f:
         f.write(f"\n$ {' '.join(cmd)}\n")

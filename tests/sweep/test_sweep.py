@@ -222,3 +222,26 @@ def test_stability_tells_eval_noise_from_a_swinging_policy():
     swinging = _curve([0, 90, 0, 100, 0, 90, 10, 100])
     assert stability(swinging, start=0).p_value < 1e-6
     assert stability(_curve([0, 0, 0]), start=0).p_value == 1.0
+
+
+def test_nice_also_lowers_the_session_under_autogroup_scheduling(tmp_path):
+    """--nice must make the sweep yield to other sessions: under autogroup scheduling a plain `nice` only orders
+    processes inside one session, so the job also raises its session's autogroup nice (in a new session here, so
+    the test runner's own priority is untouched)."""
+    import subprocess
+    import sys
+
+    from lerobot_gcvrl.sweep.jobs import lower_session_priority
+
+    autogroup = Path("/proc/self/autogroup")
+    if not autogroup.exists():
+        assert lower_session_priority(5) is False  # no autogroups: a no-op, no error
+        return
+    code = ("from lerobot_gcvrl.sweep.jobs import lower_session_priority; import pathlib; "
+            "ok = lower_session_priority(7); print(ok, pathlib.Path('/proc/self/autogroup').read_text().split()[-1])")
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, start_new_session=True,
+                         timeout=120)
+    if out.stdout.split()[:1] == ["False"]:
+        pytest.skip("this kernel has autogroups but does not let a session change its nice")
+    assert out.stdout.split() == ["True", "7"], out.stderr
+    assert lower_session_priority(3, autogroup=tmp_path / "missing" / "autogroup") is False
