@@ -97,6 +97,55 @@ def _character_text(task: str, eps: list[dict]) -> list[str]:
     return lines
 
 
+def pen_target_angle(initial_dot: float) -> float:
+    """Rotation a pen target needs, in degrees: the angle between the pen's axis at reset and the target axis."""
+    return float(np.degrees(np.arccos(np.clip(initial_dot, -1.0, 1.0))))
+
+
+def _pen_cost_text(cost: dict) -> str:
+    """The pen planning reward in words, from the expert's cost weights (experts.costs.PEN_COST_DEFAULTS keys)."""
+    from lerobot_gcvrl.experts.costs import PEN_COST_DEFAULTS
+
+    w = {**PEN_COST_DEFAULTS, **(cost or {})}
+    terms = [f"-{w['dist']:g} dist", f"- {w['dist_hinge']:g} max(dist - {w['hinge_at']:g}, 0)"]
+    if w["dist_xy"]:
+        terms.append(f"- {w['dist_xy']:g} dist_xy")
+    goal = "dot" if not w["waypoint_deg"] else "dot_w"
+    if w["dot"]:
+        terms.append(f"+ {w['dot']:g} {goal}")
+    if w["angle"]:
+        terms.append(f"- {w['angle']:g} arccos({goal})")
+    if w["vel"]:
+        terms.append(f"- {w['vel']:g} |v_pen|")
+    if w["lin_vel"]:
+        terms.append(f"- {w['lin_vel']:g} |v_pen,linear|")
+    terms.append(f"- {w['low']:g} [pen_z < {w['low_z']:g}]")
+    text = "gymnasium's dense pen reward plus shaping " + " ".join(terms)
+    if w["dist_xy"]:
+        text += " (dist_xy: the horizontal part of dist, so that the pen turns about its centre)"
+    if w["waypoint_deg"]:
+        text += (f" (dot_w: the pen axis' dot with a waypoint axis {w['waypoint_deg']:g} degrees along the great "
+                 "circle from the pen's axis at the start of each plan toward the target, or the target itself when "
+                 "it is closer)")
+    return text
+
+
+def _pen_coverage_text(meta: dict, eps: list[dict]) -> str | None:
+    """Which target rotations the pen demos cover, from each episode's initial axis dot (None without it)."""
+    rows = [(e.get("seed"), pen_target_angle(e["initial_progress"]["pen_orien"]), e.get("first_success"))
+            for e in eps if "pen_orien" in e.get("initial_progress", {})]
+    if not rows:
+        return None
+    angles = [a for _, a, _ in rows]
+    per = ", ".join(f"seed {s}: {a:.0f} deg ({'first success at step ' + str(f) if f else 'never succeeds'})"
+                    for s, a, f in rows)
+    beyond = sum(a > 90 for a in angles)
+    return (f"**Target rotations covered.** The demos' targets need {min(angles):.0f}-{max(angles):.0f} degrees of "
+            f"rotation (angle between the pen's axis at reset and the target axis), {beyond} of {len(rows)} beyond "
+            f"90 degrees: {per}. The task draws targets needing about 30-145 degrees (target euler x, y ~ "
+            "U[-1, 1] rad; seeds 100-119 span 34-143 degrees, 8 of 20 beyond 90).")
+
+
 def _expert_text(meta: dict) -> str:
     e = meta["expert"]
     planning = {
@@ -106,9 +155,19 @@ def _expert_text(meta: dict) -> str:
         "hammer": "D4RL's dense hammer reward (palm sign fixed) plus shaping "
                   "-1.0 |palm - hammer| + 2 min(hammer_z, 0.08) "
                   "- 3 |head - nail| - 40 |nail - goal|",
-        "pen": "gymnasium's dense pen reward plus shaping -10 dist - 200 max(dist - 0.06, 0) + dot - 0.2 |v_pen| "
-               "- 20 [pen_z < 0.15]; an episode is abandoned as soon as the pen is dropped",
+        "pen": _pen_cost_text(e.get("cost", {})) + ("" if meta.get("consecutive") else
+                                                    "; an episode is abandoned as soon as the pen is dropped"),
     }[meta["task"]]
+    if meta.get("consecutive"):
+        seeds = ("Seeds " + str(meta["seeds"]).split(" ")[0] + " were recorded consecutively and every episode is "
+                 "kept, successful or not (no selection of the seeds the expert happens to solve); "
+                 + (f"seeds {meta['unsuccessful_seeds']} never succeed" if meta.get("unsuccessful_seeds")
+                    else "every one succeeds (success at any step, MoDem's sticky episode success)")
+                 + ". Every episode runs the env's full episode length so it matches online episodes.")
+    else:
+        seeds = ("Seeds are tried in order; only successful episodes are kept (success at any step, MoDem's sticky "
+                 "episode success), and every kept episode runs the env's full episode length so it matches online "
+                 "episodes.")
     return (
         "The demonstrations come from a sampling-based MPC expert (MPPI) that plans on the true MuJoCo simulator "
         "with privileged state (the learner never sees it). Each agent step it saves the full MuJoCo state, rolls "
@@ -118,9 +177,7 @@ def _expert_text(meta: dict) -> str:
         f"{e['noise_std']}) at {e['num_knots']} knots linearly interpolated over the horizon (the unperturbed mean "
         f"is one candidate), weights candidates by exp({e['temperature']} (R - Rmax) / (Rmax - Rmin)), "
         f"{e['num_iterations']} iteration(s), executes the first action through the env's action repeat 2 and "
-        f"shifts the mean. Planning reward: {planning}.\n\n"
-        "Seeds are tried in order; only successful episodes are kept (success at any step, MoDem's sticky episode "
-        "success), and every kept episode runs the env's full episode length so it matches online episodes."
+        f"shifts the mean. Planning reward: {planning}.\n\n" + seeds
     )
 
 
@@ -169,7 +226,11 @@ def dataset_description(meta: dict, stats: list[dict] | None = None) -> str:
     if "failed_seeds" in meta:
         lines.append(f"- failed (skipped) seeds: {meta['failed_seeds'] or 'none'}")
     if task == "pen" and source == "mppi_expert":
-        lines += ["", PEN_BIAS]
+        if not meta.get("consecutive"):
+            lines += ["", PEN_BIAS]
+        coverage = _pen_coverage_text(meta, eps)
+        if coverage:
+            lines += ["", coverage]
     for note in meta.get("notes", []):
         lines += ["", note]
     start = all("initial_progress" in e for e in eps)

@@ -1,7 +1,8 @@
 """Record expert demonstrations into a LeRobotDataset, resumably, one staged file per episode.
 
 `record_demos` runs episodes seed after seed (start_seed, start_seed + 1, ...) until `num_episodes` successful
-ones exist. Every finished episode is staged at once in `staging_dir` (seed_XXXXX.npz for successes with all
+ones exist; with `consecutive` it records exactly seeds start_seed .. start_seed + num_episodes - 1 and keeps every
+one of them, successful or not (no selection of the seeds the expert happens to solve). Every finished episode is staged at once in `staging_dir` (seed_XXXXX.npz for successes with all
 frames, seed_XXXXX.json for failures, so a rerun skips them too); an interrupted run resumes where it stopped and
 loses at most the episode in flight. When enough successes are staged the dataset is (re)written from them.
 """
@@ -39,6 +40,8 @@ class RecordConfig:
     vcodec: str = "libsvtav1"
     expert: dict = field(default_factory=dict)  # MPPIConfig overrides, e.g. {"num_samples": 16}
     require_success: bool = True  # keep only successful episodes (False: keep all; for tests and debugging)
+    consecutive: bool = False  # exactly num_episodes consecutive seeds from start_seed, all kept, full length
+    notes: list = field(default_factory=list)  # extra paragraphs for the dataset card (meta "notes")
     progress: bool = True
 
     def resolved(self) -> "RecordConfig":
@@ -48,8 +51,11 @@ class RecordConfig:
         if staging is None:
             base = Path(os.environ.get("XDG_CACHE_HOME", Path.home() / ".cache"))
             staging = base / "lerobot_gcvrl" / "staging" / root.name
-        return RecordConfig(**{**self.__dict__, "root": root, "staging_dir": Path(staging),
-                               "repo_id": self.repo_id or default_repo_id(self.task)})
+        out = RecordConfig(**{**self.__dict__, "root": root, "staging_dir": Path(staging),
+                              "repo_id": self.repo_id or default_repo_id(self.task)})
+        if out.consecutive:
+            out.require_success, out.max_attempts = False, out.num_episodes
+        return out
 
 
 def run_episode(env, expert, seed: int, abort_on_drop: bool = True) -> Episode:
@@ -109,6 +115,8 @@ def record_demos(cfg: RecordConfig) -> Path:
     settings = {"task": cfg.task, "image_size": cfg.image_size, "camera": cfg.camera,
                 "success_threshold": cfg.success_threshold, "episode_length": env.episode_length,
                 "expert": expert_cfg.to_dict()}
+    if cfg.consecutive:
+        settings["consecutive"] = True  # (absent otherwise: staging dirs of earlier recordings stay valid)
     settings_file = cfg.staging_dir / "settings.json"
     if settings_file.exists() and json.loads(settings_file.read_text()) != settings:
         raise ValueError(f"Staging dir {cfg.staging_dir} holds episodes recorded with other settings "
@@ -126,7 +134,7 @@ def record_demos(cfg: RecordConfig) -> Path:
                 raise RuntimeError(f"Only {len(successes)}/{cfg.num_episodes} successful {cfg.task} episodes after "
                                    f"{tried} seeds from {cfg.start_seed}; raise --max-attempts or change the expert.")
             if seed not in staged:
-                ep = run_episode(env, expert, seed)
+                ep = run_episode(env, expert, seed, abort_on_drop=not cfg.consecutive)
                 s = ep.summary()
                 log.info("seed %d: success=%s first=%s (%.0f s)", seed, ep.successful, s["first_success"],
                          s["wall_time_s"])
@@ -144,9 +152,21 @@ def record_demos(cfg: RecordConfig) -> Path:
         env.close()
 
     staged = _staged(cfg.staging_dir)
-    keep = sorted(successes)[: cfg.num_episodes]
+    if cfg.consecutive:
+        keep = list(range(cfg.start_seed, cfg.start_seed + cfg.num_episodes))
+        missing = [s for s in keep if s not in staged or staged[s].suffix != ".npz"]
+        if missing:
+            raise RuntimeError(f"Seeds {missing} are staged without frames in {cfg.staging_dir} (an earlier "
+                               "non-consecutive recording?); use another --staging-dir.")
+    else:
+        keep = sorted(successes)[: cfg.num_episodes]
     episodes = [Episode.load(staged[s]) for s in keep]
     failed = [json.loads(p.read_text()) for s, p in staged.items() if p.suffix == ".json" and s < max(keep)]
     metadata = {**settings, "fps": FPS, "sim_state_layout": env.sim_state_layout,
                 "task_description": env.task_description, "failed_seeds": [f["seed"] for f in failed]}
+    if cfg.consecutive:
+        metadata["seeds"] = f"{keep[0]}-{keep[-1]} (consecutive, every episode kept)"
+        metadata["unsuccessful_seeds"] = [e.info["seed"] for e in episodes if not e.successful]
+    if cfg.notes:
+        metadata["notes"] = list(cfg.notes)
     return write_dataset(episodes, cfg.root, cfg.repo_id, env.task_description, metadata, cfg.vcodec)

@@ -32,6 +32,7 @@ class MPPIConfig:
     num_knots: int = 4  # noise knots over the horizon, linearly interpolated (smooth candidates)
     noslip_iterations: int = 0  # planning copy only (env keeps 20): ~1.4x faster rollouts, plans still transfer
     discount: float = 1.0  # weight gamma^t of the t-th planning reward
+    cost: dict = field(default_factory=dict)  # planning-reward weights (pen: costs.PEN_COST_DEFAULTS keys)
 
     @classmethod
     def for_task(cls, task: str, **overrides) -> "MPPIConfig":
@@ -57,6 +58,8 @@ class MPPIExpert:
         c = self.config
         if c.horizon < 1 or c.num_samples < 1 or c.num_iterations < 1 or c.num_knots < 2:
             raise ValueError(f"Invalid MPPI settings: {c}")
+        if c.cost and self.task != "pen":
+            raise ValueError(f"Cost weights are only defined for the pen task, got {c.cost} for {self.task!r}.")
         self._rng = np.random.default_rng(self.seed)
         self._model: mujoco.MjModel | None = None
 
@@ -67,7 +70,7 @@ class MPPIExpert:
         self._model = copy.deepcopy(env.model)
         self._model.opt.noslip_iterations = self.config.noslip_iterations
         self._data = mujoco.MjData(self._model)
-        self._reward = PLANNING_REWARDS[self.task](self._model)
+        self._reward = PLANNING_REWARDS[self.task](self._model, **self.config.cost)
         self._act_mean = np.asarray(env.sim.act_mean, dtype=np.float64)
         self._act_rng = np.asarray(env.sim.act_rng, dtype=np.float64)
         self._nstep = env.sim.frame_skip * env.action_repeat  # physics steps per agent step
@@ -84,6 +87,8 @@ class MPPIExpert:
         if self._model is None:
             raise RuntimeError("Call expert.reset(env) after env.reset() first.")
         mujoco.mj_getState(env.model, env.data, self._state, self._state_spec)
+        if hasattr(self._reward, "plan_start"):
+            self._reward.plan_start(env.data)  # e.g. the pen's sub-goal axis for this plan
         c = self.config
         for _ in range(c.num_iterations):
             knots = self._rng.normal(0.0, c.noise_std, (c.num_samples, c.num_knots, self._mean.shape[1]))

@@ -1,6 +1,7 @@
 """Record MPPI-expert demonstrations of one task as a LeRobotDataset (resumable per episode).
 
     lerobot-gcvrl-record-demos --task door --num-episodes 5 [--root datasets/gcvrl_adroit_door] [--start-seed 0]
+    lerobot-gcvrl-record-demos --task pen --num-episodes 5 --start-seed 0 --consecutive   # seeds 0-4, all kept
 """
 
 from __future__ import annotations
@@ -32,13 +33,18 @@ def parse_args(argv: list[str] | None = None) -> RecordConfig:
     p.add_argument("--expert", type=json.loads, default={},
                    help='MPPI overrides as JSON, e.g. \'{"num_samples": 128, "horizon": 15}\'')
     p.add_argument("--keep-failures", action="store_true", help="keep unsuccessful episodes too (debugging)")
+    p.add_argument("--consecutive", action="store_true",
+                   help="record exactly --num-episodes consecutive seeds from --start-seed and keep every one, "
+                        "successful or not (full length, no abort on a dropped pen)")
+    p.add_argument("--note", action="append", default=[], help="a paragraph for the dataset card (repeatable)")
     p.add_argument("--no-progress", action="store_true")
     a = p.parse_args(argv)
     return RecordConfig(task=a.task, num_episodes=a.num_episodes, root=a.root, repo_id=a.repo_id,
                         staging_dir=a.staging_dir, start_seed=a.start_seed, max_attempts=a.max_attempts,
                         image_size=a.image_size, camera=a.camera, success_threshold=a.success_threshold,
                         episode_length=a.episode_length, vcodec=a.vcodec, expert=a.expert,
-                        require_success=not a.keep_failures, progress=not a.no_progress)
+                        require_success=not a.keep_failures, consecutive=a.consecutive, notes=a.note,
+                        progress=not a.no_progress)
 
 
 def main(argv: list[str] | None = None) -> None:

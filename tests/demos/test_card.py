@@ -66,3 +66,29 @@ def test_card_refuses_stats_that_contradict_the_metadata(tiny_dataset):
     with pytest.raises(ValueError, match="holds 1 episodes, the metadata 2"):
         dataset_description(meta, stats[:1])
     assert "mean abs action change" not in dataset_description(meta)  # no data, no column
+
+
+def _pen_meta(consecutive: bool) -> dict:
+    eps = [{"seed": s, "length": 50, "first_success": f, "success_steps": 0 if f is None else 50 - f + 1,
+            "final_success": f is not None, "initial_progress": {"pen_dist": 0.0, "pen_orien": dot}}
+           for s, f, dot in ((20, 12, 0.5), (21, None, -0.5))]
+    meta = {"task": "pen", "fps": 50, "image_size": 32, "camera": "view_1", "success_threshold": "modem",
+            "episode_length": 50, "sim_state_layout": [["physics", 5]], "task_description": "pen",
+            "source": "mppi_expert", "failed_seeds": [], "episodes": eps,
+            "expert": {"horizon": 15, "num_samples": 96, "num_iterations": 1, "noise_std": 0.5, "temperature": 10.0,
+                       "num_knots": 4, "noslip_iterations": 0, "discount": 1.0,
+                       "cost": {"vel": 0.0, "lin_vel": 0.2, "angle": 3.0}}}
+    if consecutive:
+        meta.update(consecutive=True, seeds="20-21 (consecutive, every episode kept)", unsuccessful_seeds=[21])
+    return meta
+
+
+def test_pen_card_says_which_target_angles_the_demos_cover():
+    text = dataset_description(_pen_meta(consecutive=True))
+    assert "need 60-120 degrees of rotation" in text and "1 of 2 beyond 90 degrees" in text
+    assert "seed 20: 60 deg (first success at step 12)" in text and "seed 21: 120 deg (never succeeds)" in text
+    assert "Seeds 20-21 were recorded consecutively" in text and "seeds [21] never succeed" in text
+    assert "- 3 arccos(dot)" in text and "- 0.2 |v_pen,linear|" in text and "|v_pen| " not in text
+    assert "Bias of the pen demos" not in text and "abandoned as soon as the pen is dropped" not in text
+    old = dataset_description(_pen_meta(consecutive=False))  # the old recordings' card keeps its bias paragraph
+    assert "Bias of the pen demos" in old and "only successful episodes are kept" in old

@@ -94,3 +94,17 @@ def test_resume_skips_staged_episodes(recorded, monkeypatch):
     bad = RecordConfig(**{**cfg.__dict__, "expert": {"num_samples": 8, "horizon": 2}})
     with pytest.raises(ValueError, match="other settings"):
         record_demos(bad)
+
+
+def test_consecutive_seeds_keep_every_episode(tmp_path):
+    """--consecutive: exactly seeds start..start+n-1, failures kept (a 4-step door episode never succeeds)."""
+    cfg = RecordConfig(task="door", num_episodes=2, start_seed=3, consecutive=True, root=tmp_path / "gcvrl_adroit_door",
+                       staging_dir=tmp_path / "staging", image_size=SIZE, episode_length=STEPS, progress=False,
+                       expert={"num_samples": 4, "horizon": 2}, notes=["A note."])
+    root = record_demos(cfg)
+    meta = json.loads((root / META_FILE).read_text())
+    assert [e["seed"] for e in meta["episodes"]] == [3, 4] and meta["unsuccessful_seeds"] == [3, 4]
+    assert meta["consecutive"] is True and meta["seeds"].startswith("3-4") and meta["failed_seeds"] == []
+    assert meta["notes"] == ["A note."]
+    card = (root / "README.md").read_text()
+    assert "Seeds 3-4 were recorded consecutively" in card and "A note." in card

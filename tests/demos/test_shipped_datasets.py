@@ -1,4 +1,7 @@
-"""The shipped demo datasets: 5 successful full-length episodes per task, loadable offline, states re-render."""
+"""The shipped demo datasets: 5 full-length episodes per task, loadable offline, states re-render.
+
+Every episode succeeds, except those a consecutive-seed recording lists under `unsuccessful_seeds` (it keeps the
+seeds as they come; the card says which failed)."""
 
 from __future__ import annotations
 
@@ -46,10 +49,15 @@ def test_shipped_dataset(task, monkeypatch):
 
     env = GoalImageAdroitEnv(task=task, image_size=ds.meta.features[IMAGE_KEY]["shape"][0])
     env.reset(seed=0)
+    unsuccessful = set(meta.get("unsuccessful_seeds", []))
+    if unsuccessful:
+        assert meta.get("consecutive"), "only a consecutive-seed recording may keep unsuccessful episodes"
     for ep in range(5):
         idx = np.flatnonzero(episode == ep)
-        assert len(idx) == LENGTHS[task] and success[idx].any() and done[idx[-1]] and not done[idx[:-1]].any()
-        assert meta["episodes"][ep]["first_success"] == int(np.flatnonzero(success[idx])[0]) + 1
+        assert len(idx) == LENGTHS[task] and done[idx[-1]] and not done[idx[:-1]].any()
+        hits = np.flatnonzero(success[idx])
+        assert bool(len(hits)) != (meta["episodes"][ep]["seed"] in unsuccessful)
+        assert meta["episodes"][ep]["first_success"] == (int(hits[0]) + 1 if len(hits) else None)
         for i in (idx[0], idx[len(idx) // 2]):
             env.set_sim_state(sims[i])
             frame = env._camera.render(env.data).astype(np.float32)

@@ -10,7 +10,7 @@ import numpy as np
 import pytest
 from lerobot_gcvrl.envs.adroit import GoalImageAdroitEnv
 from lerobot_gcvrl.experts import MPPIConfig, MPPIExpert
-from lerobot_gcvrl.experts.costs import PLANNING_REWARDS, pen_dropped
+from lerobot_gcvrl.experts.costs import PEN_COST_DEFAULTS, PLANNING_REWARDS, pen_dropped, slerp_toward
 
 os.environ.setdefault("OMP_NUM_THREADS", "1")
 TINY = {"num_samples": 4, "horizon": 3}
@@ -75,6 +75,76 @@ def test_pen_drop_detector():
     mujoco.mj_forward(model, data)
     assert data.xpos[pen][2] == pytest.approx(height - 0.2, abs=1e-3)
     assert pen_dropped(model, data)
+    env.close()
+
+
+def _pen_sites(env):
+    sid = lambda n: mujoco.mj_name2id(env.model, mujoco.mjtObj.mjOBJ_SITE, n)  # noqa: E731
+    return {n: sid(n) for n in ("eps_ball", "object_top", "object_bottom", "target_top", "target_bottom")}
+
+
+def _probe_pen_reward(env, data):
+    """The probe's pen planning reward, written out once more: the default weights must reproduce it."""
+    s = _pen_sites(env)
+    pos = data.xpos[env.sim.obj_body_id]
+    dist = np.linalg.norm(pos - data.site_xpos[s["eps_ball"]])
+    a = data.site_xpos[s["object_top"]] - data.site_xpos[s["object_bottom"]]
+    t = data.site_xpos[s["target_top"]] - data.site_xpos[s["target_bottom"]]
+    dot = float(a @ t / (np.linalg.norm(a) * np.linalg.norm(t)))
+    near = dist < 0.075
+    r = -dist + dot + 10.0 * (near and dot > 0.9) + 50.0 * (near and dot > 0.95) - 5.0 * (pos[2] < 0.075)
+    r += -10.0 * dist - 200.0 * max(dist - 0.06, 0.0) + dot
+    return r - 0.2 * np.linalg.norm(data.qvel[-6:]) - 20.0 * (pos[2] < 0.15)
+
+
+def test_pen_reward_weights():
+    env = GoalImageAdroitEnv(task="pen", image_size=16)
+    env.reset(seed=3)
+    default = PLANNING_REWARDS["pen"](env.model)
+    angle_only = PLANNING_REWARDS["pen"](env.model, dot=0.0, angle=2.0, vel=0.0, lin_vel=0.5)
+    rng = np.random.default_rng(0)
+    for _ in range(5):
+        env.step(rng.uniform(-1, 1, env.action_space.shape).astype(np.float32))
+        d = env.data
+        assert default(d) == pytest.approx(_probe_pen_reward(env, d), abs=1e-9)
+        dot = env.task_progress()["pen_orien"]
+        lin = np.linalg.norm(d.qvel[-6:-3])
+        expected = (_probe_pen_reward(env, d) - dot + 0.2 * np.linalg.norm(d.qvel[-6:])
+                    - 2.0 * np.arccos(np.clip(dot, -1, 1)) - 0.5 * lin)
+        assert angle_only(d) == pytest.approx(expected, abs=1e-6)
+    with pytest.raises(ValueError, match="Unknown pen cost weights"):
+        PLANNING_REWARDS["pen"](env.model, dots=1.0)
+    with pytest.raises(ValueError, match="only defined for the pen"):
+        MPPIExpert("door", MPPIConfig(cost={"angle": 1.0}))
+    assert set(MPPIConfig.for_task("pen").cost) <= set(PEN_COST_DEFAULTS)
+    env.close()
+
+
+def test_slerp_toward():
+    u, v = np.array([1.0, 0.0, 0.0]), np.array([-0.5, 0.3, 0.8]) / np.linalg.norm([-0.5, 0.3, 0.8])
+    g = slerp_toward(u, v, np.radians(30))
+    total = np.degrees(np.arccos(u @ v))
+    assert np.linalg.norm(g) == pytest.approx(1.0)
+    assert np.degrees(np.arccos(g @ u)) == pytest.approx(30.0)
+    assert np.degrees(np.arccos(np.clip(g @ v, -1, 1))) == pytest.approx(total - 30.0)  # on the great circle
+    np.testing.assert_array_equal(slerp_toward(u, v, np.radians(total + 1)), v)  # closer than the step: v itself
+    g = slerp_toward(u, -u, np.radians(90))  # antiparallel: some perpendicular axis
+    assert abs(g @ u) < 1e-9 and np.linalg.norm(g) == pytest.approx(1.0)
+
+
+def test_pen_waypoint_subgoal():
+    env = GoalImageAdroitEnv(task="pen", image_size=16)
+    env.reset(seed=3)  # a target 120 degrees away
+    reward = PLANNING_REWARDS["pen"](env.model, waypoint_deg=40.0)
+    reward.plan_start(env.data)
+    axis, target = reward.axes(env.data)
+    assert np.degrees(np.arccos(reward.subgoal @ axis)) == pytest.approx(40.0)
+    assert reward.subgoal @ target > axis @ target
+    plain = PLANNING_REWARDS["pen"](env.model)
+    plain.plan_start(env.data)
+    assert plain.subgoal is None
+    # The sub-goal only replaces the shaping's dot: the difference is dot(axis, subgoal) - dot(axis, target).
+    assert reward(env.data) - plain(env.data) == pytest.approx(reward.subgoal @ axis - target @ axis, abs=1e-9)
     env.close()
 
 
