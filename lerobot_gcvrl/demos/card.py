@@ -164,6 +164,11 @@ def _expert_text(meta: dict) -> str:
                  + (f"seeds {meta['unsuccessful_seeds']} never succeed" if meta.get("unsuccessful_seeds")
                     else "every one succeeds (success at any step, MoDem's sticky episode success)")
                  + ". Every episode runs the env's full episode length so it matches online episodes.")
+        if meta.get("expert_tries", 1) > 1:
+            tries = ", ".join(f"seed {ep.get('seed')}: {ep.get('expert_try', 1)}" for ep in meta["episodes"])
+            seeds += (f" A seed whose episode failed was run again on the same target with another planner RNG "
+                      f"seed, up to {meta['expert_tries']} tries (the first success is kept, else the last try); "
+                      f"tries used: {tries}.")
     else:
         seeds = ("Seeds are tried in order; only successful episodes are kept (success at any step, MoDem's sticky "
                  "episode success), and every kept episode runs the env's full episode length so it matches online "

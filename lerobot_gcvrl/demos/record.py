@@ -41,6 +41,9 @@ class RecordConfig:
     expert: dict = field(default_factory=dict)  # MPPIConfig overrides, e.g. {"num_samples": 16}
     require_success: bool = True  # keep only successful episodes (False: keep all; for tests and debugging)
     consecutive: bool = False  # exactly num_episodes consecutive seeds from start_seed, all kept, full length
+    # consecutive only: planner tries per seed. A failed episode is run again on the same seed (same target, same
+    # start) with another planner RNG seed (seed + 100000 k); the first success is kept, else the last try.
+    expert_tries: int = 1
     notes: list = field(default_factory=list)  # extra paragraphs for the dataset card (meta "notes")
     progress: bool = True
 
@@ -58,13 +61,15 @@ class RecordConfig:
         return out
 
 
-def run_episode(env, expert, seed: int, abort_on_drop: bool = True) -> Episode:
-    """One full-length expert episode from `env.reset(seed=seed)` (pen: stops early once the pen is dropped)."""
+def run_episode(env, expert, seed: int, abort_on_drop: bool = True, expert_seed: int | None = None) -> Episode:
+    """One full-length expert episode from `env.reset(seed=seed)` (pen: stops early once the pen is dropped unless
+    not `abort_on_drop`). The planner's RNG is seeded with `expert_seed` (default: `seed`)."""
     from lerobot_gcvrl.experts.costs import pen_dropped
 
     t0 = time.perf_counter()
     obs, _ = env.reset(seed=seed)
-    expert.reset(env, seed=seed)
+    expert_seed = seed if expert_seed is None else int(expert_seed)
+    expert.reset(env, seed=expert_seed)
     goal = env.goal_image.copy()
     start = {k: round(v, 4) for k, v in env.task_progress().items()}  # e.g. the pen's initial axis dot with the target
     images, states, actions, rewards, successes, sims = [], [], [], [], [], []
@@ -86,7 +91,8 @@ def run_episode(env, expert, seed: int, abort_on_drop: bool = True) -> Episode:
         action=np.stack(actions).astype(np.float32), reward=np.asarray(rewards, np.float32),
         success=np.asarray(successes, bool), sim_state=np.stack(sims),
         info={"seed": int(seed), "wall_time_s": round(time.perf_counter() - t0, 1), "aborted": aborted,
-              "source": "mppi_expert", "initial_progress": start},
+              "source": "mppi_expert", "initial_progress": start,
+              **({"expert_seed": expert_seed} if expert_seed != seed else {})},
     )
 
 
@@ -117,6 +123,7 @@ def record_demos(cfg: RecordConfig) -> Path:
                 "expert": expert_cfg.to_dict()}
     if cfg.consecutive:
         settings["consecutive"] = True  # (absent otherwise: staging dirs of earlier recordings stay valid)
+        settings["expert_tries"] = cfg.expert_tries
     settings_file = cfg.staging_dir / "settings.json"
     if settings_file.exists() and json.loads(settings_file.read_text()) != settings:
         raise ValueError(f"Staging dir {cfg.staging_dir} holds episodes recorded with other settings "
@@ -134,7 +141,13 @@ def record_demos(cfg: RecordConfig) -> Path:
                 raise RuntimeError(f"Only {len(successes)}/{cfg.num_episodes} successful {cfg.task} episodes after "
                                    f"{tried} seeds from {cfg.start_seed}; raise --max-attempts or change the expert.")
             if seed not in staged:
-                ep = run_episode(env, expert, seed, abort_on_drop=not cfg.consecutive)
+                for k in range(cfg.expert_tries if cfg.consecutive else 1):
+                    ep = run_episode(env, expert, seed, abort_on_drop=not cfg.consecutive,
+                                     expert_seed=seed + 100000 * k)
+                    ep.info["expert_try"] = k + 1
+                    if ep.successful:
+                        break
+                    log.info("seed %d: try %d failed", seed, k + 1)
                 s = ep.summary()
                 log.info("seed %d: success=%s first=%s (%.0f s)", seed, ep.successful, s["first_success"],
                          s["wall_time_s"])

@@ -6,8 +6,12 @@ The expert plans on privileged simulator state; the learner never sees any of it
   which rewards pushing the hand away; D4RL and gymnasium-robotics >= 1.4.3 subtract it).
 - hammer: D4RL's dense reward (same sign fix) plus the probe's shaping, without which the planner rarely lifts the
   hammer: -1.0 |palm-hammer| + 2 min(hammer_z, 0.08) - 3 |head-nail| - 40 |nail-goal|.
-- pen: gymnasium's dense reward plus the probe's shaping: -10 dist - 200 max(dist - 0.06, 0) + dot - 0.2 |v_pen|
-  - 20 [pen_z < 0.15] (keep the pen in the palm and still while turning it).
+- pen: gymnasium's dense reward plus shaping with weights (PEN_COST_DEFAULTS, overridden by MPPIConfig.cost). The
+  defaults are the probe's -10 dist - 200 max(dist - 0.06, 0) + dot - 0.2 |v_pen| - 20 [pen_z < 0.15] (keep the pen
+  in the palm and still while turning it), which never reached a target beyond 90 degrees of rotation: the angular
+  damping and the flat dot at large angles hold the pen back, and turning it about one end on the palm carries its
+  centre off the palm. The expert's pen settings (mppi.PEN_SETTINGS) add -w angle, damp only the linear velocity and
+  keep the centre over the start horizontally (-w dist_xy).
 """
 
 from __future__ import annotations

@@ -8,7 +8,9 @@ through the env (same action repeat), shift the mean by one step.
 
 Settings measured on a 2-core CPU: horizon 20 env steps, 64 samples, noise 0.3,
 temperature 10, 4 knots solved door and hammer. Here the horizon counts agent steps (action repeat 2), so
-horizon 10 looks as far ahead (0.2 s) as those 20 env steps and costs the same per plan.
+horizon 10 looks as far ahead (0.2 s) as those 20 env steps and costs the same per plan. Pen has its own settings
+(PEN_SETTINGS: 128 samples, noise 0.5, horizon 15 and its own cost weights), measured over target angles by
+benchmarks/bench_pen_expert.py.
 """
 
 from __future__ import annotations
@@ -20,6 +22,14 @@ import mujoco
 import numpy as np
 
 from lerobot_gcvrl.experts.costs import PLANNING_REWARDS
+
+
+# The pen expert's settings (issue 16). Tuned on hard targets of seeds 0-19 (3, 6, 17: 108-129 degrees), measured on
+# seeds 100-119. The cost keys are experts.costs.PEN_COST_DEFAULTS'.
+PEN_SETTINGS = {"horizon": 15, "noise_std": 0.5, "num_samples": 128,
+                "cost": {"vel": 0.0, "lin_vel": 0.2, "angle": 6.0, "dist_xy": 10.0}}
+# The probe's pen settings (what recorded the first pen demos, seeds 1, 5, 7, 8, 12).
+PEN_PROBE_SETTINGS = {"horizon": 15, "noise_std": 0.15}
 
 
 @dataclass
@@ -36,9 +46,12 @@ class MPPIConfig:
 
     @classmethod
     def for_task(cls, task: str, **overrides) -> "MPPIConfig":
-        """The settings that solved each task in the probe (pen: longer horizon, smaller noise)."""
-        base = {"door": {}, "hammer": {}, "pen": {"horizon": 15, "noise_std": 0.15}}[task]
-        return cls(**{**base, **overrides})
+        """Per-task settings. door, hammer: the probe's. pen (issue 16): horizon 15, 128 samples, noise 0.5 and a
+        cost that pulls by the angle to the target, damps only the pen's linear velocity and keeps its centre over
+        the start horizontally (benchmarks/bench_pen_expert.py, results/demos/pen_expert.json: seeds 100-119,
+        targets beyond 90 degrees; the probe's pen settings were horizon 15, noise 0.15, 64 samples, default cost)."""
+        base = {"door": {}, "hammer": {}, "pen": PEN_SETTINGS}[task]
+        return cls(**{**copy.deepcopy(base), **overrides})
 
     def to_dict(self) -> dict:
         return asdict(self)

@@ -97,14 +97,18 @@ def test_resume_skips_staged_episodes(recorded, monkeypatch):
 
 
 def test_consecutive_seeds_keep_every_episode(tmp_path):
-    """--consecutive: exactly seeds start..start+n-1, failures kept (a 4-step door episode never succeeds)."""
-    cfg = RecordConfig(task="door", num_episodes=2, start_seed=3, consecutive=True, root=tmp_path / "gcvrl_adroit_door",
+    """--consecutive: exactly seeds start..start+n-1, failures kept (a 4-step door episode never succeeds), each
+    failed seed retried with another planner seed up to expert_tries times."""
+    cfg = RecordConfig(task="door", num_episodes=2, start_seed=3, consecutive=True, expert_tries=2,
+                       root=tmp_path / "gcvrl_adroit_door",
                        staging_dir=tmp_path / "staging", image_size=SIZE, episode_length=STEPS, progress=False,
                        expert={"num_samples": 4, "horizon": 2}, notes=["A note."])
     root = record_demos(cfg)
     meta = json.loads((root / META_FILE).read_text())
     assert [e["seed"] for e in meta["episodes"]] == [3, 4] and meta["unsuccessful_seeds"] == [3, 4]
     assert meta["consecutive"] is True and meta["seeds"].startswith("3-4") and meta["failed_seeds"] == []
-    assert meta["notes"] == ["A note."]
+    assert meta["notes"] == ["A note."] and meta["expert_tries"] == 2
+    assert [(e["expert_try"], e["expert_seed"]) for e in meta["episodes"]] == [(2, 100003), (2, 100004)]
     card = (root / "README.md").read_text()
     assert "Seeds 3-4 were recorded consecutively" in card and "A note." in card
+    assert "up to 2 tries" in card and "tries used: seed 3: 2, seed 4: 2" in card

@@ -116,7 +116,11 @@ def test_pen_reward_weights():
         PLANNING_REWARDS["pen"](env.model, dots=1.0)
     with pytest.raises(ValueError, match="only defined for the pen"):
         MPPIExpert("door", MPPIConfig(cost={"angle": 1.0}))
-    assert set(MPPIConfig.for_task("pen").cost) <= set(PEN_COST_DEFAULTS)
+    pen = MPPIConfig.for_task("pen")
+    assert set(pen.cost) <= set(PEN_COST_DEFAULTS) and pen.cost["angle"] > 0
+    pen.cost["angle"] = -1.0  # a copy: the shared pen settings stay as they are
+    assert MPPIConfig.for_task("pen").cost["angle"] > 0
+    assert MPPIConfig.for_task("pen", cost={}).cost == {} and MPPIConfig.for_task("door").cost == {}
     env.close()
 
 
