@@ -13,16 +13,13 @@ from __future__ import annotations
 import mujoco
 import numpy as np
 
+from lerobot_gcvrl.envs.tasks import qpos_address
 from lerobot_gcvrl.rewards.reward_quality import Episode
 
 
 def _smoothstep(t: np.ndarray, t0: float, t1: float) -> np.ndarray:
     x = np.clip((t - t0) / max(t1 - t0, 1e-6), 0.0, 1.0)
     return x * x * (3 - 2 * x)
-
-
-def _joint(model, name: str) -> int:
-    return int(model.jnt_qposadr[mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_JOINT, name)])
 
 
 def interpolated_door_episode(env, seed: int, length: int | None = None) -> Episode:
@@ -37,7 +34,7 @@ def interpolated_door_episode(env, seed: int, length: int | None = None) -> Epis
     model, data = env.model, env.data
     length = length or env.episode_length
     qpos0 = data.qpos.copy()
-    hinge, latch = _joint(model, "door_hinge"), _joint(model, "latch")
+    hinge, latch = qpos_address(model, "door_hinge"), qpos_address(model, "latch")
     hand = np.array([i for i in range(model.nq) if i not in (hinge, latch)])
     lo, hi = model.jnt_range[:, 0], model.jnt_range[:, 1]
     jnt_of_q = {int(model.jnt_qposadr[j]): j for j in range(model.njnt)}

@@ -29,6 +29,7 @@ import torch.nn.functional as F
 
 from lerobot_gcvrl.rewards.preprocessing import Layout, imagenet_normalize, resize_uint8
 from lerobot_gcvrl.rewards.vip_model import VIPEncoder, VIPEncoderConfig, save_vip_encoder
+from lerobot_gcvrl.rewards.vip_reward import vip_value  # S(x, g) = V(x; g) = -||x - g||_2, defined once
 
 EPSILON = 1e-8  # inside VIP's log(eps + mean(exp(...)))
 
@@ -93,11 +94,6 @@ class VIPTrainingConfig:
 
 
 # ----------------------------------------------------------------------------------------------- the objective
-def vip_similarity(x: torch.Tensor, g: torch.Tensor) -> torch.Tensor:
-    """S(x, g) = -||x - g||_2 (= V(x; g))."""
-    return -torch.linalg.vector_norm(x - g, dim=-1)
-
-
 def vip_loss(
     embeddings: torch.Tensor,
     gamma: float = 0.98,
@@ -111,8 +107,8 @@ def vip_loss(
         raise ValueError(f"embeddings must be (B, 4, D) = (start, goal, s0, s1), got {tuple(embeddings.shape)}.")
     e0, eg, es0, es1 = embeddings.unbind(1)
     reward = -1.0  # R(s; g) = 1[s == g] - 1, and s0 < goal always
-    v0 = vip_similarity(e0, eg)
-    v_s, v_next = vip_similarity(es0, eg), vip_similarity(es1, eg)
+    v0 = vip_value(e0, eg)
+    v_s, v_next = vip_value(es0, eg), vip_value(es1, eg)
     start_term = (1.0 - gamma) * (-v0).mean()
     td_term = torch.log(EPSILON + torch.exp(-(reward + gamma * v_next - v_s)).mean())
     vip = start_term + td_term
@@ -121,8 +117,8 @@ def vip_loss(
         neg_s, neg_next = [], []
         for _ in range(num_negatives):
             perm = torch.randperm(len(es0), generator=generator).to(embeddings.device)
-            neg_s.append(vip_similarity(es0[perm], eg))
-            neg_next.append(vip_similarity(es1[perm], eg))
+            neg_s.append(vip_value(es0[perm], eg))
+            neg_next.append(vip_value(es1[perm], eg))
         neg_s, neg_next = torch.cat(neg_s), torch.cat(neg_next)
         negatives = torch.log(EPSILON + torch.exp(-(reward + gamma * neg_next - neg_s)).mean())
         vip = vip + negatives
