@@ -8,7 +8,7 @@ from pathlib import Path
 PACKAGE = Path(__file__).resolve().parents[1] / "lerobot_gcvrl"
 MAX_LINES = 80
 # Known, to be split by whoever owns them next (being edited elsewhere when the limit came in).
-EXEMPT = {("demos/card.py", "dataset_description")}
+EXEMPT: set[tuple[str, str]] = set()
 
 
 def test_no_function_over_80_lines():

@@ -186,30 +186,22 @@ def _expert_text(meta: dict) -> str:
     )
 
 
-def dataset_description(meta: dict, stats: list[dict] | None = None) -> str:
-    """The card's description. `stats` (read_demo_stats of the dataset) adds first success and action smoothness
-    measured from the data; its first-success steps must agree with the metadata's."""
-    task = meta["task"]
-    source = meta.get("source", "mppi_expert")
-    eps = meta["episodes"]
-    if stats is not None:
-        if len(stats) != len(eps):
-            raise ValueError(f"The data holds {len(stats)} episodes, the metadata {len(eps)}.")
-        for i, (e, s) in enumerate(zip(eps, stats)):
-            if e.get("first_success", s["first_success"]) != s["first_success"]:
-                raise ValueError(f"Episode {i}: the metadata says first success at step {e['first_success']}, the "
-                                 f"data at step {s['first_success']}.")
-        eps = [{**e, **s} for e, s in zip(eps, stats)]
-    smooth_col = all(e.get("action_smoothness") is not None for e in eps)
-    lines = [
-        f"Goal-conditioned Adroit **{task}** demonstrations for lerobot_gcvrl ({len(eps)} episodes, "
-        f"{sum(e['length'] for e in eps)} frames at {meta['fps']} fps = control rate).",
-        "",
-        f"Task string: \"{meta['task_description']}\"",
-        "",
-        "## How the demos were made",
-        "",
-    ]
+def _merge_stats(eps: list[dict], stats: list[dict] | None) -> list[dict]:
+    """Episodes of the metadata with the first success and action smoothness measured from the data."""
+    if stats is None:
+        return eps
+    if len(stats) != len(eps):
+        raise ValueError(f"The data holds {len(stats)} episodes, the metadata {len(eps)}.")
+    for i, (e, s) in enumerate(zip(eps, stats)):
+        if e.get("first_success", s["first_success"]) != s["first_success"]:
+            raise ValueError(f"Episode {i}: the metadata says first success at step {e['first_success']}, the "
+                             f"data at step {s['first_success']}.")
+    return [{**e, **s} for e, s in zip(eps, stats)]
+
+
+def _how_made_lines(meta: dict, eps: list[dict]) -> list[str]:
+    task, source = meta["task"], meta.get("source", "mppi_expert")
+    lines = []
     if source == "mppi_expert":
         lines.append(_expert_text(meta))
     else:
@@ -238,6 +230,11 @@ def dataset_description(meta: dict, stats: list[dict] | None = None) -> str:
             lines += ["", coverage]
     for note in meta.get("notes", []):
         lines += ["", note]
+    return lines
+
+
+def _episode_lines(task: str, eps: list[dict], smooth_col: bool) -> list[str]:
+    lines = []
     start = all("initial_progress" in e for e in eps)
     lines += ["", "## Episodes", "",
               "| episode | seed | length | first success (agent step) | success steps | final success | wall time (s) |"
@@ -257,6 +254,12 @@ def dataset_description(meta: dict, stats: list[dict] | None = None) -> str:
                   "the task measurement at reset (pen_orien: dot of the pen axis with the target axis)."]
     if smooth_col:
         lines += _character_text(task, eps)
+    return lines
+
+
+def _feature_lines(meta: dict) -> list[str]:
+    task = meta["task"]
+    lines = []
     layout = meta["sim_state_layout"]
     offsets, n = [], 0
     for name, size in layout:
@@ -287,6 +290,27 @@ def dataset_description(meta: dict, stats: list[dict] | None = None) -> str:
         "                    delta_timestamps={\"action\": [i / 50 for i in range(5)]})",
         "```",
     ]
+    return lines
+
+
+def dataset_description(meta: dict, stats: list[dict] | None = None) -> str:
+    """The card's description. `stats` (read_demo_stats of the dataset) adds first success and action smoothness
+    measured from the data; its first-success steps must agree with the metadata's."""
+    task = meta["task"]
+    eps = _merge_stats(meta["episodes"], stats)
+    smooth_col = all(e.get("action_smoothness") is not None for e in eps)
+    lines = [
+        f"Goal-conditioned Adroit **{task}** demonstrations for lerobot_gcvrl ({len(eps)} episodes, "
+        f"{sum(e['length'] for e in eps)} frames at {meta['fps']} fps = control rate).",
+        "",
+        f"Task string: \"{meta['task_description']}\"",
+        "",
+        "## How the demos were made",
+        "",
+    ]
+    lines += _how_made_lines(meta, eps)
+    lines += _episode_lines(task, eps, smooth_col)
+    lines += _feature_lines(meta)
     return "\n".join(lines)
 
 
