@@ -14,13 +14,13 @@ from typing import TYPE_CHECKING
 import torch
 from torch import Tensor
 
-from lerobot_gcvrl.policies.gcvrl_tdmpc.world_model import WorldModel
+from lerobot_gcvrl.policies.gcvrl_tdmpc.world_model import PlannerView, WorldModel, planner_view
 
 if TYPE_CHECKING:
     from lerobot_gcvrl.policies.gcvrl_tdmpc.configuration_gcvrl_tdmpc import GCVRLTDMPCConfig
 
 
-def estimate_value(model: WorldModel, z: Tensor, actions: Tensor, cfg: GCVRLTDMPCConfig) -> Tensor:
+def estimate_value(model: WorldModel | PlannerView, z: Tensor, actions: Tensor, cfg: GCVRLTDMPCConfig) -> Tensor:
     """z (M, L), actions (M, T, A) -> (M,) discounted reward + terminal min Q (pi's noise: cfg.min_std)."""
     value = torch.zeros(z.shape[0], device=z.device, dtype=torch.float32)
     discount = 1.0
@@ -51,6 +51,8 @@ def plan(
     explore=False (eval): act on the mean's first action. explore=True (train): sample one elite by its score and add
     std * N(0, 1) noise, as TD-MPC.
     """
+    if isinstance(model, WorldModel):
+        model = planner_view(model)  # under autocast: the weights cast once per weight change, not once per op
     b, latent = z.shape
     a_dim = model.action_dim
     n, p = cfg.num_samples, cfg.num_pi_trajs

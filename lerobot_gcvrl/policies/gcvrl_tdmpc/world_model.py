@@ -10,10 +10,12 @@ from __future__ import annotations
 
 import copy
 import math
+import weakref
 
 import torch
 import torch.nn.functional as F  # noqa: N812
 from torch import Tensor, nn
+from torch.optim.optimizer import register_optimizer_step_post_hook
 
 
 def _orthogonal_init(module: nn.Module) -> None:
@@ -134,14 +136,18 @@ class TwinQ(nn.Module):
         params = [self.w1, self.b1, self.ln_w, self.ln_b, self.w2, self.b2, self.w3, self.b3]
         if detach_params:
             params = [p.detach() for p in params]
+        return self.head_forward(x, params, self.n_heads, self.hidden)
+
+    @staticmethod
+    def head_forward(x: Tensor, params: list[Tensor], n_heads: int, hidden: int, act=F.elu) -> Tensor:
         w1, b1, ln_w, ln_b, w2, b2, w3, b3 = params
         lead = x.shape[:-1]
         x = x.reshape(-1, x.shape[-1])
-        h = torch.addmm(b1, x, w1).view(-1, self.n_heads, self.hidden)
-        h = torch.tanh(F.layer_norm(h, (self.hidden,)) * ln_w + ln_b).transpose(0, 1)  # (heads, N, hidden)
-        h = F.elu(torch.baddbmm(b2, h, w2))
+        h = torch.addmm(b1, x, w1).view(-1, n_heads, hidden)
+        h = torch.tanh(F.layer_norm(h, (hidden,)) * ln_w + ln_b).transpose(0, 1)  # (heads, N, hidden)
+        h = act(torch.baddbmm(b2, h, w2))
         q = torch.baddbmm(b3, h, w3)  # (heads, N, 1)
-        return q.view(self.n_heads, *lead, 1)
+        return q.view(n_heads, *lead, 1)
 
 
 class WorldModel(nn.Module):
@@ -169,7 +175,10 @@ class WorldModel(nn.Module):
 
     def pi(self, z: Tensor, std: float = 0.0, clip: float = 0.3) -> Tensor:
         """tanh policy prior; std > 0 adds N(0, std) noise clipped to +-clip, then clamps to [-1, 1]."""
-        mu = torch.tanh(self.pi_net(z))
+        return self.prior_noise(torch.tanh(self.pi_net(z)), std, clip)
+
+    @staticmethod
+    def prior_noise(mu: Tensor, std: float, clip: float) -> Tensor:
         if std > 0:
             eps = (torch.randn_like(mu) * std).clamp(-clip, clip)
             mu = (mu + eps).clamp(-1.0, 1.0)
@@ -178,6 +187,95 @@ class WorldModel(nn.Module):
     def Q(self, z: Tensor, a: Tensor, detach_params: bool = False) -> Tensor:  # noqa: N802
         """(2, ..., ) Q1 and Q2."""
         return self.q(torch.cat([z, a], dim=-1), detach_params=detach_params).squeeze(-1)
+
+
+def _elu_table(device: torch.device) -> Tensor:
+    """F.elu of every bf16 value, indexed by the value's 16 bits: bf16 ELU as one gather (CPU's F.elu on bf16 is a
+    float expm1 per element, ~35% of the planner's elementwise time). Built with F.elu itself, so it is F.elu's own
+    result; its vector and scalar paths agree on every non-NaN bf16 input (checked exhaustively, test_planner_fast)."""
+    table = _ELU_TABLES.get(device)
+    if table is None:
+        bits = torch.arange(65536, dtype=torch.int32, device=device).to(torch.uint16)
+        table = _ELU_TABLES[device] = F.elu(bits.view(torch.bfloat16))
+    return table
+
+
+_ELU_TABLES: dict[torch.device, Tensor] = {}
+
+
+def elu_bf16(x: Tensor) -> Tensor:
+    """F.elu(x) for bf16 x by table look-up (same values; NaN stays NaN)."""
+    idx = x.view(torch.uint16).to(torch.int32).reshape(-1)
+    return _elu_table(x.device).index_select(0, idx).view(x.shape)
+
+
+class PlannerView:
+    """The planner's next / pi / Q with the matmul weights already cast to autocast's dtype, kept between plans.
+
+    Under autocast every F.linear / addmm / baddbmm casts its fp32 weights to bf16; autocast caches those casts only
+    until its context exits (one action) and not at all under torch.inference_mode (LeRobot's eval loop). Here the
+    casts are made once per weight change (key: the process's optimizer step count, and every weight's version
+    counter and storage, so an optimizer step, load_state_dict, an in-place change or .to() refreshes them; only
+    writes through `.data` would go unseen) and passed in bf16, which autocast leaves as they are: the same ops on
+    the same bf16 operands, so the same numbers. LayerNorm/Tanh parameters of the twin Q stay fp32 (autocast runs
+    those ops in fp32). On CPU bf16, ELU is a table look-up (elu_bf16: F.elu's own values).
+    """
+
+    def __init__(self, model: WorldModel, dtype: torch.dtype):
+        self.action_dim = model.action_dim
+        cast = lambda t: t.detach().to(dtype)  # noqa: E731
+        self._mlps = {name: [(cast(m.weight), cast(m.bias)) for m in getattr(model, name) if isinstance(m, nn.Linear)]
+                      for name in ("dynamics", "reward", "pi_net")}
+        q = model.q
+        self._q = [cast(q.w1), cast(q.b1), q.ln_w.detach(), q.ln_b.detach(), cast(q.w2), cast(q.b2), cast(q.w3),
+                   cast(q.b3)]
+        self._q_shape = (q.n_heads, q.hidden)
+        self._act = elu_bf16 if dtype == torch.bfloat16 and q.w1.device.type == "cpu" else F.elu
+
+    def _mlp(self, name: str, x: Tensor) -> Tensor:
+        layers = self._mlps[name]
+        for w, b in layers[:-1]:
+            x = self._act(F.linear(x, w, b))
+        w, b = layers[-1]
+        return F.linear(x, w, b)
+
+    def next(self, z: Tensor, a: Tensor) -> tuple[Tensor, Tensor]:
+        x = torch.cat([z, a], dim=-1)
+        return self._mlp("dynamics", x), self._mlp("reward", x).squeeze(-1)
+
+    def pi(self, z: Tensor, std: float = 0.0, clip: float = 0.3) -> Tensor:
+        return WorldModel.prior_noise(torch.tanh(self._mlp("pi_net", z)), std, clip)
+
+    def Q(self, z: Tensor, a: Tensor) -> Tensor:  # noqa: N802
+        n_heads, hidden = self._q_shape
+        return TwinQ.head_forward(torch.cat([z, a], dim=-1), self._q, n_heads, hidden, self._act).squeeze(-1)
+
+
+_PLANNER_VIEWS: weakref.WeakKeyDictionary = weakref.WeakKeyDictionary()  # WorldModel -> (key, PlannerView)
+# Optimizer steps seen in this process: torch's fused Adam (the policy's preset) updates the weights without bumping
+# their version counters, so every optimizer step (any optimizer) also invalidates the views.
+_OPTIMIZER_STEPS = [0]
+
+
+def _count_step(optimizer, args, kwargs) -> None:
+    _OPTIMIZER_STEPS[0] += 1
+
+
+register_optimizer_step_post_hook(_count_step)
+
+
+def planner_view(model: WorldModel) -> WorldModel | PlannerView:
+    """What plan() rolls out: a PlannerView under autocast (cached while the weights stay the same), else the model."""
+    device = model.q.w1.device.type
+    if not torch.is_autocast_enabled(device) or torch.is_grad_enabled():
+        return model
+    dtype = torch.get_autocast_dtype(device)
+    params = [p for name in ("dynamics", "reward", "pi_net", "q") for p in getattr(model, name).parameters()]
+    key = (dtype, _OPTIMIZER_STEPS[0], tuple((p._version, p.data_ptr(), p.dtype, p.device) for p in params))
+    cached = _PLANNER_VIEWS.get(model)
+    if cached is None or cached[0] != key:
+        cached = _PLANNER_VIEWS[model] = (key, PlannerView(model, dtype))
+    return cached[1]
 
 
 class TargetModel(nn.Module):
