@@ -43,7 +43,8 @@ def _policy(seed: int = 0) -> GCVRLTDMPCPolicy:
 
 def _latents(policy, n_env: int = 3) -> torch.Tensor:
     g = torch.Generator().manual_seed(1)
-    obs = {IMAGE_KEY: torch.rand(n_env, 3, IMG, IMG, generator=g), GOAL_KEY: torch.rand(n_env, 3, IMG, IMG, generator=g),
+    obs = {IMAGE_KEY: torch.rand(n_env, 3, IMG, IMG, generator=g),
+           GOAL_KEY: torch.rand(n_env, 3, IMG, IMG, generator=g),
            "observation.state": torch.randn(n_env, STATE_DIM, generator=g)}
     with torch.no_grad(), torch.autocast("cpu", dtype=torch.bfloat16):
         policy.reset()

@@ -217,8 +217,8 @@ class PlannerView:
     casts are made once per weight change (key: the process's optimizer step count, and every weight's version
     counter and storage, so an optimizer step, load_state_dict, an in-place change or .to() refreshes them; only
     writes through `.data` would go unseen) and passed in bf16, which autocast leaves as they are: the same ops on
-    the same bf16 operands, so the same numbers. LayerNorm/Tanh parameters of the twin Q stay fp32 (autocast runs
-    those ops in fp32). On CPU bf16, ELU is a table look-up (elu_bf16: F.elu's own values).
+    the same bf16 operands, so the same numbers. The twin Q's LayerNorm scale and shift stay fp32 (plain mul/add,
+    which autocast does not cast: fp32 by type promotion, as in TwinQ.forward). On CPU bf16, ELU is a table look-up (elu_bf16: F.elu's own values).
     """
 
     def __init__(self, model: WorldModel, dtype: torch.dtype):
