@@ -108,6 +108,11 @@ def test_local_sweep_runs_the_grid_and_resumes_a_killed_job(tiny_door_dataset, t
     os.killpg(proc.pid, signal.SIGKILL)
     proc.wait()
     assert step_at_kill is not None and step_at_kill < TINY_STEPS, proc.stdout.read()[-3000:]
+    # SIGKILL is delivered asynchronously: on a loaded machine the job's process can take a moment to exit after the
+    # sweep itself was reaped, and until then its marker rightly says "running".
+    deadline = time.time() + 60
+    while cell_state(victim, root, "cpu", config_dir=config_dir).status == "running" and time.time() < deadline:
+        time.sleep(0.5)
     assert cell_state(victim, root, "cpu", config_dir=config_dir).status == "resumable"
     assert "--resume=true" in train_command(victim, root, "cpu", config_dir=config_dir)
 
