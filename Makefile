@@ -48,7 +48,7 @@ $(VENV)/.installed: pyproject.toml
 # learning-curve PNG, after training the in-domain VIP encoder on the shipped door demos (a few minutes on 2 cores).
 SHIPPED_POLICY ?= policies/door_d_balanced
 SHIPPED_OUT ?= outputs/demo/shipped_door_d_balanced
-SHIPPED_EPISODES ?= 10
+SHIPPED_EPISODES ?= 20
 DEMO_OUT ?= outputs/demo/door_d_balanced
 DEMO_STEPS ?= 1000
 demo: setup
