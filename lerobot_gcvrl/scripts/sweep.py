@@ -21,7 +21,7 @@ import sys
 from pathlib import Path
 
 from lerobot_gcvrl.sweep.gather import gather, load_results, plot_fig3, write_table
-from lerobot_gcvrl.sweep.grid import (ALL_CONFIGS, CONFIG_DIR, CONFIGS, DEFAULT_ROOT, TASKS, cell_state, make_grid, target_steps, uses_vip,
+from lerobot_gcvrl.sweep.grid import (ALL_CONFIGS, CONFIG_DIR, CONFIGS, DEFAULT_ROOT, TASKS, Cell, cell_state, make_grid, target_steps, uses_vip,
                                       vip_command, vip_ready)
 from lerobot_gcvrl.sweep.jobs import SlurmOptions, TrainJob, VIPJob, make_executor, run_local, submit_slurm
 
@@ -136,8 +136,10 @@ def _gather(args, root: Path, out: Path | None = None) -> list[Path]:
     cells, states = _states(args, root)
     written = gather(cells, states, root, out)
     results = load_results(out)
-    budgets = {t: target_steps(next(c for c in cells if c.task == t), args.scale, args.agent_steps, args.config_dir)
-               for t in dict.fromkeys(c.task for c in cells)}
+    # A budget for every task in the folder, also those gathered earlier by a run over other --tasks / --configs.
+    known = {c.task: c for c in cells}
+    known.update({t: Cell(t, config, 1) for t, config in results if t not in known})
+    budgets = {t: target_steps(cell, args.scale, args.agent_steps, args.config_dir) for t, cell in known.items()}
     if results:
         plot_fig3(results, out / "fig3.png", title=f"Fig. 3 at {args.scale} scale: mean eval success over seeds, "
                   "95 % CI (dashed: runs in progress)", budgets=budgets)

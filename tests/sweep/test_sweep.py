@@ -250,3 +250,18 @@ def test_nice_also_lowers_the_session_under_autogroup_scheduling(tmp_path):
         pytest.skip("this kernel has autogroups but does not let a session change its nice")
     assert out.stdout.split() == ["True", "7"], out.stderr
     assert lower_session_priority(3, autogroup=tmp_path / "missing" / "autogroup") is False
+
+
+def test_gather_over_a_subset_keeps_every_task_of_the_folder(tmp_path, capsys):
+    """`gather --tasks door --configs oracle_d` into a folder that already holds other tasks' logs (an earlier full
+    gather) rebuilds the whole table, with a budget for every task in it (it raised KeyError: 'pen')."""
+    out = tmp_path / "fig3"
+    for task, cfg in (("pen", "b_bc"), ("hammer", "a_sparse")):
+        d = out / task / cfg
+        d.mkdir(parents=True)
+        (d / "seed_1.csv").write_text("step,success_rate\n1000,0.0\n")
+        (d / "seed_1.json").write_text(json.dumps({"status": "running"}))
+    assert sweep_main(["gather", "--root", str(tmp_path / "sweep"), "--out", str(out), "--tasks", "door",
+                       "--configs", "oracle_d"]) == 0
+    table = (out / "README.md").read_text()
+    assert "| pen | (b) + BC pre-training | 0 (1) |" in table and "| hammer | (a) sparse TD-MPC | 0 (1) |" in table
