@@ -63,6 +63,7 @@ def load_demo_episodes(dataset, env=None, max_episodes: int | None = None,
         actions = np.asarray(cols["action"], np.float32)
         rewards = np.asarray(cols["next.reward"], np.float32).reshape(-1)
         success = np.asarray(cols["next.success"], bool).reshape(-1)
+        oracle = None
         if has_sim_state:
             sim = np.asarray(cols[SIM_STATE_KEY], np.float64)
             frames = []
@@ -78,8 +79,7 @@ def load_demo_episodes(dataset, env=None, max_episodes: int | None = None,
             items = [dataset[int(i)] for i in rows]
             frames = _resize(torch.stack([it[IMAGE_KEY] for it in items]), _size(env, items))
             goal = _resize(items[0][GOAL_KEY][None], frames.shape[1])[0]
-        out.append(DemoEpisode(frames, goal, states, actions, rewards, success,
-                               oracle if has_sim_state else None))
+        out.append(DemoEpisode(frames, goal, states, actions, rewards, success, oracle))
     if not out:
         raise ValueError(f"Dataset {dataset.repo_id} has no episodes.")
     return out

@@ -24,8 +24,7 @@ import numpy as np
 from lerobot_gcvrl.envs.tasks import qpos_address
 from lerobot_gcvrl.rewards.reward_quality import Episode
 
-# Object joints whose value is the task's progress; everything else in qpos is "pose" drawn from the demos.
-PEN_ROT = ("OBJRx", "OBJRy", "OBJRz")
+PEN_ROT = ("OBJRx", "OBJRy", "OBJRz")  # the pen's orientation joints: its progress (all else is drawn from demos)
 
 
 def demo_qpos(dataset, env) -> np.ndarray:
@@ -149,14 +148,12 @@ def object_progress_episode(env, poses: np.ndarray, seed: int, length: int | Non
                             max_start: float = 0.6) -> Episode:
     """One object-progress video (see the module docstring and `object_progress_qpos`), rendered by the env's
     camera at its image size, with the episode's goal image and per-frame success."""
-    from lerobot_gcvrl.envs.camera import OffscreenCamera
     from lerobot_gcvrl.envs.tasks import SUCCESS_THRESHOLDS
 
     qpos = object_progress_qpos(env, poses, seed, length, redraw, max_start)
     goal = env.goal_image.copy()
     model, data = env.model, env.data
     thresholds = SUCCESS_THRESHOLDS[env.success_threshold]
-    camera = OffscreenCamera(model, env.task, env.camera_name, env.image_size, env.image_size)
     saved = env.get_sim_state()
     frames, success = [], []
     try:
@@ -164,9 +161,8 @@ def object_progress_episode(env, poses: np.ndarray, seed: int, length: int | Non
             data.qpos[:] = q
             data.qvel[:] = 0.0
             mujoco.mj_forward(model, data)
-            frames.append(camera.render(data))
+            frames.append(env.camera_frame())
             success.append(env.spec_task.success(env.task_progress(), thresholds))
     finally:
-        camera.close()
         env.set_sim_state(saved)
     return Episode(np.stack(frames), goal, np.array(success), source=f"object-progress-{env.task}-seed{seed}")

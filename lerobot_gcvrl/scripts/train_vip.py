@@ -97,7 +97,7 @@ def until_first_success(ep, min_frames: int = 3):
 
 def collect_videos(args) -> tuple[list, list[str], int]:
     """Training videos, their source names, and how many of them (the first ones) are dataset episodes."""
-    videos, sources = [], []
+    videos, sources, datasets = [], [], []
     for root in args.dataset:
         from lerobot.datasets.lerobot_dataset import LeRobotDataset
 
@@ -105,6 +105,7 @@ def collect_videos(args) -> tuple[list, list[str], int]:
 
         root = Path(root)
         ds = LeRobotDataset(args.repo_id or f"local/{root.name}", root=root)
+        datasets.append(ds)
         for ep in dataset_episodes(ds, args.train_episodes, image_key=args.image_key):
             if getattr(args, "until_success", False):
                 ep = until_first_success(ep)
@@ -112,7 +113,9 @@ def collect_videos(args) -> tuple[list, list[str], int]:
             sources.append(ep.source)
     n_dataset = len(videos)
     if getattr(args, "object_progress", 0):
-        videos_op, sources_op = object_progress_videos(args)
+        if not datasets:
+            raise SystemExit("--object-progress needs --dataset: its videos take the hand poses of the demos.")
+        videos_op, sources_op = object_progress_videos(args, datasets[0])
         videos += videos_op
         sources += sources_op
     if args.synthetic_door or args.random_episodes:
@@ -139,31 +142,28 @@ def collect_videos(args) -> tuple[list, list[str], int]:
     return videos, sources, n_dataset
 
 
-def object_progress_videos(args) -> tuple[list, list[str]]:
-    """--object-progress videos on env seeds SYNTH_TRAIN_SEED0.., each ending with --append-goal goal images."""
-    if not args.dataset:
-        raise SystemExit("--object-progress needs --dataset: its videos take the hand poses of the demos.")
+def object_progress_videos(args, dataset) -> tuple[list, list[str]]:
+    """--object-progress videos on env seeds SYNTH_TRAIN_SEED0.. with the hand poses of `dataset`'s demos, each
+    ending with --append-goal goal images."""
     from tqdm import tqdm
 
     import lerobot_gcvrl  # noqa: F401  (sets MUJOCO_GL before mujoco loads)
-    from lerobot.datasets.lerobot_dataset import LeRobotDataset
-
     from lerobot_gcvrl.envs.adroit import GoalImageAdroitEnv
     from lerobot_gcvrl.rewards.object_progress import demo_qpos, object_progress_episode
 
-    root = Path(args.dataset[0])
     env = GoalImageAdroitEnv(task=args.task, image_size=args.env_image_size)
-    try:
-        poses = demo_qpos(LeRobotDataset(args.repo_id or f"local/{root.name}", root=root), env)
-    except ValueError as err:
-        env.close()
-        raise SystemExit(f"--object-progress: {err} (is --task {args.task} right?)") from None
     videos, sources = [], []
-    for i in tqdm(range(args.object_progress), desc=f"object-progress videos ({args.task})"):
-        ep = object_progress_episode(env, poses, SYNTH_TRAIN_SEED0 + i, args.episode_length, redraw=args.redraw)
-        videos.append(_with_goal(ep, args.append_goal, getattr(args, "append_goal_source", "env")))
-        sources.append(ep.source)
-    env.close()
+    try:
+        try:
+            poses = demo_qpos(dataset, env)
+        except ValueError as err:
+            raise SystemExit(f"--object-progress: {err} (is --task {args.task} right?)") from None
+        for i in tqdm(range(args.object_progress), desc=f"object-progress videos ({args.task})"):
+            ep = object_progress_episode(env, poses, SYNTH_TRAIN_SEED0 + i, args.episode_length, redraw=args.redraw)
+            videos.append(_with_goal(ep, args.append_goal, getattr(args, "append_goal_source", "env")))
+            sources.append(ep.source)
+    finally:
+        env.close()
     return videos, sources
 
 
