@@ -21,8 +21,8 @@ import sys
 from pathlib import Path
 
 from lerobot_gcvrl.sweep.gather import gather, load_results, plot_fig3, write_table
-from lerobot_gcvrl.sweep.grid import (ALL_CONFIGS, CONFIG_DIR, CONFIGS, DEFAULT_ROOT, TASKS, Cell, cell_state, make_grid, target_steps, uses_vip,
-                                      vip_command, vip_ready)
+from lerobot_gcvrl.sweep.grid import (ALL_CONFIGS, CONFIG_DIR, CONFIGS, DEFAULT_ROOT, REPO_ROOT, TASKS, Cell,
+                                      cell_state, make_grid, target_steps, uses_vip, vip_command, vip_ready)
 from lerobot_gcvrl.sweep.jobs import SlurmOptions, TrainJob, VIPJob, make_executor, run_local, submit_slurm
 
 
@@ -43,6 +43,9 @@ def _grid_args(p: argparse.ArgumentParser) -> None:
     p.add_argument("--agent-steps", type=int, default=None, help="budget per run (default: the config's)")
     p.add_argument("--config-dir", type=Path, default=CONFIG_DIR,
                    help="folder of <task>/<config>[_cpu].json files (default: the repo's configs/)")
+    p.add_argument("--results", type=Path, default=None,
+                   help="gathered results whose finished cells count as done, so a fresh machine does not rerun "
+                        "them (default: the repo's results/fig3 for its own CPU configs; 'none' to ignore)")
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -77,9 +80,17 @@ def _root(args) -> Path:
     return (args.root or DEFAULT_ROOT / args.name).expanduser().resolve()
 
 
+def _results_dir(args) -> Path | None:
+    if args.results is None:  # the committed CPU results belong to the repo's own CPU configs only
+        repo_configs = Path(args.config_dir).resolve() == CONFIG_DIR.resolve()
+        return REPO_ROOT / "results" / "fig3" if args.scale == "cpu" and repo_configs else None
+    return None if str(args.results).lower() == "none" else args.results
+
+
 def _states(args, root):
     cells = make_grid(args.tasks, args.configs, args.seeds)
-    return cells, {c: cell_state(c, root, args.scale, args.agent_steps, args.config_dir) for c in cells}
+    results = _results_dir(args)
+    return cells, {c: cell_state(c, root, args.scale, args.agent_steps, args.config_dir, results) for c in cells}
 
 
 def cmd_status(args) -> int:
@@ -91,7 +102,8 @@ def cmd_status(args) -> int:
         s = states[c]
         ck = f"{s.step or 0}/{s.target}"
         ev = "–" if s.last_eval_step is None else f"{s.last_success:.0%} @ {s.last_eval_step}"
-        print(f"{c.name:<28} {s.status:<10} {ck:>12} {ev:>18}")
+        where = f"  (finished earlier: {s.source})" if s.source else ""
+        print(f"{c.name:<28} {s.status:<10} {ck:>12} {ev:>18}{where}")
     counts = {k: sum(s.status == k for s in states.values()) for k in ("done", "running", "resumable", "new")}
     print("  ".join(f"{k}: {v}" for k, v in counts.items()))
     return 0

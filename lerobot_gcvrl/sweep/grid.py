@@ -152,12 +152,13 @@ def clear_marker(run_dir: Path) -> None:
     marker_path(run_dir).unlink(missing_ok=True)
 
 
-def last_eval(run_dir: Path) -> dict | None:
-    path = Path(run_dir) / "eval_log.csv"
+def last_eval(run_dir: Path, phase: str | None = "step") -> dict | None:
+    """The last online-phase row of a run's eval_log.csv (or of a gathered CSV, which has no phase column)."""
+    path = Path(run_dir) if Path(run_dir).suffix == ".csv" else Path(run_dir) / "eval_log.csv"
     if not path.is_file():
         return None
     with open(path, newline="") as f:
-        rows = [r for r in csv.DictReader(f) if r.get("phase") == "step"]
+        rows = [r for r in csv.DictReader(f) if phase is None or r.get("phase") == phase]
     return rows[-1] if rows else None
 
 
@@ -168,17 +169,43 @@ class CellState:
     target: int
     last_eval_step: int | None = None
     last_success: float | None = None
+    source: str | None = None  # a gathered results folder, when the cell finished on another machine
 
 
 def target_steps(cell: Cell, scale: str, agent_steps: int | None, config_dir: Path = CONFIG_DIR) -> int:
     return int(agent_steps or read_config(cell, scale, config_dir)["online"]["agent_steps"])
 
 
+def gathered_state(cell: Cell, results: Path | None, target: int) -> CellState | None:
+    """The cell as finished in a gathered results folder (results/fig3/<task>/<config>/seed_<n>.json + .csv), if it
+    reached `target` there. Sweep roots live outside the checkout and do not survive a new machine; the committed
+    results of finished cells do, so a rerun on a fresh machine skips them instead of paying for them again."""
+    if results is None:
+        return None
+    info_path = Path(results) / cell.task / cell.config / f"seed_{cell.seed}.json"
+    try:
+        info = json.loads(info_path.read_text())
+    except (OSError, ValueError):
+        return None
+    step = info.get("checkpoint_step")
+    if info.get("status") != "done" or step is None or int(step) < target:
+        return None
+    ev = last_eval(info_path.with_suffix(".csv"), phase=None)
+    return CellState("done", int(step), target, last_eval_step=int(ev["step"]) if ev else None,
+                     last_success=float(ev["success_rate"]) if ev else None, source=str(info_path.parent))
+
+
 def cell_state(cell: Cell, root: Path, scale: str, agent_steps: int | None = None,
-               config_dir: Path = CONFIG_DIR) -> CellState:
+               config_dir: Path = CONFIG_DIR, results: Path | None = None) -> CellState:
+    """done | running | resumable | new, from the cell's run folder; a cell that never started under this root but
+    finished in `results` (the gathered, committed eval logs) is done."""
     run_dir = cell.run_dir(root)
     target = target_steps(cell, scale, agent_steps, config_dir)
     step = checkpoint_step(run_dir)
+    if step is None and running_marker(run_dir) is None:
+        finished = gathered_state(cell, results, target)
+        if finished is not None:
+            return finished
     ev = last_eval(run_dir)
     extra = dict(last_eval_step=int(ev["step"]) if ev else None,
                  last_success=float(ev["success_rate"]) if ev else None)

@@ -56,7 +56,7 @@ def _sweep(args: list[str], **popen) -> subprocess.Popen:
 def test_dry_run_prints_vip_jobs_first_and_starts_nothing(tmp_path, capsys):
     root = tmp_path / "sweep"
     assert sweep_main(["run", "--root", str(root), "--tasks", "door", "hammer", "--configs", "a_sparse", "d_balanced",
-                       "--seeds", "1", "2", "--dry-run"]) == 0
+                       "--seeds", "1", "2", "--results", "none", "--dry-run"]) == 0
     lines = [ln for ln in capsys.readouterr().out.splitlines() if ln.startswith("  [")]
     assert [ln.split("]")[0] for ln in lines[:2]] == ["  [vip door", "  [vip hammer"]
     assert len(lines) == 2 + 8
@@ -265,3 +265,27 @@ def test_gather_over_a_subset_keeps_every_task_of_the_folder(tmp_path, capsys):
                        "--configs", "oracle_d"]) == 0
     table = (out / "README.md").read_text()
     assert "| pen | (b) + BC pre-training | 0 (1) |" in table and "| hammer | (a) sparse TD-MPC | 0 (1) |" in table
+
+
+def test_cells_finished_in_committed_results_are_not_rerun_on_a_fresh_machine(tmp_path, capsys):
+    """A new machine has no sweep root, but results/fig3 (committed) holds the finished cells: `run` skips those and
+    starts the rest; a gathered run that was still in progress, or that stopped short of the budget, is rerun."""
+    results = tmp_path / "fig3"
+    for seed, status, step in ((1, "done", 20000), (2, "running", 8000), (3, "done", 10000)):
+        d = results / "hammer" / "a_sparse"
+        d.mkdir(parents=True, exist_ok=True)
+        (d / f"seed_{seed}.csv").write_text(f"step,success_rate\n{step},0.1\n")
+        (d / f"seed_{seed}.json").write_text(json.dumps({"status": status, "checkpoint_step": step,
+                                                          "target_steps": 20000}))
+    args = ["--root", str(tmp_path / "sweep"), "--tasks", "hammer", "--configs", "a_sparse", "--seeds", "1", "2", "3",
+            "--results", str(results)]
+    assert sweep_main(["run", *args, "--dry-run"]) == 0
+    out = capsys.readouterr().out
+    assert "done 1, running 0, resumable 0, new 2" in out
+    jobs = [ln for ln in out.splitlines() if ln.startswith("  [")]
+    assert [ln.split()[0] for ln in jobs] == ["[hammer/a_sparse/seed_2", "[hammer/a_sparse/seed_3"]
+    assert sweep_main(["status", *args]) == 0
+    seed_1 = next(ln for ln in capsys.readouterr().out.splitlines() if ln.startswith("hammer/a_sparse/seed_1"))
+    assert "done" in seed_1 and "10% @ 20000" in seed_1 and str(results / "hammer" / "a_sparse") in seed_1
+    assert sweep_main(["run", *args[:-2], "--results", "none", "--dry-run"]) == 0
+    assert "done 0, running 0, resumable 0, new 3" in capsys.readouterr().out
