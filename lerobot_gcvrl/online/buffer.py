@@ -27,7 +27,8 @@ class SequenceBuffer:
     """Episodes of uint8 images, float32 states/actions/rewards, sampled as padded windows.
 
     image_keys: camera keys stored per frame (e.g. "observation.images.image"); the goal image is stored per episode
-    under GOAL_KEY and repeated over the window when sampled.
+    under GOAL_KEY. Sampled windows stay uint8 (B, T, 3, H, W) with one goal (B, 3, H, W) per sample: the policy casts
+    them on its first pass over the pixels, so no float32 copy of every frame (4x the bytes) is ever made.
     """
 
     def __init__(self, capacity: int, image_keys: list[str], image_shape: tuple[int, int, int], state_dim: int,
@@ -125,7 +126,7 @@ class SequenceBuffer:
     def sample(self, batch_size: int, spec: WindowSpec, rng: np.random.Generator,
                drop_n_last_frames: int = 0) -> dict[str, torch.Tensor]:
         """B windows starting at uniformly drawn live frames, never in the last `drop_n_last_frames` of an episode
-        (as LeRobot's EpisodeAwareSampler; MoDem gives them priority 0). Images as float32 in [0, 1]."""
+        (as LeRobot's EpisodeAwareSampler; MoDem gives them priority 0). Images uint8 (the policy scales them)."""
         if len(self) == 0:
             raise RuntimeError("Cannot sample from an empty buffer.")
         starts = rng.integers(self.oldest_frame, self.total_frames, size=batch_size)
@@ -152,12 +153,9 @@ class SequenceBuffer:
         batch: dict[str, torch.Tensor] = {}
         obs_idx, obs_pad = query(spec.observation)
         for k in self.image_keys:
-            batch[k] = torch.from_numpy(self.images[k][obs_idx]).float().div_(255.0)
+            batch[k] = torch.from_numpy(self.images[k][obs_idx])  # (B, T, 3, H, W) uint8
             batch[f"{k}_is_pad"] = obs_pad
-        goals = np.stack([self.goals[e] for e in eps])  # (B, 3, H, W)
-        g = torch.from_numpy(goals).float().div_(255.0)
-        batch[GOAL_KEY] = g[:, None].expand(-1, len(spec.observation), -1, -1, -1)
-        batch[f"{GOAL_KEY}_is_pad"] = obs_pad
+        batch[GOAL_KEY] = torch.from_numpy(np.stack([self.goals[e] for e in eps]))  # (B, 3, H, W) uint8, once per sample
         batch[STATE_KEY] = torch.from_numpy(self.states[obs_idx])
         batch[f"{STATE_KEY}_is_pad"] = obs_pad
         act_idx, act_pad = query(spec.action or (0,))  # None (no window): frame 0's own, as a 1-step window

@@ -49,15 +49,16 @@ def test_padding_masks_follow_lerobot_conventions():
 
 
 def test_batch_format_matches_lerobot_training_batches():
+    """LeRobot's window layout, but pixels stay as stored: uint8 frames (B, T, 3, h, w) and one uint8 goal per sample
+    (no float32 copy of every frame, no goal repeated over the window); the policy scales them on its first pass."""
     buf = make_buffer()
     batch = buf.sample(6, SPEC, np.random.default_rng(0))
-    assert batch[IMG].shape == (6, 5, 3, 4, 4) and batch[IMG].dtype == torch.float32
-    assert float(batch[IMG].max()) <= 1.0
-    assert batch[GOAL_KEY].shape == (6, 5, 3, 4, 4)
+    assert batch[IMG].shape == (6, 5, 3, 4, 4) and batch[IMG].dtype == torch.uint8
+    assert batch[GOAL_KEY].shape == (6, 3, 4, 4) and batch[GOAL_KEY].dtype == torch.uint8
     assert batch["observation.state"].shape == (6, 5, 2)
     assert batch["action"].shape == (6, 3, 3) and batch["next.reward"].shape == (6, 3)
     # The goal image is the window's own episode's goal.
-    assert (batch[GOAL_KEY][:, 0, 0, 0, 0] * 255).round().long().tolist() == batch["episode_index"].tolist()
+    assert batch[GOAL_KEY][:, 0, 0, 0].long().tolist() == batch["episode_index"].tolist()
 
 
 def test_ring_overwrites_oldest_frames_and_keeps_windows_valid():

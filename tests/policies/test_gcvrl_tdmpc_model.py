@@ -270,3 +270,30 @@ def test_shifted_stacks_layouts_agree(dtype):
         assert out.shape == ref.shape and out.dtype == dtype
         assert out[:, 1:].transpose(0, 1).flatten(0, 1).is_contiguous(memory_format=torch.channels_last)
         torch.testing.assert_close(out.float(), ref.to(dtype).float(), rtol=0, atol=0)
+
+
+@pytest.mark.parametrize("bf16", [False, True])
+def test_uint8_windows_with_one_goal_give_the_float_batch_numbers(bf16):
+    """The replay buffer's batches (uint8 frames, one uint8 goal per sample) and LeRobot's (float32 in [0, 1], the goal
+    repeated over the window) are the same data: same loss and terms bit for bit, in fp32 and under bf16 autocast."""
+    from tests.policies.reference_losses import CPU_CONFIG, FS, H, IMG, make_policy
+
+    gen = torch.Generator().manual_seed(0)
+    b, t = 4, FS + H
+    frames = torch.randint(0, 256, (b, t, 3, IMG, IMG), generator=gen, dtype=torch.uint8)
+    goal = torch.randint(0, 256, (b, 3, IMG, IMG), generator=gen, dtype=torch.uint8)
+    rest = {"observation.state": torch.randn(b, t, 30, generator=gen),
+            "action": torch.rand(b, H, 28, generator=gen) * 2 - 1, "next.reward": -torch.rand(b, H, generator=gen)}
+    as_uint8 = {"observation.images.image": frames, "observation.images.goal": goal, **rest}
+    as_float = {"observation.images.image": frames.float() / 255,
+                "observation.images.goal": (goal.float() / 255)[:, None].expand(-1, t, -1, -1, -1), **rest}
+    results = []
+    for batch in (as_uint8, as_float):
+        torch.manual_seed(1)
+        policy = make_policy()
+        policy.config.bf16_autocast = bf16
+        torch.manual_seed(2)  # same DrQ shifts and prior noise for both
+        loss, info = policy.forward(dict(batch))
+        results.append((loss.item(), info))
+    assert results[0] == results[1]
+    assert CPU_CONFIG["bf16_autocast"]  # the CPU config the loop runs is the bf16 case

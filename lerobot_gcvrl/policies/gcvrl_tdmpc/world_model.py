@@ -304,6 +304,9 @@ class TargetModel(nn.Module):
         self.q.load_state_dict(model.q.state_dict())
 
 
+_SCALE_CHUNK = 16  # samples per uint8 -> float pass: a 224 px window of 16 samples is ~60 MB of float32
+
+
 def _replicate_padded(
     frames: Tensor, pad: int, dtype: torch.dtype, channels_last: bool, reuse: Tensor | None = None
 ) -> tuple[Tensor, Tensor]:
@@ -318,7 +321,12 @@ def _replicate_padded(
     else:
         buf = torch.empty(shape, dtype=dtype, device=frames.device)
     out = buf.permute(0, 3, 4, 1, 2) if channels_last else buf
-    out[..., pad : pad + h, pad : pad + w].copy_(frames)
+    if frames.dtype == torch.uint8:  # pixels as stored: scale as float32 x / 255 (the numbers of a float batch), in
+        for i in range(0, b, _SCALE_CHUNK):  # chunks, so no float32 copy of the whole window ever exists
+            out[i : i + _SCALE_CHUNK, ..., pad : pad + h, pad : pad + w].copy_(
+                frames[i : i + _SCALE_CHUNK].to(torch.float32).div_(255.0))
+    else:
+        out[..., pad : pad + h, pad : pad + w].copy_(frames)
     if pad > 0:  # edge rows (interior columns), then edge columns (all rows, so corners are right)
         out[..., :pad, pad : pad + w].copy_(out[..., pad : pad + 1, pad : pad + w].expand(b, t, c, pad, w))
         out[..., pad + h :, pad : pad + w].copy_(out[..., pad + h - 1 : pad + h, pad : pad + w].expand(b, t, c, pad, w))
@@ -357,16 +365,18 @@ def shifted_stacks(
     """Frame stacks straight from a window, each randomly shifted (pad 0: no augmentation).
 
     frames (B, T, C, h, w) -> (B, n, frame_stack*C (+ C_goal), h, w): stack j = frames j .. j+fs-1 (oldest first),
-    plus goal[:, j+fs-1] if given; each (sample, stack) gets its own shift (DrQ replicate-pad + crop).
+    plus goal[:, j+fs-1] if given (goal (B, 1, C, h, w): the same goal for every stack); each (sample, stack) gets its
+    own shift (DrQ replicate-pad + crop). uint8 frames are scaled to [0, 1] on the way (float32 if no dtype).
     The result is a (B, n) view of a step-major (n, B, ...) buffer, so stacks[:, 1:] flattens to (n-1)*B images
     without a copy; with channels_last each image is NHWC (what oneDNN's fast bf16 convs want), and `dtype` casts
-    on the way. One padded copy + one crop copy per call; `workspace` (a dict the caller keeps) holds the padded
-    copies between calls so their memory is not faulted in afresh each time.
+    on the way. uint8 windows on CPU go through the C++ pixel kernel (pixel_kernel.py, one pass); otherwise one padded
+    copy + one crop copy per input, with `workspace` (a dict the caller keeps) holding the padded copies between calls
+    so their memory is not faulted in afresh each time. Both paths give the same numbers.
     """
     b, t, c, h, w = frames.shape
     n = t - frame_stack + 1 if n_stacks is None else n_stacks
     frames = frames[:, : n + frame_stack - 1]  # don't pad frames no stack uses (e.g. the BC phase's n = 1)
-    dtype = frames.dtype if dtype is None else dtype
+    dtype = (torch.float32 if frames.dtype == torch.uint8 else frames.dtype) if dtype is None else dtype
     dev = frames.device
     if pad > 0:  # same draws, same order as a (B*n, 2) randint: (row, col) shift of each (sample, stack)
         shift = torch.randint(-pad, pad + 1, (b * n, 2), device=dev).view(b, n, 2).transpose(0, 1) + pad
@@ -375,18 +385,38 @@ def shifted_stacks(
         top = left = torch.zeros(n * b, dtype=torch.long, device=dev)
     step = torch.arange(n, device=dev).repeat_interleave(b)  # step-major order of the crops
     sample = torch.arange(b, device=dev).repeat(n)
+    one_goal = goal is not None and goal.shape[1] == 1  # one goal per sample (the buffer's), else one per frame
+    goal_frame = None if goal is None else step * 0 if one_goal else step + frame_stack - 1
+    kernel = _pixel_kernel(frames, goal, dtype, channels_last)
+    if kernel is not None:  # the same crops in one C++ pass (pixel_kernel.py)
+        empty = torch.empty(0, dtype=torch.uint8)
+        out = kernel.shifted_stacks_uint8(frames.contiguous(), empty if goal is None else goal.contiguous(), sample,
+                                          step, step if goal_frame is None else goal_frame.contiguous(),
+                                          top.contiguous(), left.contiguous(), frame_stack, pad,
+                                          dtype == torch.bfloat16)
+        return out.permute(0, 3, 1, 2).view(n, b, out.shape[3], h, w).transpose(0, 1)
 
-    def crops(name: str, x: Tensor, frame0: int, length: int) -> Tensor:
+    def crops(name: str, x: Tensor, frame: Tensor, length: int) -> Tensor:
         reuse = None if workspace is None else workspace.get(name)
         padded, buf = _replicate_padded(x, pad, dtype, channels_last, reuse)
         if workspace is not None:
             workspace[name] = buf
-        return _crops(padded, sample, step + frame0, top, left, length, h, w, channels_last)
+        return _crops(padded, sample, frame, top, left, length, h, w, channels_last)
 
-    out = crops("frames", frames, 0, frame_stack)  # (n*B, fs*C, h, w), step-major
+    out = crops("frames", frames, step, frame_stack)  # (n*B, fs*C, h, w), step-major
     if goal is not None:
-        out = torch.cat([out, crops("goal", goal, frame_stack - 1, 1)], dim=1)
+        out = torch.cat([out, crops("goal", goal, goal_frame, 1)], dim=1)
     return out.view(n, b, *out.shape[1:]).transpose(0, 1)
+
+
+def _pixel_kernel(frames: Tensor, goal: Tensor | None, dtype: torch.dtype, channels_last: bool):
+    """The compiled kernel where it applies (uint8 CPU windows, NHWC out, bf16 or fp32) and could be built, else None."""
+    if not (channels_last and frames.dtype == torch.uint8 and frames.device.type == "cpu"
+            and dtype in (torch.bfloat16, torch.float32) and (goal is None or goal.dtype == torch.uint8)):
+        return None
+    from lerobot_gcvrl.policies.gcvrl_tdmpc import pixel_kernel
+
+    return pixel_kernel.load()
 
 
 def linear_schedule(schedule: tuple[float, float, float], step: int) -> float:

@@ -1,0 +1,40 @@
+"""The C++ pixel kernel of shifted_stacks (csrc/shifted_stacks.cpp), built on first use with torch's cpp_extension.
+
+Built once per machine and torch version (~40 s with g++ and ninja; cached under $TORCH_EXTENSIONS_DIR, default
+~/.cache/torch_extensions) and then loaded in well under a second. Where it cannot be built (no compiler) or is
+switched off (LEROBOT_GCVRL_PIXEL_KERNEL=0), shifted_stacks runs its PyTorch path, which gives the same numbers.
+"""
+
+from __future__ import annotations
+
+import logging
+import os
+import warnings
+from pathlib import Path
+
+log = logging.getLogger(__name__)
+SOURCE = Path(__file__).parent / "csrc" / "shifted_stacks.cpp"
+_STATE: dict = {}  # "module" once loaded; "failed" with the reason if it could not be
+
+
+def enabled() -> bool:
+    return os.environ.get("LEROBOT_GCVRL_PIXEL_KERNEL", "1").lower() not in ("0", "false", "no", "off")
+
+
+def load():
+    """The compiled module, or None (switched off, or the build failed: warned once, then the PyTorch path)."""
+    if not enabled() or "failed" in _STATE:
+        return None
+    if "module" not in _STATE:
+        try:
+            from torch.utils.cpp_extension import load as load_extension
+
+            log.info("loading the C++ pixel kernel (built on first use on a machine, ~40 s)")
+            _STATE["module"] = load_extension("lerobot_gcvrl_shifted_stacks", sources=[str(SOURCE)],
+                                              extra_cflags=["-O3"], verbose=False)
+        except Exception as e:  # no compiler, no ninja, read-only cache: the PyTorch path is exact, only slower
+            _STATE["failed"] = f"{type(e).__name__}: {str(e).strip().splitlines()[-1] if str(e).strip() else ''}"
+            warnings.warn(f"C++ pixel kernel unavailable ({_STATE['failed'][:300]}); using the PyTorch path "
+                          "(same numbers, ~4x slower frame stacking).", RuntimeWarning, stacklevel=2)
+            return None
+    return _STATE["module"]
