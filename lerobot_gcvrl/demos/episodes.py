@@ -1,4 +1,4 @@
-"""One demonstration episode in memory, its per-episode staging file, and writing episodes as a LeRobotDataset.
+"""Demonstration episodes (`envs.rollout.Episode`): their staging file, and writing them as a LeRobotDataset.
 
 Frame t holds the observation before action t, action t, and what stepping gave (`next.reward`, `next.success`,
 `next.done`), plus the sim state the frame was rendered from. An episode of T agent steps has T frames.
@@ -8,7 +8,6 @@ from __future__ import annotations
 
 import json
 import shutil
-from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
@@ -24,52 +23,26 @@ from lerobot_gcvrl.demos.features import (
     STATE_KEY,
     demo_features,
 )
+from lerobot_gcvrl.envs.rollout import Episode
 
 
-@dataclass
-class Episode:
-    images: np.ndarray  # (T, H, W, 3) uint8
-    goal: np.ndarray  # (H, W, 3) uint8, the episode's goal image
-    state: np.ndarray  # (T, state_dim) float32 proprioception
-    action: np.ndarray  # (T, action_dim) float32 in [-1, 1]
-    reward: np.ndarray  # (T,) float32 sparse reward success - 1
-    success: np.ndarray  # (T,) bool, success after each action
-    sim_state: np.ndarray  # (T, sim_state_size) float64
-    info: dict = field(default_factory=dict)  # seed, first_success, wall_time_s, source, ...
+# The staging file's array names (one frame per action, as the dataset stores it) and the Episode fields they hold.
+STAGED_ARRAYS = {"images": "frames", "goal": "goal", "state": "states", "action": "actions", "reward": "sparse_rewards",
+                 "success": "successes", "sim_state": "sim_states"}
 
-    def __len__(self) -> int:
-        return len(self.action)
 
-    @property
-    def first_success(self) -> int | None:
-        """Agent step (1-based) of the first success, None if never."""
-        hits = np.flatnonzero(self.success)
-        return int(hits[0]) + 1 if len(hits) else None
+def save_episode(ep: Episode, path: Path) -> None:
+    """Stage one recorded episode (`Episode.one_per_action` form) with its info."""
+    arrays = {name: getattr(ep, attr) for name, attr in STAGED_ARRAYS.items()}
+    tmp = path.with_name(path.name + ".tmp.npz")
+    np.savez_compressed(tmp, info=np.array(json.dumps(ep.info)), **arrays)
+    tmp.replace(path)  # a crash mid-write never leaves a half episode behind
 
-    @property
-    def successful(self) -> bool:
-        """MoDem's episode success: the task was solved at some step (sticky)."""
-        return bool(self.success.any())
 
-    def summary(self) -> dict:
-        return {
-            **self.info,
-            "length": len(self),
-            "first_success": self.first_success,
-            "success_steps": int(self.success.sum()),
-            "final_success": bool(self.success[-1]),
-        }
-
-    def save(self, path: Path) -> None:
-        arrays = {k: getattr(self, k) for k in ("images", "goal", "state", "action", "reward", "success", "sim_state")}
-        tmp = path.with_name(path.name + ".tmp.npz")
-        np.savez_compressed(tmp, info=np.array(json.dumps(self.info)), **arrays)
-        tmp.replace(path)  # a crash mid-write never leaves a half episode behind
-
-    @classmethod
-    def load(cls, path: Path) -> "Episode":
-        with np.load(path) as z:
-            return cls(**{k: z[k] for k in z.files if k != "info"}, info=json.loads(str(z["info"])))
+def load_episode(path: Path) -> Episode:
+    with np.load(path) as z:
+        info = json.loads(str(z["info"]))
+        return Episode(**{STAGED_ARRAYS[k]: z[k] for k in z.files if k != "info"}, seed=info.get("seed"), info=info)
 
 
 def write_dataset(
@@ -92,8 +65,8 @@ def write_dataset(
     if not episodes:
         raise ValueError("No episodes to write.")
     first = episodes[0]
-    features = demo_features(first.images.shape[1], first.state.shape[1], first.action.shape[1],
-                             first.sim_state.shape[1])
+    features = demo_features(first.frames.shape[1], first.states.shape[1], first.actions.shape[1],
+                             first.sim_states.shape[1])
     root = Path(root)
     tmp_root = root.with_name(root.name + ".writing")
     if tmp_root.exists():
@@ -109,14 +82,14 @@ def write_dataset(
         for t in range(n):
             ds.add_frame(
                 {
-                    IMAGE_KEY: ep.images[t],
+                    IMAGE_KEY: ep.frames[t],
                     GOAL_KEY: ep.goal,
-                    STATE_KEY: ep.state[t].astype(np.float32),
-                    "action": ep.action[t].astype(np.float32),
-                    "next.reward": np.array([ep.reward[t]], np.float32),
-                    "next.success": np.array([bool(ep.success[t])]),
+                    STATE_KEY: ep.states[t].astype(np.float32),
+                    "action": ep.actions[t].astype(np.float32),
+                    "next.reward": np.array([ep.sparse_rewards[t]], np.float32),
+                    "next.success": np.array([bool(ep.successes[t])]),
                     "next.done": np.array([t == n - 1]),
-                    SIM_STATE_KEY: ep.sim_state[t].astype(np.float64),
+                    SIM_STATE_KEY: ep.sim_states[t].astype(np.float64),
                     "task": task_description,
                 }
             )

@@ -30,8 +30,9 @@ from pathlib import Path
 
 import numpy as np
 
-from lerobot_gcvrl.demos.episodes import Episode, write_dataset
+from lerobot_gcvrl.demos.episodes import write_dataset
 from lerobot_gcvrl.demos.features import FPS, default_repo_id
+from lerobot_gcvrl.envs.rollout import Episode
 
 log = logging.getLogger(__name__)
 
@@ -122,10 +123,11 @@ class _Renderer:
         goal = self.env.render_goal_state()
         success = np.array([f["success"] for f in frames[1:]], bool)
         return Episode(
-            images=np.stack([f["image"] for f in frames[:-1]]), goal=goal,
-            state=np.stack([f["state"] for f in frames[:-1]]).astype(np.float32),
-            action=np.clip(np.asarray(actions, np.float32), -1.0, 1.0), reward=success.astype(np.float32) - 1.0,
-            success=success, sim_state=np.stack([f["sim_state"] for f in frames[:-1]]), info=info,
+            frames=np.stack([f["image"] for f in frames[:-1]]), goal=goal,
+            states=np.stack([f["state"] for f in frames[:-1]]).astype(np.float32),
+            actions=np.clip(np.asarray(actions, np.float32), -1.0, 1.0),
+            sparse_rewards=success.astype(np.float32) - 1.0, successes=success,
+            sim_states=np.stack([f["sim_state"] for f in frames[:-1]]), info=info,
         )
 
     def close(self):

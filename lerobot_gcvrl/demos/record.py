@@ -18,10 +18,12 @@ from pathlib import Path
 
 import numpy as np
 
-from lerobot_gcvrl.demos.episodes import Episode, write_dataset
+from lerobot_gcvrl.demos.episodes import load_episode, save_episode, write_dataset
 from lerobot_gcvrl.demos.features import FPS, default_repo_id
+from lerobot_gcvrl.envs.rollout import Episode, Keep, rollout
 
 log = logging.getLogger(__name__)
+RECORD = Keep(frames=True, states=True, sim_states=True)  # a demo frame is re-rendered from its sim state
 
 
 @dataclass
@@ -61,39 +63,36 @@ class RecordConfig:
         return out
 
 
-def run_episode(env, expert, seed: int, abort_on_drop: bool = True, expert_seed: int | None = None) -> Episode:
-    """One full-length expert episode from `env.reset(seed=seed)` (pen: stops early once the pen is dropped unless
-    not `abort_on_drop`). The planner's RNG is seeded with `expert_seed` (default: `seed`)."""
+class _ExpertActor:
+    """The MPPI expert as rollout's actor: its planning copy is reset after each env.reset, with the planner seed."""
+
+    def __init__(self, env, expert, seed: int):
+        self.env, self.expert, self.seed = env, expert, seed
+
+    def reset(self) -> None:
+        self.expert.reset(self.env, seed=self.seed)
+        self.start = {k: round(v, 4) for k, v in self.env.task_progress().items()}  # e.g. the pen's initial axis dot
+
+    def __call__(self, obs: dict) -> np.ndarray:
+        return self.expert.act(self.env)
+
+
+def expert_episode(env, expert, seed: int, abort_on_drop: bool = True, expert_seed: int | None = None) -> Episode:
+    """One full-length expert episode from `env.reset(seed=seed)`, one frame per action (pen: stops early once the
+    pen is dropped unless not `abort_on_drop`). The planner's RNG is seeded with `expert_seed` (default: `seed`)."""
     from lerobot_gcvrl.experts.costs import pen_dropped
 
+    def dropped(e, info) -> bool:  # no planner recovers a dropped pen
+        return abort_on_drop and e.task == "pen" and pen_dropped(e.model, e.data) and not info["success_sticky"]
+
     t0 = time.perf_counter()
-    obs, _ = env.reset(seed=seed)
     expert_seed = seed if expert_seed is None else int(expert_seed)
-    expert.reset(env, seed=expert_seed)
-    goal = env.goal_image.copy()
-    start = {k: round(v, 4) for k, v in env.task_progress().items()}  # e.g. the pen's initial axis dot with the target
-    images, states, actions, rewards, successes, sims = [], [], [], [], [], []
-    aborted = False
-    for _ in range(env.episode_length):
-        images.append(obs["pixels"]["image"])
-        states.append(obs["agent_pos"])
-        sims.append(env.get_sim_state())
-        action = expert.act(env)
-        obs, reward, _, _, info = env.step(action)
-        actions.append(action)
-        rewards.append(reward)
-        successes.append(info["is_success"])
-        if abort_on_drop and env.task == "pen" and pen_dropped(env.model, env.data) and not any(successes):
-            aborted = True
-            break
-    return Episode(
-        images=np.stack(images), goal=goal, state=np.stack(states).astype(np.float32),
-        action=np.stack(actions).astype(np.float32), reward=np.asarray(rewards, np.float32),
-        success=np.asarray(successes, bool), sim_state=np.stack(sims),
-        info={"seed": int(seed), "wall_time_s": round(time.perf_counter() - t0, 1), "aborted": aborted,
-              "source": "mppi_expert", "initial_progress": start,
-              **({"expert_seed": expert_seed} if expert_seed != seed else {})},
-    )
+    actor = _ExpertActor(env, expert, expert_seed)
+    ep = rollout(env, actor, seed, keep=RECORD, stop=dropped).one_per_action()
+    ep.info = {"seed": int(seed), "wall_time_s": round(time.perf_counter() - t0, 1), "aborted": ep.stopped,
+               "source": "mppi_expert", "initial_progress": actor.start,
+               **({"expert_seed": expert_seed} if expert_seed != seed else {})}
+    return ep
 
 
 def _staged(staging: Path) -> dict[int, Path]:
@@ -142,18 +141,18 @@ def record_demos(cfg: RecordConfig) -> Path:
                                    f"{tried} seeds from {cfg.start_seed}; raise --max-attempts or change the expert.")
             if seed not in staged:
                 for k in range(cfg.expert_tries if cfg.consecutive else 1):
-                    ep = run_episode(env, expert, seed, abort_on_drop=not cfg.consecutive,
-                                     expert_seed=seed + 100000 * k)
+                    ep = expert_episode(env, expert, seed, abort_on_drop=not cfg.consecutive,
+                                        expert_seed=seed + 100000 * k)
                     ep.info["expert_try"] = k + 1
-                    if ep.successful:
+                    if ep.success:
                         break
                     log.info("seed %d: try %d failed", seed, k + 1)
                 s = ep.summary()
-                log.info("seed %d: success=%s first=%s (%.0f s)", seed, ep.successful, s["first_success"],
+                log.info("seed %d: success=%s first=%s (%.0f s)", seed, ep.success, s["first_success"],
                          s["wall_time_s"])
-                bar.set_postfix(seed=seed, ok=ep.successful, first=s["first_success"], sec=s["wall_time_s"])
-                if (ep.successful or not cfg.require_success) and not ep.info["aborted"]:
-                    ep.save(cfg.staging_dir / f"seed_{seed:05d}.npz")
+                bar.set_postfix(seed=seed, ok=ep.success, first=s["first_success"], sec=s["wall_time_s"])
+                if (ep.success or not cfg.require_success) and not ep.info["aborted"]:
+                    save_episode(ep, cfg.staging_dir / f"seed_{seed:05d}.npz")
                     successes.append(seed)
                     bar.update(1)
                 else:
@@ -173,13 +172,13 @@ def record_demos(cfg: RecordConfig) -> Path:
                                "non-consecutive recording?); use another --staging-dir.")
     else:
         keep = sorted(successes)[: cfg.num_episodes]
-    episodes = [Episode.load(staged[s]) for s in keep]
+    episodes = [load_episode(staged[s]) for s in keep]
     failed = [json.loads(p.read_text()) for s, p in staged.items() if p.suffix == ".json" and s < max(keep)]
     metadata = {**settings, "fps": FPS, "sim_state_layout": env.sim_state_layout,
                 "task_description": env.task_description, "failed_seeds": [f["seed"] for f in failed]}
     if cfg.consecutive:
         metadata["seeds"] = f"{keep[0]}-{keep[-1]} (consecutive, every episode kept)"
-        metadata["unsuccessful_seeds"] = [e.info["seed"] for e in episodes if not e.successful]
+        metadata["unsuccessful_seeds"] = [e.info["seed"] for e in episodes if not e.success]
     if cfg.notes:
         metadata["notes"] = list(cfg.notes)
     return write_dataset(episodes, cfg.root, cfg.repo_id, env.task_description, metadata, cfg.vcodec)

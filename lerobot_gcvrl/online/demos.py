@@ -8,28 +8,12 @@ online frames are then pixel-identical renderings. Without sim states, the video
 
 from __future__ import annotations
 
-from dataclasses import dataclass
-
 import numpy as np
 import torch
 from tqdm import tqdm
 
+from lerobot_gcvrl.envs.rollout import Episode
 from lerobot_gcvrl.features import GOAL_KEY, IMAGE_KEY, SIM_STATE_KEY, STATE_KEY
-
-
-@dataclass
-class DemoEpisode:
-    frames: np.ndarray  # (T, H, W, 3) uint8: o_0 .. o_{T-1}
-    goal: np.ndarray  # (H, W, 3) uint8
-    states: np.ndarray  # (T, D) float32
-    actions: np.ndarray  # (T, A) float32
-    sparse_rewards: np.ndarray  # (T,) float32
-    successes: np.ndarray  # (T,) bool
-    # (T,) the env's corrected dense reward of each transition, replayed from the sim states (oracle diagnostic).
-    oracle_rewards: np.ndarray | None = None
-
-    def __len__(self) -> int:
-        return len(self.actions)
 
 
 def _resize(frames: torch.Tensor, size: int) -> np.ndarray:
@@ -41,8 +25,9 @@ def _resize(frames: torch.Tensor, size: int) -> np.ndarray:
 
 
 def load_demo_episodes(dataset, env=None, max_episodes: int | None = None,
-                       oracle_rewards: bool = False) -> list[DemoEpisode]:
-    """Episodes of a LeRobotDataset (uint8 items) in `env`'s view when sim states are stored, else resized videos.
+                       oracle_rewards: bool = False) -> list[Episode]:
+    """Episodes of a LeRobotDataset (uint8 items) in `env`'s view when sim states are stored, else resized videos;
+    one frame per action (o_0 .. o_{T-1}), as the dataset stores them.
 
     `env`: a GoalImageAdroitEnv with the learner's task, camera and image size (required for re-rendering).
     `oracle_rewards`: also replay each stored (state, action) in the env for its corrected dense reward (the
@@ -79,7 +64,8 @@ def load_demo_episodes(dataset, env=None, max_episodes: int | None = None,
             items = [dataset[int(i)] for i in rows]
             frames = _resize(torch.stack([it[IMAGE_KEY] for it in items]), _size(env, items))
             goal = _resize(items[0][GOAL_KEY][None], frames.shape[1])[0]
-        out.append(DemoEpisode(frames, goal, states, actions, rewards, success, oracle))
+        out.append(Episode(frames=frames, goal=goal, actions=actions, sparse_rewards=rewards, successes=success,
+                           states=states, oracle_rewards=oracle))
     if not out:
         raise ValueError(f"Dataset {dataset.repo_id} has no episodes.")
     return out

@@ -37,6 +37,7 @@ from lerobot.rl import RLTrainer
 from lerobot.utils.random_utils import set_seed
 from tqdm import tqdm
 
+from lerobot_gcvrl.envs.rollout import Episode, Timer, rollout
 from lerobot_gcvrl.online.algorithm import TDMPCAlgorithm, TDMPCAlgorithmConfig
 from lerobot_gcvrl.online.buffer import SequenceBuffer
 from lerobot_gcvrl.online.checkpoint import load_online_state, resumable_checkpoint, save_online_checkpoint
@@ -45,7 +46,7 @@ from lerobot_gcvrl.online.demos import load_demo_episodes
 from lerobot_gcvrl.online.mixer import BalancedMixer, DemoShareSchedule
 from lerobot_gcvrl.online.plots import plot_learning_curves, write_csv
 from lerobot_gcvrl.online.rewards import LabelledRewards, TransitionRewards
-from lerobot_gcvrl.online.rollout import Episode, PolicyActor, Timer, run_episode
+from lerobot_gcvrl.online.rollout import ONLINE, PolicyActor
 from lerobot_gcvrl.online.rollout import evaluate as evaluate_episodes
 from lerobot_gcvrl.policies.gcvrl_tdmpc.windows import WindowSpec
 from lerobot_gcvrl.validation import check_dataset_matches_env, check_dataset_root, check_policy_matches_env
@@ -312,7 +313,8 @@ def collect_episode(run: Run, act) -> tuple[Episode, LabelledRewards]:
     def on_step():  # the planner's horizon and std schedules follow the agent step
         policy.set_training_step(next(agent_step))
 
-    ep = run_episode(run.env, act, seed=run.cfg.seed * 1_000_003 + state.episodes, timer=run.timer, on_step=on_step)
+    ep = rollout(run.env, act, seed=run.cfg.seed * 1_000_003 + state.episodes, keep=ONLINE, timer=run.timer,
+                 on_step=on_step)
     t0 = time.perf_counter()
     labelled = run.rewards.label(ep.frames, ep.goal, ep.sparse_rewards, ep.oracle_rewards)
     run.timer.add("vip", t0)

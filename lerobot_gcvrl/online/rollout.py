@@ -1,60 +1,21 @@
-"""Episodes in the env: acting through LeRobot's processors, recording frames, evaluating success and videos."""
+"""Online episodes: acting through LeRobot's processors, batched evaluation episodes, success rates and videos."""
 
 from __future__ import annotations
 
 import json
 import time
-from collections import defaultdict
-from dataclasses import dataclass, field
+from dataclasses import replace
 from pathlib import Path
-from typing import Callable
 
 import numpy as np
 import torch
 from lerobot.envs.utils import preprocess_observation
 
-from lerobot_gcvrl.video import side_by_side, write_mp4
+from lerobot_gcvrl.envs.rollout import Episode, EpisodeRecorder, Keep
+from lerobot_gcvrl.video import write_mp4
 
-
-@dataclass
-class Episode:
-    frames: np.ndarray  # (T+1, H, W, 3) uint8: o_0 .. o_T
-    goal: np.ndarray  # (H, W, 3) uint8
-    states: np.ndarray  # (T+1, D) float32
-    actions: np.ndarray  # (T, A) float32
-    sparse_rewards: np.ndarray  # (T,)
-    successes: np.ndarray  # (T,) bool, per step
-    seed: int
-    video: list[np.ndarray] | None = None
-    # For analysis only (never trained on): the simulator's dense reward and task progress (e.g. door_hinge) per step.
-    dense_rewards: np.ndarray | None = None
-    progress: dict[str, np.ndarray] = field(default_factory=dict)
-    # The corrected dense reward (info["oracle_reward"]): what the oracle_dense_reward diagnostic trains on.
-    oracle_rewards: np.ndarray | None = None
-
-    def __len__(self) -> int:
-        return len(self.actions)
-
-    @property
-    def success(self) -> bool:
-        return bool(self.successes.any())
-
-    @property
-    def first_success(self) -> int | None:
-        hits = np.flatnonzero(self.successes)
-        return int(hits[0]) + 1 if len(hits) else None
-
-
-@dataclass
-class Timer:
-    """Seconds spent per part of the loop (env+render, VIP, planning, updates, ...)."""
-
-    seconds: dict[str, float] = field(default_factory=lambda: defaultdict(float))
-
-    def add(self, key: str, t0: float) -> float:
-        now = time.perf_counter()
-        self.seconds[key] += now - t0
-        return now
+# What online episodes and evals keep: frames and states for the buffer, the simulator's diagnostics for the logs.
+ONLINE = Keep(frames=True, states=True, diagnostics=True)
 
 
 def observation_batch(obs: dict) -> dict:
@@ -86,64 +47,13 @@ class PolicyActor:
         return action.detach().cpu().numpy().astype(np.float32)
 
 
-def _video_frame(env) -> np.ndarray:
-    """Video frame: the env's render() (at its render_size) beside the goal image at the same size."""
-    base = env.unwrapped
-    frame = base.render()
-    goal = base.goal_video_frame() if hasattr(base, "goal_video_frame") else base.goal_image
-    return side_by_side(frame, goal)
-
-
-def run_episode(env, act: Callable[[dict], np.ndarray], seed: int, record_video: bool = False,
-                timer: Timer | None = None, on_step: Callable[[], None] | None = None) -> Episode:
-    """One full episode; `act(obs)` gives actions. Timings go to timer["act"] and timer["env"]."""
-    timer = timer or Timer()
-    base = env.unwrapped
-    obs, _ = env.reset(seed=seed)
-    if hasattr(act, "reset"):
-        act.reset()
-    frames, states, actions, rewards, successes = [obs["pixels"]["image"]], [obs["agent_pos"]], [], [], []
-    dense, oracle, progress = [], [], defaultdict(list)
-    progress_keys = tuple(base.task_progress()) if hasattr(base, "task_progress") else ()
-    goal = obs["pixels"]["goal"]
-    video = [_video_frame(env)] if record_video else None
-    done = False
-    while not done:
-        t0 = time.perf_counter()
-        if on_step is not None:
-            on_step()
-        action = act(obs)
-        t0 = timer.add("act", t0)
-        obs, reward, terminated, truncated, info = env.step(action)
-        timer.add("env", t0)
-        frames.append(obs["pixels"]["image"])
-        states.append(obs["agent_pos"])
-        actions.append(action)
-        rewards.append(reward)
-        successes.append(bool(info["is_success"]))
-        dense.append(float(info.get("dense_reward", np.nan)))
-        oracle.append(float(info.get("oracle_reward", np.nan)))
-        for key in progress_keys:
-            progress[key].append(float(info[key]))
-        if record_video:
-            video.append(_video_frame(env))
-        done = terminated or truncated
-    return Episode(np.stack(frames), goal, np.stack(states), np.stack(actions).astype(np.float32),
-                   np.asarray(rewards, np.float32), np.asarray(successes), seed, video,
-                   np.asarray(dense, np.float32), {k: np.asarray(v, np.float32) for k, v in progress.items()},
-                   np.asarray(oracle, np.float32))
-
-
 def run_episodes(envs: list, actor: PolicyActor, seeds: list[int], n_videos: int = 0) -> list[Episode]:
     """len(envs) episodes in lockstep, one policy call per step for all of them (the planner's batch dimension);
     the first n_videos record videos. An env whose episode ended keeps its last observation (its actions unused)."""
     actor.reset()
     obs = [env.reset(seed=s)[0] for env, s in zip(envs, seeds)]
-    progress_keys = [tuple(env.unwrapped.task_progress()) if hasattr(env.unwrapped, "task_progress") else ()
-                     for env in envs]
-    rec = [dict(frames=[o["pixels"]["image"]], states=[o["agent_pos"]], actions=[], rewards=[], successes=[],
-                dense=[], progress=defaultdict(list), video=[_video_frame(env)] if i < n_videos else None)
-           for i, (env, o) in enumerate(zip(envs, obs))]
+    recs = [EpisodeRecorder(env, o, s, replace(ONLINE, video=i < n_videos))
+            for i, (env, o, s) in enumerate(zip(envs, obs, seeds))]
     done = [False] * len(envs)
     while not all(done):
         actions = actor.act_batch(obs)
@@ -151,23 +61,9 @@ def run_episodes(envs: list, actor: PolicyActor, seeds: list[int], n_videos: int
             if done[i]:
                 continue
             obs[i], reward, terminated, truncated, info = env.step(actions[i])
-            r = rec[i]
-            r["frames"].append(obs[i]["pixels"]["image"])
-            r["states"].append(obs[i]["agent_pos"])
-            r["actions"].append(actions[i])
-            r["rewards"].append(reward)
-            r["successes"].append(bool(info["is_success"]))
-            r["dense"].append(float(info.get("dense_reward", np.nan)))
-            for key in progress_keys[i]:
-                r["progress"][key].append(float(info[key]))
-            if r["video"] is not None:
-                r["video"].append(_video_frame(env))
+            recs[i].step(actions[i], obs[i], reward, info)
             done[i] = terminated or truncated
-    return [Episode(np.stack(r["frames"]), o["pixels"]["goal"], np.stack(r["states"]),
-                    np.stack(r["actions"]).astype(np.float32), np.asarray(r["rewards"], np.float32),
-                    np.asarray(r["successes"]), s, r["video"], np.asarray(r["dense"], np.float32),
-                    {k: np.asarray(v, np.float32) for k, v in r["progress"].items()})
-            for r, o, s in zip(rec, obs, seeds)]
+    return [r.episode() for r in recs]
 
 
 def evaluate(env, actor: PolicyActor, n_episodes: int, seed: int, out_dir: Path | None = None,

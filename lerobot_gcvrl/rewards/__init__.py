@@ -2,7 +2,7 @@
 -||phi(s) - phi(g)||, in-domain VIP training (Eq. 3) and reward-quality measures."""
 
 from lerobot_gcvrl.rewards.preprocessing import preprocess
-from lerobot_gcvrl.rewards.reward_quality import Episode, evaluate_reward_quality, spearman_rho, value_order_rho
+from lerobot_gcvrl.rewards.reward_quality import Clip, evaluate_reward_quality, spearman_rho, value_order_rho
 from lerobot_gcvrl.rewards.vip_model import (
     OFFICIAL_CONFIG_URL,
     OFFICIAL_MODEL_URL,
@@ -27,7 +27,7 @@ from lerobot_gcvrl.rewards.vip_reward import (
 from lerobot_gcvrl.rewards.vip_training import VIPTrainingConfig, train_vip, vip_loss
 
 __all__ = [
-    "OFFICIAL_CONFIG_URL", "OFFICIAL_MODEL_URL", "Episode", "RelabelResult", "VIPEncoder", "VIPEncoderConfig", "VIPEnsemble",
+    "OFFICIAL_CONFIG_URL", "OFFICIAL_MODEL_URL", "Clip", "RelabelResult", "VIPEncoder", "VIPEncoderConfig", "VIPEnsemble",
     "VIPReward", "VIPRewardConfig", "VIPTrainingConfig", "make_vip_reward", "VIPWeightsUnavailableError", "evaluate_reward_quality", "load_vip_encoder",
     "preprocess", "relabel_dataset", "rewards_from_values", "save_official_format", "save_vip_encoder", "save_vip_ensemble",
     "spearman_rho", "train_vip", "value_order_rho", "vip_loss", "vip_value",

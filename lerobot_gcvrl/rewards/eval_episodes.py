@@ -1,10 +1,10 @@
-"""Episodes for training and judging VIP rewards: from demo datasets, or made with the real env when none exist.
+"""Clips for training and judging VIP rewards: from demo datasets, or made with the real env when none exist.
 
 - `dataset_episodes`: every episode of a LeRobotDataset (frames, its goal image, per-frame `next.success`);
 - `interpolated_door_episode`: a goal-reaching door episode rendered by interpolating the simulator state from
   the episode's reset state towards its goal state: the hand reaches out (random joint targets), the latch turns,
   the door swings open (hinge to a random final angle past the success angle), with small joint jitter;
-- `random_policy_episode`: uniform random actions from reset (the door stays shut).
+- `random_policy_episode`: uniform random actions from reset (the door stays shut), an `envs.rollout.rollout`.
 All frames are uint8 HxWx3 renders of the env's camera; the goal image is the env's own goal image.
 """
 
@@ -13,8 +13,9 @@ from __future__ import annotations
 import mujoco
 import numpy as np
 
+from lerobot_gcvrl.envs.rollout import Keep, rollout
 from lerobot_gcvrl.envs.tasks import qpos_address
-from lerobot_gcvrl.rewards.reward_quality import Episode
+from lerobot_gcvrl.rewards.reward_quality import Clip
 
 
 def _smoothstep(t: np.ndarray, t0: float, t1: float) -> np.ndarray:
@@ -22,7 +23,7 @@ def _smoothstep(t: np.ndarray, t0: float, t1: float) -> np.ndarray:
     return x * x * (3 - 2 * x)
 
 
-def interpolated_door_episode(env, seed: int, length: int | None = None) -> Episode:
+def interpolated_door_episode(env, seed: int, length: int | None = None) -> Clip:
     """A successful door episode made by state interpolation (see module docstring); env: GoalImageAdroitEnv(door)."""
     from lerobot_gcvrl.envs.camera import OffscreenCamera
 
@@ -65,19 +66,18 @@ def interpolated_door_episode(env, seed: int, length: int | None = None) -> Epis
             success.append(env.task_progress()["door_hinge"] >= 1.0)
     finally:
         camera.close()
-    return Episode(np.stack(frames), goal, np.array(success), source=f"interp-door-seed{seed}")
+    return Clip(np.stack(frames), goal, np.array(success), source=f"interp-door-seed{seed}")
 
 
-def random_policy_episode(env, seed: int, length: int | None = None) -> Episode:
-    """Uniform random actions from reset; success per frame from the env's info."""
-    obs, _ = env.reset(seed=seed)
+def random_policy_episode(env, seed: int, length: int | None = None) -> Clip:
+    """Uniform random actions from reset, `length` frames; success per frame from the env's info (none at reset)."""
     rng = np.random.default_rng(seed)
-    frames, success = [obs["pixels"]["image"]], [False]
-    for _ in range((length or env.episode_length) - 1):
-        obs, _, _, _, info = env.step(rng.uniform(-1.0, 1.0, env.action_space.shape).astype(np.float32))
-        frames.append(obs["pixels"]["image"])
-        success.append(bool(info["is_success"]))
-    return Episode(np.stack(frames), env.goal_image.copy(), np.array(success), source=f"random-{env.task}-seed{seed}")
+
+    def act(obs):
+        return rng.uniform(-1.0, 1.0, env.action_space.shape).astype(np.float32)
+
+    ep = rollout(env, act, seed, keep=Keep(frames=True, states=False), max_steps=(length or env.episode_length) - 1)
+    return Clip(ep.frames, ep.goal, np.concatenate([[False], ep.successes]), source=f"random-{env.task}-seed{seed}")
 
 
 def dataset_episodes(
@@ -86,7 +86,7 @@ def dataset_episodes(
     image_key: str = "observation.images.image",
     goal_key: str = "observation.images.goal",
     success_key: str = "next.success",
-) -> list[Episode]:
+) -> list[Clip]:
     """Episodes of a LeRobotDataset as uint8 NHWC frames with their first goal frame and per-frame success."""
     from lerobot_gcvrl.rewards.vip_reward import episode_frames
 
@@ -98,5 +98,5 @@ def dataset_episodes(
         frames = episode_frames(dataset, ep, image_key).permute(0, 2, 3, 1).numpy()
         goal = episode_frames(dataset, ep, goal_key)[0].permute(1, 2, 0).numpy()
         success = None if succ_col is None else succ_col[ep_col == ep]
-        out.append(Episode(np.ascontiguousarray(frames), np.ascontiguousarray(goal), success, source=f"{dataset.repo_id}-ep{ep}"))
+        out.append(Clip(np.ascontiguousarray(frames), np.ascontiguousarray(goal), success, source=f"{dataset.repo_id}-ep{ep}"))
     return out

@@ -31,6 +31,8 @@ from pathlib import Path
 
 import numpy as np
 
+from lerobot_gcvrl.envs.rollout import Keep, rollout
+
 log = logging.getLogger(__name__)
 
 HELDOUT_SEED0 = 5000
@@ -125,25 +127,20 @@ def env_goal_image(env, seed: int) -> np.ndarray:
 
 
 # ----------------------------------------------------------------------------------------------- recording
-def rollout(env, seed: int, actor, kind: str, info: dict | None = None) -> HeldoutEpisode:
-    """One full-length episode from env.reset(seed); actor(env, t) -> action in [-1, 1]."""
-    _, first = env.reset(seed=seed)
-    q, m = _snapshot(env)
-    qpos, mocap, success = [q], [m], [False]
-    progress = [true_progress(env.task, env.task_progress())]
-    actions = []
-    for t in range(env.episode_length):
-        a = np.clip(np.asarray(actor(env, t), np.float32), -1.0, 1.0)
-        _, _, _, _, inf = env.step(a)
-        q, m = _snapshot(env)
-        qpos.append(q)
-        mocap.append(m)
-        actions.append(a)
-        success.append(bool(inf["is_success"]))
-        progress.append(true_progress(env.task, env.task_progress()))
-    return HeldoutEpisode(env.task, kind, int(seed), np.stack(qpos), np.stack(mocap), _fields(env),
-                          np.stack(actions).astype(np.float32), np.asarray(success, bool),
-                          np.asarray(progress, np.float64), dict(info or {}))
+def heldout_episode(env, seed: int, actor, kind: str, info: dict | None = None) -> HeldoutEpisode:
+    """One full-length episode from env.reset(seed) kept as stored states; actor(env, t) -> action in [-1, 1]."""
+    steps = iter(range(env.episode_length))
+
+    def act(obs):
+        return np.clip(np.asarray(actor(env, next(steps)), np.float32), -1.0, 1.0)
+
+    def state(e):  # what re-rendering and the benchmark read
+        return (*_snapshot(e), true_progress(e.task, e.task_progress()))
+
+    ep = rollout(env, act, seed, keep=Keep(frames=False, states=False, extra=state))
+    qpos, mocap, progress = zip(*ep.extra)
+    return HeldoutEpisode(env.task, kind, int(seed), np.stack(qpos), np.stack(mocap), _fields(env), ep.actions,
+                          np.concatenate([[False], ep.successes]), np.asarray(progress, np.float64), dict(info or {}))
 
 
 def expert_episode(env, seed: int) -> HeldoutEpisode:
@@ -152,12 +149,12 @@ def expert_episode(env, seed: int) -> HeldoutEpisode:
     expert = MPPIExpert(env.task, MPPIConfig.for_task(env.task))
 
     def actor(e, t):
-        if t == 0:  # after rollout's env.reset: the planning copy must carry this episode's randomisation
+        if t == 0:  # after the rollout's env.reset: the planning copy must carry this episode's randomisation
             expert.reset(e, seed=seed)
         return expert.act(e)
 
     t0 = time.perf_counter()
-    ep = rollout(env, seed, actor, "expert")
+    ep = heldout_episode(env, seed, actor, "expert")
     ep.info["wall_time_s"] = round(time.perf_counter() - t0, 1)
     return ep
 
@@ -179,8 +176,8 @@ def partial_episode(env, expert: HeldoutEpisode, then: str) -> HeldoutEpisode:
     stream = {"random": 2, "zero": 3}[then]
     k = interrupt_step(expert, np.random.default_rng([expert.seed, stream]))
     after = random_actor(env, expert.seed * 7 + stream) if then == "random" else (lambda e, t: np.zeros(e.action_space.shape))
-    ep = rollout(env, expert.seed, lambda e, t: expert.actions[t] if t < k else after(e, t), f"partial_{then}",
-                 {"interrupted_at": k})
+    ep = heldout_episode(env, expert.seed, lambda e, t: expert.actions[t] if t < k else after(e, t), f"partial_{then}",
+                         {"interrupted_at": k})
     replay_ok = bool(np.array_equal(ep.qpos[: k + 1], expert.qpos[: k + 1]))
     if not replay_ok:
         log.warning("%s seed %d: the replayed expert prefix differs from the recorded one.", env.task, expert.seed)
@@ -238,8 +235,11 @@ def train_bc(obs: np.ndarray, actions: np.ndarray, seed: int = 0, steps: int = 3
 
 def bc_episode(env, seed: int, policy, noise_std: float = 0.1) -> HeldoutEpisode:
     rng = np.random.default_rng([seed, 4])
-    return rollout(env, seed, lambda e, t: policy(e.sim._get_obs().astype(np.float32)) + rng.normal(0, noise_std, e.action_space.shape),
-                   "bc", {"noise_std": noise_std})
+
+    def actor(e, t):
+        return policy(e.sim._get_obs().astype(np.float32)) + rng.normal(0, noise_std, e.action_space.shape)
+
+    return heldout_episode(env, seed, actor, "bc", {"noise_std": noise_std})
 
 
 # ----------------------------------------------------------------------------------------------- storage
@@ -319,7 +319,7 @@ def make_heldout(task: str, seeds: list[int], staging: str | Path, dataset_root:
                             log.info("%s BC trained on %d demo frames (final loss %.4f)", task, len(obs), policy.final_loss)
                         ep = bc_episode(env, seed, policy)
                     elif kind == "random":
-                        ep = rollout(env, seed, random_actor(env, seed), "random")
+                        ep = heldout_episode(env, seed, random_actor(env, seed), "random")
                     elif kind in ("partial_random", "partial_zero"):
                         ep = partial_episode(env, expert, kind.split("_")[1])
                     else:

@@ -22,7 +22,7 @@ import mujoco
 import numpy as np
 
 from lerobot_gcvrl.envs.tasks import qpos_address
-from lerobot_gcvrl.rewards.reward_quality import Episode
+from lerobot_gcvrl.rewards.reward_quality import Clip
 
 PEN_ROT = ("OBJRx", "OBJRy", "OBJRz")  # the pen's orientation joints: its progress (all else is drawn from demos)
 
@@ -145,7 +145,7 @@ def object_progress_qpos(env, poses: np.ndarray, seed: int, length: int | None =
 
 
 def object_progress_episode(env, poses: np.ndarray, seed: int, length: int | None = None, redraw: float = 0.5,
-                            max_start: float = 0.6) -> Episode:
+                            max_start: float = 0.6) -> Clip:
     """One object-progress video (see the module docstring and `object_progress_qpos`), rendered by the env's
     camera at its image size, with the episode's goal image and per-frame success."""
     from lerobot_gcvrl.envs.tasks import SUCCESS_THRESHOLDS
@@ -165,4 +165,4 @@ def object_progress_episode(env, poses: np.ndarray, seed: int, length: int | Non
             success.append(env.spec_task.success(env.task_progress(), thresholds))
     finally:
         env.set_sim_state(saved)
-    return Episode(np.stack(frames), goal, np.array(success), source=f"object-progress-{env.task}-seed{seed}")
+    return Clip(np.stack(frames), goal, np.array(success), source=f"object-progress-{env.task}-seed{seed}")

@@ -50,8 +50,9 @@ def value_order_rho(values: np.ndarray) -> float:
 
 
 @dataclass
-class Episode:
-    """One evaluation episode: uint8 frames (T, H, W, 3), its goal image (H, W, 3), per-frame success (T,)."""
+class Clip:
+    """What a reward is judged on: uint8 frames (T, H, W, 3), their goal image (H, W, 3), per-frame success (T,).
+    Made from dataset episodes, env rollouts (`envs.rollout.Episode`) or rendered states (`eval_episodes`)."""
 
     frames: np.ndarray
     goal: np.ndarray
@@ -81,7 +82,7 @@ class RewardQuality:
 
 
 def evaluate_reward_quality(
-    reward: VIPReward, successful: list[Episode], random_policy: list[Episode]
+    reward: VIPReward, successful: list[Clip], random_policy: list[Clip]
 ) -> RewardQuality:
     """rho along successful episodes and the success-vs-random value gap for one reward model."""
     if not successful:

@@ -9,33 +9,25 @@ import argparse
 import json
 from pathlib import Path
 
-import numpy as np
 from tqdm import tqdm
 
 import lerobot_gcvrl  # noqa: F401  (headless GL backend before mujoco)
 from lerobot_gcvrl.envs.adroit import GoalImageAdroitEnv
-from lerobot_gcvrl.video import side_by_side, write_mp4, write_png
+from lerobot_gcvrl.envs.rollout import Keep, rollout
+from lerobot_gcvrl.video import write_mp4, write_png
 
 
 def render_random_episode(task: str, out_dir: Path, seed: int, image_size: int, camera: str) -> dict:
     env = GoalImageAdroitEnv(task=task, image_size=image_size, camera=camera)
-    obs, _ = env.reset(seed=seed)
-    env.action_space.seed(seed)
-    goal = obs["pixels"]["goal"]
-    frames = [side_by_side(obs["pixels"]["image"], goal)]
-    ret, success = 0.0, False
-    for _ in tqdm(range(env.episode_length), desc=f"{task} (random policy)", leave=False):
-        obs, reward, _, truncated, info = env.step(env.action_space.sample())
-        frames.append(side_by_side(obs["pixels"]["image"], goal))
-        ret += reward
-        success = info["success_sticky"]
-        if truncated:
-            break
-    video = write_mp4(out_dir / f"{task}_random_episode.mp4", frames, fps=env.metadata["render_fps"])
-    png = write_png(out_dir / f"{task}_goal.png", goal)
+    env.action_space.seed(seed)  # its own RNG: env.reset(seed) does not touch it
+    with tqdm(total=env.episode_length, desc=f"{task} (random policy)", leave=False) as bar:
+        ep = rollout(env, lambda obs: env.action_space.sample(), seed,
+                     keep=Keep(frames=False, states=False, video=True), on_step=bar.update)
+    video = write_mp4(out_dir / f"{task}_random_episode.mp4", ep.video, fps=env.metadata["render_fps"])
+    png = write_png(out_dir / f"{task}_goal.png", ep.goal)
     env.close()
-    return {"task": task, "seed": seed, "steps": len(frames) - 1, "return": ret, "success": bool(success),
-            "video": str(video), "goal_png": str(png)}
+    return {"task": task, "seed": seed, "steps": len(ep), "return": float(ep.sparse_rewards.sum()),
+            "success": ep.success, "video": str(video), "goal_png": str(png)}
 
 
 def main(argv: list[str] | None = None) -> None:

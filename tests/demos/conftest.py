@@ -15,18 +15,18 @@ os.environ.setdefault("OMP_NUM_THREADS", "1")
 
 
 def synthetic_episode(n: int = 6, size: int = 32, seed: int = 0):
-    from lerobot_gcvrl.demos.episodes import Episode
+    from lerobot_gcvrl.envs.rollout import Episode
 
     rng = np.random.default_rng(seed)
     success = np.arange(n) >= n // 2
     return Episode(
-        images=rng.integers(0, 255, (n, size, size, 3), dtype=np.uint8),
+        frames=rng.integers(0, 255, (n, size, size, 3), dtype=np.uint8),
         goal=rng.integers(0, 255, (size, size, 3), dtype=np.uint8),
-        state=rng.normal(size=(n, 4)).astype(np.float32),
-        action=rng.uniform(-1, 1, (n, 2)).astype(np.float32),
-        reward=success.astype(np.float32) - 1.0,
-        success=success,
-        sim_state=rng.normal(size=(n, 5)),
+        states=rng.normal(size=(n, 4)).astype(np.float32),
+        actions=rng.uniform(-1, 1, (n, 2)).astype(np.float32),
+        sparse_rewards=success.astype(np.float32) - 1.0,
+        successes=success,
+        sim_states=rng.normal(size=(n, 5)),
         info={"seed": seed, "source": "synthetic"},
     )
 

@@ -47,7 +47,7 @@ def test_card_measures_the_written_dataset(tiny_dataset, tmp_path):
     for seed, s in enumerate(stats):  # the fixture's episodes, seeds 0 and 1
         ep = synthetic_episode(seed=seed)
         assert s["length"] == len(ep) and s["first_success"] == ep.first_success == 4
-        assert s["action_smoothness"] == pytest.approx(np.abs(np.diff(ep.action, axis=0)).mean(), rel=1e-6)
+        assert s["action_smoothness"] == pytest.approx(np.abs(np.diff(ep.actions, axis=0)).mean(), rel=1e-6)
     refresh_card(root)
     card = (root / "README.md").read_text()
     assert "mean abs action change |" in card and "## What the demos are like" in card

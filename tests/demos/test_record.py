@@ -88,7 +88,7 @@ def test_resume_skips_staged_episodes(recorded, monkeypatch):
     def boom(*a, **k):
         raise AssertionError("a staged episode was recorded again")
 
-    monkeypatch.setattr(record_mod, "run_episode", boom)
+    monkeypatch.setattr(record_mod, "expert_episode", boom)
     root = record_demos(cfg)  # everything is staged: only the dataset is rewritten
     assert (root / "meta" / "info.json").is_file()
     bad = RecordConfig(**{**cfg.__dict__, "expert": {"num_samples": 8, "horizon": 2}})

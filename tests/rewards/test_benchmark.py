@@ -24,12 +24,12 @@ from lerobot_gcvrl.rewards.heldout import (
     HeldoutEpisode,
     _fields,
     _snapshot,
+    heldout_episode,
     interrupt_step,
     load_episodes,
     partial_episode,
     random_actor,
     render_episode,
-    rollout,
     save_episodes,
     true_progress,
 )
@@ -81,9 +81,9 @@ def door():
         seen.append(e._frame.copy())
         return random_actor(e, 5000)(e, t)
 
-    rand = rollout(env, 5000, actor, "random")
+    rand = heldout_episode(env, 5000, actor, "random")
     seen.append(env._frame.copy())
-    zero = rollout(env, 5000, lambda e, t: np.zeros(e.action_space.shape), "random")
+    zero = heldout_episode(env, 5000, lambda e, t: np.zeros(e.action_space.shape), "random")
     opening = opening_door_episode(env, 5000)
     yield env, [opening, rand, zero], np.stack(seen)
     env.close()

@@ -2,7 +2,7 @@ import numpy as np
 import pytest
 
 from lerobot_gcvrl.rewards.reward_quality import (
-    Episode,
+    Clip,
     evaluate_reward_quality,
     format_table,
     plot_value_curves,
@@ -37,8 +37,8 @@ def test_spearman_matches_pearson_of_ranks_and_known_values():
 
 def test_quality_of_a_reward_that_tracks_progress(tmp_path):
     goal = np.full((16, 16, 3), 255, np.uint8)
-    successful = [Episode(_grey([0, 60, 120, 200, 250]), goal, np.array([0, 0, 0, 1, 1], bool))]
-    random_policy = [Episode(_grey([10, 30, 20, 0]), goal)]
+    successful = [Clip(_grey([0, 60, 120, 200, 250]), goal, np.array([0, 0, 0, 1, 1], bool))]
+    random_policy = [Clip(_grey([10, 30, 20, 0]), goal)]
     q = evaluate_reward_quality(VIPReward(MeanColourEncoder()), successful, random_policy)
     assert q.rho_mean == pytest.approx(1.0)
     assert q.gap > 0 and q.gap_z > 1
@@ -48,4 +48,4 @@ def test_quality_of_a_reward_that_tracks_progress(tmp_path):
     path = plot_value_curves({"a": q.success_curves[0], "b": -q.success_curves[0]}, tmp_path / "v.png", successful[0].success)
     assert path.stat().st_size > 1000
     with pytest.raises(ValueError, match="no success frame"):
-        evaluate_reward_quality(VIPReward(MeanColourEncoder()), [Episode(_grey([0, 1]), goal, np.zeros(2, bool))], [])
+        evaluate_reward_quality(VIPReward(MeanColourEncoder()), [Clip(_grey([0, 1]), goal, np.zeros(2, bool))], [])
