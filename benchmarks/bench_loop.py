@@ -56,6 +56,20 @@ def _update_step(policy, batch):
     return step
 
 
+def _loop_batch(bt):
+    """The batch as the checkout's replay buffer hands it over: uint8 windows with one goal per sample where the
+    checkout stores them so (it has the pixel kernel), float32 in [0, 1] with the goal per frame before."""
+    batch = bt.ours_batch()
+    try:
+        from lerobot_gcvrl.policies.gcvrl_tdmpc import pixel_kernel  # noqa: F401
+    except ImportError:
+        return batch
+    for k in ("observation.images.image", "observation.images.goal"):
+        batch[k] = (batch[k] * 255).round().to(dtype=__import__("torch").uint8)
+    batch["observation.images.goal"] = batch["observation.images.goal"][:, 0].contiguous()
+    return batch
+
+
 def kernels(iters: int) -> dict:
     import torch
 
@@ -72,7 +86,7 @@ def kernels(iters: int) -> dict:
     out = {"matmul_bf16_gflops": rate16 / 1e9}
     pol = bt.ours_policy(bf16_autocast=True, **cpu)
     twin = bt.ours_policy(bf16_autocast=False, **cpu)
-    step = _update_step(pol, bt.ours_batch())
+    step = _update_step(pol, _loop_batch(bt))
     flops = bt.count_flops(bt.update_fn(twin, bt.ours_batch, list(twin.get_optim_params()))[1])
     sec = bt.timed(step, iters, warmup=3)
     out.update(update_s=sec, update_gflop=flops / 1e9, update_floor=flops / rate16 / sec)
