@@ -17,6 +17,18 @@ SOURCE = Path(__file__).parent / "csrc" / "shifted_stacks.cpp"
 _STATE: dict = {}  # "module" once loaded; "failed" with the reason if it could not be
 
 
+def _ninja_on_path() -> None:
+    """cpp_extension runs `ninja` from PATH; the pip package puts it beside the venv's python, which is not on PATH
+    when the venv's python is run without activating the venv (make, CI)."""
+    try:
+        import ninja
+    except ImportError:
+        return
+    path = os.environ.get("PATH", "")
+    if ninja.BIN_DIR not in path.split(os.pathsep):
+        os.environ["PATH"] = os.pathsep.join([ninja.BIN_DIR, path]) if path else ninja.BIN_DIR
+
+
 def enabled() -> bool:
     return os.environ.get("LEROBOT_GCVRL_PIXEL_KERNEL", "1").lower() not in ("0", "false", "no", "off")
 
@@ -29,6 +41,7 @@ def load():
         try:
             from torch.utils.cpp_extension import load as load_extension
 
+            _ninja_on_path()
             log.info("loading the C++ pixel kernel (built on first use on a machine, ~40 s)")
             _STATE["module"] = load_extension("lerobot_gcvrl_shifted_stacks", sources=[str(SOURCE)],
                                               extra_cflags=["-O3"], verbose=False)
