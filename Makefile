@@ -40,6 +40,11 @@ $(VENV)/.installed: pyproject.toml
 	@$(LOGGED) pip "installing Python packages into $(VENV) (pip install -e '.[test]')" bash -c \
 	  'set -e; test -x $(PY) || $(PYTHON312) -m venv $(VENV); $(PY) -m pip install --upgrade pip; \
 	   $(PY) -m pip install -e ".[test]"'
+	@# Not fatal: without a compiler the PyTorch path runs (same numbers, slower frame stacking).
+	@printf 'setup: building the C++ pixel kernel (once per machine) ... '; t0=$$SECONDS; \
+	  if $(PY) -c 'from lerobot_gcvrl.policies.gcvrl_tdmpc import pixel_kernel as k; import sys; sys.exit(k.load() is None)' \
+	    >$(VENV)/setup-kernel.log 2>&1; then echo "done in $$((SECONDS - t0)) s"; \
+	  else echo "FAILED, the PyTorch path will be used (log: $(VENV)/setup-kernel.log)"; fi
 	@touch $@
 
 # Main job. First the shipped door policy (policies/door_d_balanced, configuration (d) trained at CPU scale) on

@@ -52,3 +52,21 @@ def test_kernel_rejects_bad_inputs():
     with pytest.raises(RuntimeError, match="int64"):
         mod.shifted_stacks_uint8(torch.zeros(1, 2, 3, 4, 4, dtype=torch.uint8), torch.empty(0, dtype=torch.uint8),
                                  idx.int(), idx, idx, idx, idx, 1, 0, True)
+
+
+def test_a_stale_build_lock_is_cleared_and_a_fresh_one_kept(tmp_path, monkeypatch):
+    """torch's build lock is waited on forever: one left by a process killed mid-build must not hang later runs."""
+    import os
+    import time
+
+    import torch.utils.cpp_extension as cpp
+
+    monkeypatch.setattr(cpp, "_get_build_directory", lambda name, verbose: str(tmp_path))
+    lock = tmp_path / "lock"
+    lock.write_text("")
+    pixel_kernel._clear_stale_lock("x")
+    assert lock.exists()  # a build may be running right now
+    old = time.time() - 3600
+    os.utime(lock, (old, old))
+    pixel_kernel._clear_stale_lock("x")
+    assert not lock.exists()

@@ -9,11 +9,13 @@ from __future__ import annotations
 
 import logging
 import os
+import time
 import warnings
 from pathlib import Path
 
 log = logging.getLogger(__name__)
 SOURCE = Path(__file__).parent / "csrc" / "shifted_stacks.cpp"
+NAME = "lerobot_gcvrl_shifted_stacks"
 _STATE: dict = {}  # "module" once loaded; "failed" with the reason if it could not be
 
 
@@ -29,6 +31,20 @@ def _ninja_on_path() -> None:
         os.environ["PATH"] = os.pathsep.join([ninja.BIN_DIR, path]) if path else ninja.BIN_DIR
 
 
+def _clear_stale_lock(name: str, max_age_s: float = 600.0) -> None:
+    """cpp_extension guards a build with a lock file and waits for it forever: a process killed mid-build (a sweep
+    job, Ctrl-C) would hang every later one. A build takes < 1 min, so a lock older than max_age_s is stale."""
+    try:
+        from torch.utils.cpp_extension import _get_build_directory
+
+        lock = Path(_get_build_directory(name, verbose=False)) / "lock"
+        if lock.exists() and time.time() - lock.stat().st_mtime > max_age_s:
+            lock.unlink(missing_ok=True)
+            log.warning("removed a stale build lock %s", lock)
+    except Exception:  # private torch API: best effort only
+        pass
+
+
 def enabled() -> bool:
     return os.environ.get("LEROBOT_GCVRL_PIXEL_KERNEL", "1").lower() not in ("0", "false", "no", "off")
 
@@ -42,9 +58,9 @@ def load():
             from torch.utils.cpp_extension import load as load_extension
 
             _ninja_on_path()
+            _clear_stale_lock(NAME)
             log.info("loading the C++ pixel kernel (built on first use on a machine, ~40 s)")
-            _STATE["module"] = load_extension("lerobot_gcvrl_shifted_stacks", sources=[str(SOURCE)],
-                                              extra_cflags=["-O3"], verbose=False)
+            _STATE["module"] = load_extension(NAME, sources=[str(SOURCE)], extra_cflags=["-O3"], verbose=False)
         except Exception as e:  # no compiler, no ninja, read-only cache: the PyTorch path is exact, only slower
             _STATE["failed"] = f"{type(e).__name__}: {str(e).strip().splitlines()[-1] if str(e).strip() else ''}"
             warnings.warn(f"C++ pixel kernel unavailable ({_STATE['failed'][:300]}); using the PyTorch path "
