@@ -4,9 +4,12 @@ For each seed: reset the goal-image pen env (the recording env, at a small image
 the physics), run the true-simulator MPPI expert for the episode's 50 agent steps, and record whether (and when)
 the MoDem success test first holds (pen within 0.075 m of its start, axis dot with the target > 0.95). The target
 angle is the angle between the pen's initial axis and the target axis at reset. An episode stops at its first
-success (success is sticky, as in MoDem) unless --full, and when the pen is dropped.
+success (success is sticky, as in MoDem) unless --full, and when the pen is dropped. With --tries N a failed seed is
+run again on the same target with another planner seed (seed + 100000 k, as `lerobot-gcvrl-record-demos
+--expert-tries`) up to N tries; the row is the first successful try (else the last) and says how many it took.
+The target's azimuth (about the vertical, from the pen's initial axis +x) and elevation are recorded too.
 
-    python benchmarks/bench_pen_expert.py --label before --seeds 100-119 [--expert '{"num_samples": 128}']
+    python benchmarks/bench_pen_expert.py --label before --seeds 100-119 [--expert '{"num_samples": 128}'] [--tries 3]
     python benchmarks/bench_pen_expert.py --plot-only
 
 Results are merged into results/demos/pen_expert.json (one entry per label) and plotted to
@@ -47,12 +50,20 @@ def parse_seeds(text: str) -> list[int]:
     return out
 
 
-def run_seed(env, expert, seed: int, full: bool, trace: bool) -> dict:
+def target_azimuth_elevation(env) -> tuple[float, float]:
+    """The target axis' azimuth about the world z axis (0 = the pen's initial axis, +x) and elevation, in degrees."""
+    top, bottom = (env.data.site_xpos[env.model.site(name).id] for name in ("target_top", "target_bottom"))
+    target = (top - bottom) / np.linalg.norm(top - bottom)
+    return float(np.degrees(np.arctan2(target[1], target[0]))), float(np.degrees(np.arcsin(target[2])))
+
+
+def run_seed(env, expert, seed: int, full: bool, trace: bool, expert_seed: int | None = None) -> dict:
     t0 = time.perf_counter()
     env.reset(seed=seed)
-    expert.reset(env, seed=seed)
+    expert.reset(env, seed=seed if expert_seed is None else expert_seed)
     p0 = env.task_progress()
     angle = float(np.degrees(np.arccos(np.clip(p0["pen_orien"], -1.0, 1.0))))
+    azimuth, elevation = target_azimuth_elevation(env)
     first, best, dropped, steps, success_steps = None, -1.0, False, 0, 0
     rows = []
     for t in range(env.episode_length):
@@ -70,6 +81,7 @@ def run_seed(env, expert, seed: int, full: bool, trace: bool) -> dict:
             dropped = True
             break
     out = {"seed": seed, "initial_dot": round(float(p0["pen_orien"]), 4), "angle_deg": round(angle, 1),
+           "target_azimuth_deg": round(azimuth, 1), "target_elevation_deg": round(elevation, 1),
            "success": first is not None, "first_success": first, "best_dot": round(float(best), 4),
            "final_dot": round(float(info["pen_orien"]), 4), "final_dist": round(float(info["pen_dist"]), 4),
            "dropped": dropped, "steps_run": steps, "wall_time_s": round(time.perf_counter() - t0, 1)}
@@ -81,13 +93,25 @@ def run_seed(env, expert, seed: int, full: bool, trace: bool) -> dict:
     return out
 
 
+def run_tries(env, expert, seed: int, tries: int, full: bool, trace: bool) -> dict:
+    """Up to `tries` episodes on `seed` (planner seeds seed + 100000 k); the first success, else the last try."""
+    wall = 0.0
+    for k in range(tries):
+        r = run_seed(env, expert, seed, full, trace, expert_seed=seed + 100000 * k)
+        wall += r["wall_time_s"]
+        if r["success"]:
+            break
+    return {**r, "tries": k + 1, "wall_time_all_tries_s": round(wall, 1)} if tries > 1 else r
+
+
 def summarise(rows: list[dict]) -> dict:
     by_bin = {}
     for lo, hi in BINS:
         sel = [r for r in rows if lo <= r["angle_deg"] < hi]
         by_bin[f"{lo}-{hi}"] = {"n": len(sel), "success": sum(r["success"] for r in sel)}
     return {"n": len(rows), "success": sum(r["success"] for r in rows), "by_angle_deg": by_bin,
-            "mean_wall_time_s": round(float(np.mean([r["wall_time_s"] for r in rows])), 1) if rows else None}
+            "mean_wall_time_s": round(float(np.mean([r["wall_time_s"] for r in rows])), 1) if rows else None,
+            **({"tries": [r["tries"] for r in rows]} if rows and "tries" in rows[0] else {})}
 
 
 def print_table(label: str, rows: list[dict]) -> None:
@@ -136,6 +160,7 @@ def main() -> None:
     p.add_argument("--seeds", default="100-119")
     p.add_argument("--expert", type=json.loads, default={}, help="MPPIConfig overrides (JSON) on the pen defaults")
     p.add_argument("--full", action="store_true", help="run all 50 steps even after success")
+    p.add_argument("--tries", type=int, default=1, help="planner tries per seed (seed + 100000 k) until success")
     p.add_argument("--trace", action="store_true", help="keep per-step (step, dot, dist)")
     p.add_argument("--out", type=Path, default=OUT / "pen_expert.json")
     p.add_argument("--no-save", action="store_true")
@@ -149,7 +174,7 @@ def main() -> None:
         expert = MPPIExpert("pen", cfg)
         rows = []
         for seed in parse_seeds(a.seeds):
-            r = run_seed(env, expert, seed, a.full, a.trace)
+            r = run_tries(env, expert, seed, a.tries, a.full, a.trace)
             rows.append(r)
             print(json.dumps({k: v for k, v in r.items() if k != "trace"}), flush=True)
             if a.trace:
@@ -158,6 +183,7 @@ def main() -> None:
         print_table(a.label, rows)
         if not a.no_save:
             results[a.label] = {"expert": cfg.to_dict(), "seeds_arg": a.seeds, "full_episodes": a.full,
+                                "tries": a.tries, "date": time.strftime("%Y-%m-%d"),
                                 "machine": f"{platform.processor() or platform.machine()}, shared 2-core CPU",
                                 "summary": summarise(rows), "seeds": rows}
     if not a.no_save or a.plot_only:
