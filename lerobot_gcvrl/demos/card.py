@@ -339,3 +339,19 @@ def refresh_card(root) -> None:
     info = json.loads((root / "meta" / "info.json").read_text())
     repo_id = meta.get("repo_id") or f"lerobot_gcvrl/{root.name}"
     (root / "README.md").write_text(dataset_card(repo_id, meta, info, read_demo_stats(root)))
+
+
+def main(argv: list[str] | None = None) -> None:
+    """`python -m lerobot_gcvrl.demos.card datasets/gcvrl_adroit_*`: rewrite the cards of recorded datasets after
+    card.py changed (no re-recording, no re-encoding)."""
+    import argparse
+
+    p = argparse.ArgumentParser(description=main.__doc__)
+    p.add_argument("roots", nargs="+", type=Path, help="LeRobotDataset root folders made by lerobot-gcvrl-record-demos")
+    for root in p.parse_args(argv).roots:
+        refresh_card(root)
+        print(f"rewrote {root / 'README.md'}")
+
+
+if __name__ == "__main__":
+    main()

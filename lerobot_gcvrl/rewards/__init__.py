@@ -18,8 +18,6 @@ from lerobot_gcvrl.rewards.vip_model import (
 from lerobot_gcvrl.rewards.vip_reward import (
     RelabelResult,
     VIPReward,
-    VIPRewardConfig,
-    make_vip_reward,
     relabel_dataset,
     rewards_from_values,
     vip_value,
@@ -28,7 +26,7 @@ from lerobot_gcvrl.rewards.vip_training import VIPTrainingConfig, train_vip, vip
 
 __all__ = [
     "OFFICIAL_CONFIG_URL", "OFFICIAL_MODEL_URL", "Clip", "RelabelResult", "VIPEncoder", "VIPEncoderConfig", "VIPEnsemble",
-    "VIPReward", "VIPRewardConfig", "VIPTrainingConfig", "make_vip_reward", "VIPWeightsUnavailableError", "evaluate_reward_quality", "load_vip_encoder",
+    "VIPReward", "VIPTrainingConfig", "VIPWeightsUnavailableError", "evaluate_reward_quality", "load_vip_encoder",
     "preprocess", "relabel_dataset", "rewards_from_values", "save_official_format", "save_vip_encoder", "save_vip_ensemble",
     "spearman_rho", "train_vip", "value_order_rho", "vip_loss", "vip_value",
 ]

@@ -35,7 +35,7 @@ def vip_value(embeddings: torch.Tensor, goal_embedding: torch.Tensor) -> torch.T
     return -torch.linalg.vector_norm(embeddings - goal_embedding, dim=-1)
 
 
-def rewards_from_values(values: np.ndarray | torch.Tensor, mode: RewardMode = "delta", scale: float = 1.0):
+def rewards_from_values(values: np.ndarray | torch.Tensor, mode: RewardMode = "value", scale: float = 1.0):
     """Rewards r_0..r_{T-1} of an episode from its values V(s_0; g)..V(s_T; g) (T+1 of them)."""
     if mode not in REWARD_MODES:
         raise ValueError(f"reward mode must be one of {REWARD_MODES}, got {mode!r}.")
@@ -60,7 +60,7 @@ class VIPReward:
     def __init__(
         self,
         encoder: VIPEncoder,
-        mode: RewardMode = "delta",
+        mode: RewardMode = "value",  # the method's reward, r_t = V(s_{t+1}; g) (the online loop's default too)
         scale: float = 1.0,
         batch_size: int = 64,
         layout: Layout = "NHWC",
@@ -115,27 +115,6 @@ class VIPReward:
     def rewards_from_embeddings(self, embeddings: torch.Tensor, goal_embedding: torch.Tensor) -> np.ndarray:
         """Episode rewards from precomputed embeddings of s_0..s_T (a buffer that stores phi(s) calls this)."""
         return rewards_from_values(vip_value(embeddings, goal_embedding).numpy(), self.mode, self.scale).astype(np.float32)
-
-
-@dataclass
-class VIPRewardConfig:
-    # Where phi comes from (any load_vip_encoder source): a local model.pt / in-domain folder, "official",
-    # a hub repo id, or "random50" for a random-init baseline.
-    weights: str = "official"
-    # "delta": r_t = V(s_{t+1}; g) - V(s_t; g) (VIP / TorchRL RL form); "value": r_t = V(s_{t+1}; g).
-    mode: str = "delta"
-    # Multiplies every reward.
-    scale: float = 1.0
-    # Frames per encoder call.
-    batch_size: int = 64
-    device: str = "cpu"
-
-
-def make_vip_reward(config: VIPRewardConfig) -> VIPReward:
-    from lerobot_gcvrl.rewards.vip_model import load_vip_encoder
-
-    encoder = load_vip_encoder(config.weights, device=config.device)
-    return VIPReward(encoder, mode=config.mode, scale=config.scale, batch_size=config.batch_size)
 
 
 # ----------------------------------------------------------------------------------------------- datasets

@@ -15,7 +15,7 @@ from pathlib import Path
 
 import pytest
 import torch
-from conftest import GOAL_KEY, IMAGE_KEY, make_tiny_dataset, tiny_config
+from tests.policies.conftest import GOAL_KEY, IMAGE_KEY, make_tiny_dataset, tiny_config
 
 BIN = Path(sys.executable).parent
 

@@ -8,7 +8,7 @@ import subprocess
 import sys
 from pathlib import Path
 
-from conftest import make_tiny_dataset
+from tests.policies.conftest import make_tiny_dataset
 
 BIN = Path(sys.executable).parent
 ENV_ARGS = ["--env.type=gcvrl_adroit", "--env.task=door", "--env.image_size=32", "--env.episode_length=5"]

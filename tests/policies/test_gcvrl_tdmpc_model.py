@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import pytest
 import torch
-from conftest import ACTION_DIM, GOAL_KEY, IMAGE_KEY, IMG, STATE_DIM, fixed_batches, tiny_config
+from tests.policies.conftest import ACTION_DIM, GOAL_KEY, IMAGE_KEY, IMG, STATE_DIM, fixed_batches, tiny_config
 
 from lerobot_gcvrl.policies.gcvrl_tdmpc.modeling_gcvrl_tdmpc import GCVRLTDMPCPolicy
 from lerobot_gcvrl.policies.gcvrl_tdmpc.world_model import conv_layout
@@ -41,7 +41,6 @@ def test_forward_shapes_and_terms(tiny_dataset_root):
     assert loss.ndim == 0 and torch.isfinite(loss)
     for key in ("consistency", "reward", "value", "pi", "total"):
         assert isinstance(info[key], float) and info[key] == info[key]
-    assert policy.last_priorities.shape == (8,)
     policy.set_phase("bc")
     loss, info = policy.forward(batch)
     assert set(info) == {"bc", "total"}

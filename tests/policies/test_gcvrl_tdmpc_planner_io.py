@@ -3,7 +3,7 @@
 from __future__ import annotations
 
 import torch
-from conftest import ACTION_DIM, GOAL_KEY, IMAGE_KEY, IMG, STATE_DIM, tiny_config
+from tests.policies.conftest import ACTION_DIM, GOAL_KEY, IMAGE_KEY, IMG, STATE_DIM, tiny_config
 
 from lerobot_gcvrl.policies.gcvrl_tdmpc.modeling_gcvrl_tdmpc import GCVRLTDMPCPolicy
 from lerobot_gcvrl.policies.gcvrl_tdmpc.configuration_gcvrl_tdmpc import GCVRLTDMPCConfig

@@ -6,7 +6,7 @@ from __future__ import annotations
 import pytest
 import torch
 import torch.nn.functional as F  # noqa: N812
-from conftest import GOAL_KEY, IMAGE_KEY, IMG, STATE_DIM, tiny_config
+from tests.policies.conftest import GOAL_KEY, IMAGE_KEY, IMG, STATE_DIM, tiny_config
 
 from lerobot_gcvrl.policies.gcvrl_tdmpc.modeling_gcvrl_tdmpc import GCVRLTDMPCPolicy
 from lerobot_gcvrl.policies.gcvrl_tdmpc.planner import plan

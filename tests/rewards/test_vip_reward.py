@@ -124,15 +124,3 @@ def test_relabel_dataset_every_transition(tiny_dataset):
     assert set(res.as_dict()) == set(range(9))
     with pytest.raises(ValueError, match="goal must be"):
         relabel_dataset(ds, reward, goal="first_frame")
-
-
-def test_make_vip_reward_from_config(tmp_path):
-    from lerobot_gcvrl.rewards.vip_model import save_vip_encoder
-    from lerobot_gcvrl.rewards.vip_reward import VIPRewardConfig, make_vip_reward
-
-    torch.manual_seed(0)
-    save_vip_encoder(VIPEncoder(VIPEncoderConfig(size=18, hidden_dim=8, input_size=32, resize_ratio=1.0)), tmp_path / "enc")
-    reward = make_vip_reward(VIPRewardConfig(weights=str(tmp_path / "enc"), mode="value", scale=0.1))
-    frames = np.random.default_rng(0).integers(0, 256, (5, 84, 84, 3)).astype(np.uint8)
-    r = reward.episode_rewards(frames, frames[-1])
-    assert r.shape == (4,) and r[-1] == pytest.approx(0.0, abs=1e-6) and np.all(r[:-1] < 0)

@@ -71,7 +71,7 @@ class GCVRLTDMPCConfig(PreTrainedConfig):
     random_shift_ratio: float = 1 / 21  # DrQ shift pad = int(image_size * ratio): 4 px at 84, 10 px at 224
     tau: float = 0.01  # EMA rate of the target encoder and target Qs
     update_freq: int = 2  # EMA every this many update() calls
-    # The sampler never starts a window in the last n frames of an episode (MoDem gives them PER priority 0).
+    # The sampler never starts a window in the last n frames of an episode (MoDem gives them priority 0 in its PER).
     drop_n_last_frames: int = 5
 
     # --- Optimiser (one Adam over the online model; the policy loss cannot move Q or the encoder) ------------

@@ -2,7 +2,7 @@
 
 Inputs (stacked and augmented by the policy glue):
   obs (B, H+1, C, h, w) randomly shifted frame stacks aug(o_0)..aug(o_H), one shift per sample and step; state (B, H+1, S) or None; actions (B, H, A); rewards (B, H);
-  mask (B, H) with 1 where step t (a_t, r_t, o_{t+1}) is real data; weights (B,) PER importance weights.
+  mask (B, H) with 1 where step t (a_t, r_t, o_{t+1}) is real data.
 Per-sample model loss = sum_t rho^t mask_t (c_coef ||d(z_t,a_t) - h_tgt(aug o_{t+1})||^2_mean
                                             + r_coef (R(z_t,a_t) - r_t)^2 + v_coef sum_i (Q_i(z_t,a_t) - y_t)^2),
   y_t = r_t + gamma min_i Q_tgt_i(z'_{t+1}, pi(z'_{t+1})) with z'_{t+1} = h(aug o_{t+1}) (online encoder, no grad).
@@ -34,9 +34,8 @@ def tdmpc_loss(
     rewards: Tensor,
     mask: Tensor,
     cfg,
-    weights: Tensor | None = None,
-) -> tuple[Tensor, dict[str, Tensor], Tensor]:
-    """Returns (loss to backprop, dict of detached terms, per-sample priorities (B,) = sum_t rho^t |TD error|)."""
+) -> tuple[Tensor, dict[str, Tensor]]:
+    """Returns (loss to backprop, dict of detached terms). Windows are sampled uniformly (no prioritized replay)."""
     b, horizon = actions.shape[:2]
     mask = mask.float()
     rho = cfg.rho ** torch.arange(horizon + 1, device=actions.device, dtype=torch.float32)  # (H+1,)
@@ -74,9 +73,7 @@ def tdmpc_loss(
     reward = (w_t * reward).sum(dim=1).clamp(max=cfg.loss_clamp)
     value = (w_t * value).sum(dim=1).clamp(max=cfg.loss_clamp)
     per_sample = cfg.consistency_coef * consistency + cfg.reward_coef * reward + cfg.value_coef * value
-    if weights is None:
-        weights = torch.ones(b, device=per_sample.device)
-    model_loss = (per_sample * weights).mean()
+    model_loss = per_sample.mean()
 
     # Policy loss on detached latents z_0..z_H; Q frozen (detached parameters): only pi gets gradients.
     zs = torch.stack([lat.detach() for lat in latents], dim=1)  # (B, H+1, L)
@@ -84,8 +81,6 @@ def tdmpc_loss(
     q_pi = model.Q(zs, model.pi(zs, cfg.min_std, cfg.prior_noise_clip), detach_params=True).float().min(dim=0).values
     pi_loss = -(rho[None] * z_mask * q_pi).sum(dim=1).mean()
 
-    with torch.no_grad():
-        priorities = (w_t * (q_pred - td_target[None]).abs().sum(dim=0)).sum(dim=1).clamp(max=cfg.loss_clamp)
     # TD-MPC scales the model gradient by 1/H; the reported terms are unscaled.
     loss = model_loss / horizon + cfg.pi_coef * pi_loss
     bc = None
@@ -102,4 +97,4 @@ def tdmpc_loss(
     }
     if bc is not None:
         terms["bc"] = bc.detach()
-    return loss, terms, priorities
+    return loss, terms

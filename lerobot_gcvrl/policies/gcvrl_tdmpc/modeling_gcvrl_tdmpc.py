@@ -2,9 +2,9 @@
 
 Batch contract of `forward` (lerobot-train's delta_timestamps format, the config's `window`, windows.py):
   every camera key and observation.state: (B, frame_stack + H, ...) = frames -(frame_stack-1) .. H
-  action (B, H, A); next.reward (B, H); `<key>_is_pad` (B, T) masks; optional `weights` (B,) PER weights.
-  Images float in [0, 1]. In the "bc" phase shorter windows also work (only o_0 and a_0 are used).
-After `forward` in the "tdmpc" phase, `policy.last_priorities` (B,) holds sum_t rho^t |TD error| for PER.
+  action (B, H, A); next.reward (B, H); `<key>_is_pad` (B, T) masks.
+  Images float in [0, 1] (LeRobot's loader) or uint8 as stored (the replay buffer; the goal image may then be one
+  (B, 3, h, w) per sample). In the "bc" phase shorter windows also work (only o_0 and a_0 are used).
 
 Acting: `select_action(obs)` on single-step observations (B, 3, h, w) / (B, S): MPPI (train mode: explore; eval mode:
 the mean), or the policy prior with `use_prior=True` (or config.use_mpc=False): pi(z) + clipped N(0, std) noise, std =
@@ -57,7 +57,6 @@ class GCVRLTDMPCPolicy(PreTrainedPolicy):
         # Persisted counters: the agent step driving the schedules, and the number of update() calls (EMA cadence).
         self.register_buffer("training_step", torch.zeros((), dtype=torch.long))
         self.register_buffer("num_updates", torch.zeros((), dtype=torch.long))
-        self.last_priorities: Tensor | None = None
         self._stack_workspace: dict[str, Tensor] = {}  # padded-frame buffers reused across training batches
         self.reset()
 
@@ -234,7 +233,7 @@ class GCVRLTDMPCPolicy(PreTrainedPolicy):
             rewards = batch[REWARD]
             rewards = rewards[:, None] if rewards.ndim == 1 else rewards
             mask = self._valid_mask(batch, horizon)
-            loss, terms, priorities = losses.tdmpc_loss(
+            loss, terms = losses.tdmpc_loss(
                 self.model,
                 self.model_target,
                 obs[:, : horizon + 1],
@@ -243,9 +242,7 @@ class GCVRLTDMPCPolicy(PreTrainedPolicy):
                 rewards[:, :horizon].float(),
                 mask,
                 cfg,
-                weights=batch.get("weights"),
             )
-        self.last_priorities = priorities
         info = {k: float(v) for k, v in terms.items()}
         info["total"] = float(loss.detach())
         return loss, info
