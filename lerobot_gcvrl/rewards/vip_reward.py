@@ -103,19 +103,6 @@ class VIPReward:
         """Rewards r_0..r_{T-1} of an episode whose observations s_0..s_T are `frames` (T+1 frames), (T,) float32."""
         return rewards_from_values(self.values(frames, goal, layout), self.mode, self.scale).astype(np.float32)
 
-    def transition_rewards(self, frames, next_frames, goal, layout: Layout | None = None) -> np.ndarray:
-        """Rewards of a batch of transitions (s_i -> s'_i) sharing one goal, (N,) float32."""
-        if len(frames) != len(next_frames):
-            raise ValueError(f"{len(frames)} frames but {len(next_frames)} next frames.")
-        v_next = self.values(next_frames, goal, layout)
-        if self.mode == "value":
-            return (v_next * self.scale).astype(np.float32)
-        return ((v_next - self.values(frames, goal, layout)) * self.scale).astype(np.float32)
-
-    def rewards_from_embeddings(self, embeddings: torch.Tensor, goal_embedding: torch.Tensor) -> np.ndarray:
-        """Episode rewards from precomputed embeddings of s_0..s_T (a buffer that stores phi(s) calls this)."""
-        return rewards_from_values(vip_value(embeddings, goal_embedding).numpy(), self.mode, self.scale).astype(np.float32)
-
 
 # ----------------------------------------------------------------------------------------------- datasets
 def episode_frames(dataset, episode_index: int, key: str) -> torch.Tensor:

@@ -59,10 +59,6 @@ def test_episode_rewards_goal_cache_and_batching():
     assert enc.forward_calls == [4, 2]  # frames in batches, no per-frame calls
     value_reward = VIPReward(enc, mode="value", scale=0.5)
     np.testing.assert_allclose(value_reward.episode_rewards(frames, goal), 0.5 * values[1:], atol=1e-6)
-    t = reward.transition_rewards(frames[:-1], frames[1:], goal)
-    np.testing.assert_allclose(t, r, atol=1e-6)
-    emb = reward.embed(frames)
-    np.testing.assert_allclose(reward.rewards_from_embeddings(emb, reward.goal_embedding(goal)), r, atol=1e-6)
 
 
 def test_goal_and_frame_errors():
@@ -71,8 +67,6 @@ def test_goal_and_frame_errors():
         reward.values(_grey([0, 1]), _grey([0]))
     with pytest.raises(TypeError, match="uint8"):
         reward.values(_grey([0, 1]).astype(np.float32), np.zeros((16, 16, 3), np.uint8))
-    with pytest.raises(ValueError, match="next frames"):
-        reward.transition_rewards(_grey([0, 1]), _grey([0]), np.zeros((16, 16, 3), np.uint8))
     with pytest.raises(ValueError, match="mode"):
         VIPReward(MeanColourEncoder(), mode="sparse")
 
