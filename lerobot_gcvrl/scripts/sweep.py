@@ -4,7 +4,8 @@
     lerobot-gcvrl-sweep run --tasks door hammer pen --seeds 1 2 --cluster local --max-parallel 2 --nice 10
     # the same grid at paper scale on SLURM (one GPU per job, requeued on time-out, resuming each time)
     lerobot-gcvrl-sweep run --scale paper --seeds 1 2 3 4 --cluster slurm --partition gpu --gpus 1 --time-min 1440
-    lerobot-gcvrl-sweep run ... --dry-run         # print the jobs and their commands, start nothing
+    lerobot-gcvrl-sweep run ... --dry-run         # print the jobs, their commands and time to finish, start nothing
+    lerobot-gcvrl-sweep run ... --deadline-min 150  # start only cells estimated to finish within 150 min
     lerobot-gcvrl-sweep status                     # every cell: state, checkpoint step, last eval
     lerobot-gcvrl-sweep gather --out results/fig3  # eval logs -> results/fig3/<task>/<config>/seed_<n>.csv, figure, table
 
@@ -18,11 +19,13 @@ from __future__ import annotations
 import argparse
 import shlex
 import sys
+import time
 from pathlib import Path
 
 from lerobot_gcvrl.sweep.gather import gather, load_results, plot_fig3, write_table
 from lerobot_gcvrl.sweep.grid import (ALL_CONFIGS, CONFIG_DIR, CONFIGS, DEFAULT_ROOT, REPO_ROOT, TASKS, Cell,
-                                      cell_state, make_grid, target_steps, uses_vip, vip_command, vip_ready)
+                                      cell_state, make_grid, seconds_to_finish, target_steps, uses_vip, vip_command,
+                                      vip_ready)
 from lerobot_gcvrl.sweep.jobs import SlurmOptions, TrainJob, VIPJob, make_executor, run_local, submit_slurm
 
 
@@ -62,6 +65,10 @@ def build_parser() -> argparse.ArgumentParser:
     run.add_argument("--dry-run", action="store_true", help="print the jobs and their commands, start nothing")
     run.add_argument("--gather-to", type=Path, default=None,
                      help="local: gather results into this folder each time a job ends (e.g. results/fig3)")
+    run.add_argument("--deadline-min", type=float, default=None,
+                     help="local: start a cell only if it is estimated to finish within this many minutes from now "
+                          "(its own recent agent steps/s, else its finished siblings'; unmeasured cells start). For "
+                          "machines that do not outlive a session: a cell cut off there is lost with its buffer")
     run.add_argument("--partition", default=None)
     run.add_argument("--gpus", type=int, default=1, help="GPUs per SLURM job")
     run.add_argument("--cpus", type=int, default=8, help="CPUs per SLURM job")
@@ -120,11 +127,14 @@ def cmd_run(args) -> int:
     jobs += [TrainJob(c, root, args.scale, args.agent_steps, overrides, args.nice, args.config_dir) for c in todo]
     print(f"sweep root: {root}; {len(cells)} cells: " + ", ".join(
         f"{k} {sum(s.status == k for s in states.values())}" for k in ("done", "running", "resumable", "new")))
+    deadline = None if args.deadline_min is None else time.time() + 60 * args.deadline_min
     for j in jobs:
         if isinstance(j, VIPJob):
             print(f"  [vip {j.task}] {shlex.join(vip_command(j.task, root))}")
         else:
-            print(f"  [{j.cell.name} {states[j.cell].status}] {shlex.join(j.command())}")
+            eta = seconds_to_finish(j.cell, states[j.cell], root, _results_dir(args))
+            eta_txt = "" if eta is None else f" (~{eta / 60:.0f} min to finish)"
+            print(f"  [{j.cell.name} {states[j.cell].status}{eta_txt}] {shlex.join(j.command())}")
     if args.dry_run or not jobs:
         return 0
     slurm = SlurmOptions(args.partition, args.gpus, args.cpus, args.time_min, args.mem_gb, args.account)
@@ -138,7 +148,17 @@ def cmd_run(args) -> int:
         if args.gather_to is not None:
             _gather(args, root, args.gather_to)
 
-    results = run_local(jobs, executor, args.max_parallel, on_finish=on_finish)
+    def skip_reason(job: TrainJob) -> str | None:  # asked when the job would start, with the rates measured then
+        if deadline is None:
+            return None
+        state = cell_state(job.cell, root, args.scale, args.agent_steps, args.config_dir, _results_dir(args))
+        eta = seconds_to_finish(job.cell, state, root, _results_dir(args))
+        left = deadline - time.time()
+        if eta is not None and eta > left:
+            return f"needs ~{eta / 60:.0f} min, {max(left, 0) / 60:.0f} min left before the deadline"
+        return None
+
+    results = run_local(jobs, executor, args.max_parallel, on_finish=on_finish, skip_reason=skip_reason)
     print("\n".join(results))
     return int(any(r.startswith("FAILED") for r in results))
 

@@ -218,6 +218,43 @@ def cell_state(cell: Cell, root: Path, scale: str, agent_steps: int | None = Non
     return CellState("new", None, target, **extra)
 
 
+# ---------------------------------------------------------------------------------------------- time to finish
+def recent_rate(run_dir: Path, rows: int = 20) -> float | None:
+    """Agent steps per second over a run's last `rows` episodes (its train_log.csv; wall_s carries over resumes)."""
+    path = Path(run_dir) / "train_log.csv"
+    if not path.is_file():
+        return None
+    with open(path, newline="") as f:
+        log_rows = [r for r in csv.DictReader(f) if r.get("phase") != "seed"][-rows:]
+    if len(log_rows) < 2:
+        return None
+    steps = int(log_rows[-1]["step"]) - int(log_rows[0]["step"])
+    wall = float(log_rows[-1]["wall_s"]) - float(log_rows[0]["wall_s"])
+    return steps / wall if steps > 0 and wall > 0 else None
+
+
+def finished_rate(cell: Cell, root: Path, results: Path | None = None) -> float | None:
+    """Mean agent steps/s of finished runs of the same task and configuration (this root's summaries, then the
+    gathered results' state files): the estimate for a cell that has not run yet."""
+    rates = []
+    for summary in (Path(root) / "runs" / cell.task / cell.config).glob("seed_*/summary.json"):
+        rates.append(json.loads(summary.read_text()).get("agent_steps_per_s"))
+    if results is not None:
+        for info in (Path(results) / cell.task / cell.config).glob("seed_*.json"):
+            rates.append(json.loads(info.read_text()).get("agent_steps_per_s"))
+    rates = [float(r) for r in rates if r]
+    return sum(rates) / len(rates) if rates else None
+
+
+def seconds_to_finish(cell: Cell, state: CellState, root: Path, results: Path | None = None) -> float | None:
+    """Estimated seconds until the cell reaches its budget at the rate it (or its finished siblings) ran; None when
+    nothing has been measured yet."""
+    rate = recent_rate(cell.run_dir(root)) or finished_rate(cell, root, results)
+    if rate is None:
+        return None
+    return max(state.target - (state.step or 0), 0) / rate
+
+
 # ---------------------------------------------------------------------------------------------- commands
 def train_command(cell: Cell, root: Path, scale: str, agent_steps: int | None = None,
                   overrides: tuple[str, ...] = (), config_dir: Path = CONFIG_DIR) -> list[str]:

@@ -165,14 +165,22 @@ def make_executor(cluster: str, folder: Path, slurm: SlurmOptions | None = None,
     raise ValueError(f"Unknown cluster {cluster!r}; choose local or slurm.")
 
 
-def run_local(jobs: list, executor, max_parallel: int, poll_s: float = 5.0, on_finish=None) -> list[str]:
+def run_local(jobs: list, executor, max_parallel: int, poll_s: float = 5.0, on_finish=None,
+              skip_reason=None) -> list[str]:
     """Submit `jobs` through submitit's local executor keeping at most max_parallel alive; VIP jobs come first and
-    a TrainJob waits until its task's VIP weights exist. Returns one line per job."""
+    a TrainJob waits until its task's VIP weights exist. `skip_reason(job)` (optional), asked when a TrainJob is about
+    to start, returns why it should not start (e.g. it cannot finish before a deadline) or None. Returns one line
+    per job."""
     pending, active, results = list(jobs), [], []
     while pending or active:
         for item in list(pending):
             if len(active) >= max_parallel:
                 break
+            reason = skip_reason(item) if skip_reason is not None and isinstance(item, TrainJob) else None
+            if reason:
+                pending.remove(item)
+                results.append(f"{item.cell.name}: skipped, {reason}")
+                continue
             vip_busy = any(isinstance(j, VIPJob) for j, _ in active)
             if isinstance(item, TrainJob) and item.cell_needs_vip_wait():
                 if not vip_busy and not any(isinstance(p, VIPJob) for p in pending):

@@ -289,3 +289,32 @@ def test_cells_finished_in_committed_results_are_not_rerun_on_a_fresh_machine(tm
     assert "done" in seed_1 and "10% @ 20000" in seed_1 and str(results / "hammer" / "a_sparse") in seed_1
     assert sweep_main(["run", *args[:-2], "--results", "none", "--dry-run"]) == 0
     assert "done 0, running 0, resumable 0, new 3" in capsys.readouterr().out
+
+
+def test_deadline_starts_only_cells_that_can_finish(tmp_path, capsys):
+    """--deadline-min: a cell starts only if its remaining steps at its measured rate (its own recent train log, else
+    its finished siblings') fit before the deadline; the dry run shows each estimate."""
+    root, results = tmp_path / "sweep", tmp_path / "fig3"
+    resumable = Cell("hammer", "a_sparse", 7)
+    run_dir = resumable.run_dir(root)
+    (run_dir / "checkpoints" / "last" / "pretrained_model").mkdir(parents=True)
+    (run_dir / "checkpoints" / "last" / "pretrained_model" / "train_config.json").write_text("{}")
+    (run_dir / "checkpoints" / "last" / "training_state").mkdir()
+    (run_dir / "checkpoints" / "last" / "training_state" / "training_step.json").write_text('{"step": 4000}')
+    rows = ["step,wall_s,phase"] + [f"{s},{s / 5:.1f},tdmpc" for s in range(3000, 4600, 125)]  # 5 agent steps/s
+    (run_dir / "train_log.csv").write_text("\n".join(rows) + "\n")
+    (results / "hammer" / "a_sparse").mkdir(parents=True)
+    (results / "hammer" / "a_sparse" / "seed_1.json").write_text(json.dumps(
+        {"status": "done", "checkpoint_step": 20000, "target_steps": 20000, "agent_steps_per_s": 2.0}))
+    (results / "hammer" / "a_sparse" / "seed_1.csv").write_text("step,success_rate\n20000,0.0\n")
+    args = ["--root", str(root), "--tasks", "hammer", "--configs", "a_sparse", "--seeds", "7", "8",
+            "--results", str(results), "--nice", "0"]
+    assert sweep_main(["run", *args, "--dry-run"]) == 0
+    out = capsys.readouterr().out
+    assert "[hammer/a_sparse/seed_7 resumable (~53 min to finish)]" in out  # 16000 steps at 5 /s
+    assert "[hammer/a_sparse/seed_8 new (~167 min to finish)]" in out  # 20000 steps at the sibling's 2 /s
+    assert sweep_main(["run", *args, "--deadline-min", "30"]) == 0
+    out = capsys.readouterr().out
+    assert "hammer/a_sparse/seed_7: skipped, needs ~53 min, 30 min left before the deadline" in out
+    assert "hammer/a_sparse/seed_8: skipped, needs ~167 min, 30 min left before the deadline" in out
+    assert not (root / "logs").exists()  # nothing was started
