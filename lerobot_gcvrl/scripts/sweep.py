@@ -174,7 +174,7 @@ def _gather(args, root: Path, out: Path | None = None) -> list[Path]:
     budgets = {t: target_steps(cell, args.scale, args.agent_steps, args.config_dir) for t, cell in known.items()}
     if results:
         plot_fig3(results, out / "fig3.png", title=f"Fig. 3 at {args.scale} scale: mean eval success over seeds, "
-                  "95 % CI (dashed: runs in progress)", budgets=budgets)
+                  "95 % CI (dashed: unfinished runs)", budgets=budgets)
         write_table(results, budgets, out / "README.md", header=TABLE_HEADER.format(scale=args.scale))
     return written
 

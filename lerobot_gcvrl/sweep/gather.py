@@ -23,12 +23,28 @@ from lerobot_gcvrl.sweep.grid import ALL_CONFIGS, LABELS, TASKS, Cell, CellState
 EVAL_COLUMNS = ["step", "wall_s", "success_rate", "avg_return", "avg_dense_return", "n_episodes"]
 
 
+def mark_lost(cell: Cell, root: Path, out: Path) -> bool:
+    """A gathered run that was unfinished and whose folder is not under this root (a machine that went away) can no
+    longer resume: its state file says "lost" (its partial eval log stays as evidence). True if it was marked."""
+    info_path = Path(out) / cell.task / cell.config / f"seed_{cell.seed}.json"
+    if cell.run_dir(root).exists() or not info_path.is_file():
+        return False
+    info = json.loads(info_path.read_text())
+    if info.get("status") in ("done", "lost"):
+        return False
+    info.update(status="lost", lost_noticed=time.strftime("%Y-%m-%d %H:%M UTC", time.gmtime()))
+    info_path.write_text(json.dumps(info, indent=2) + "\n")
+    return True
+
+
 def gather(cells: list[Cell], states: dict[Cell, CellState], root: Path, out: Path) -> list[Path]:
-    """Copy every started cell's eval log (online phase) and a small state file into out/<task>/<config>/."""
+    """Copy every started cell's eval log (online phase) and a small state file into out/<task>/<config>/; cells
+    gathered earlier from a run that no longer exists and never finished are marked lost."""
     written = []
     for cell in cells:
         src = cell.run_dir(root) / "eval_log.csv"
         if not src.is_file():
+            mark_lost(cell, root, out)
             continue
         with open(src, newline="") as f:
             rows = [r for r in csv.DictReader(f) if r.get("phase") == "step"]
@@ -186,7 +202,7 @@ def plot_fig3(results: dict[tuple[str, str], list[Curve]], out_png: Path, title:
                 continue
             vals = np.array([[dict(zip(c.steps, c.success))[s] for s in steps] for c in use])
             mean = vals.mean(0)
-            label = f"{LABELS[config]} (n={len(use)}{'' if done else ', running'})"
+            label = f"{LABELS[config]} (n={len(use)}{'' if done else ', unfinished'})"
             ax.plot(steps, mean, ls=ls, color=colors[config], label=label)
             if len(use) > 1:
                 half = t95(len(use) - 1) * vals.std(0, ddof=1) / np.sqrt(len(use))
@@ -257,7 +273,7 @@ def write_table(results: dict[tuple[str, str], list[Curve]], budgets: dict[str, 
                 header: str = "") -> Path:
     stats = {k: s for k, v in results.items() if (s := cell_stats(v, budgets[k[0]])) is not None}
     lines = [header, "",
-             "| task | configuration | finished seeds (running) | success at end (%) | at half budget (%) | "
+             "| task | configuration | finished seeds (unfinished: running or lost) | success at end (%) | at half budget (%) | "
              "AUC (mean success, %) |", "|---|---|---|---|---|---|"]
     for task in TASKS:
         for config in ALL_CONFIGS:

@@ -318,3 +318,21 @@ def test_deadline_starts_only_cells_that_can_finish(tmp_path, capsys):
     assert "hammer/a_sparse/seed_7: skipped, needs ~53 min, 30 min left before the deadline" in out
     assert "hammer/a_sparse/seed_8: skipped, needs ~167 min, 30 min left before the deadline" in out
     assert not (root / "logs").exists()  # nothing was started
+
+
+def test_gather_marks_unfinished_runs_of_a_lost_machine(tmp_path, capsys):
+    """A run gathered while in progress whose folder is gone (the machine was replaced) can never resume: gather
+    marks it lost and keeps its partial eval log; finished runs and runs present under the root stay as they are."""
+    out, root = tmp_path / "fig3", tmp_path / "sweep"
+    for seed, status in ((1, "done"), (2, "running"), (3, "resumable")):
+        d = out / "hammer" / "a_sparse"
+        d.mkdir(parents=True, exist_ok=True)
+        (d / f"seed_{seed}.csv").write_text("step,success_rate\n1000,0.0\n")
+        (d / f"seed_{seed}.json").write_text(json.dumps({"status": status, "checkpoint_step": 1000}))
+    Cell("hammer", "a_sparse", 3).run_dir(root).mkdir(parents=True)  # still here: may resume
+    assert sweep_main(["gather", "--root", str(root), "--out", str(out), "--tasks", "hammer", "--configs",
+                       "a_sparse", "--seeds", "1", "2", "3", "--results", "none"]) == 0
+    status = {s: json.loads((out / "hammer" / "a_sparse" / f"seed_{s}.json").read_text())["status"] for s in (1, 2, 3)}
+    assert status == {1: "done", 2: "lost", 3: "resumable"}
+    assert (out / "hammer" / "a_sparse" / "seed_2.csv").is_file()
+    assert "| hammer | (a) sparse TD-MPC | 1 (2) |" in (out / "README.md").read_text()  # 1 finished, 2 unfinished
