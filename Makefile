@@ -7,8 +7,9 @@ PYTHON312 ?= $(shell for p in $$(ls -d $${PYENV_ROOT:-$$HOME/.pyenv}/versions/3.
   "$$p" -c 'import sys; assert sys.version_info[:2] == (3, 12)' 2>/dev/null && { echo "$$p"; break; }; done)
 VENV := .venv
 PY := $(VENV)/bin/python
-# Headless MuJoCo: EGL (Mesa) first, OSMesa as fallback; FFmpeg libs let torchcodec decode the dataset videos.
-APT_PACKAGES := libegl1 libegl-mesa0 libgl1 libgl1-mesa-dri libgles2 libosmesa6 ffmpeg
+# Headless MuJoCo: EGL (Mesa) first, OSMesa as fallback; FFmpeg libs let torchcodec decode the dataset videos;
+# g++ builds the C++ pixel kernel (policies/gcvrl_tdmpc/csrc).
+APT_PACKAGES := libegl1 libegl-mesa0 libgl1 libgl1-mesa-dri libgles2 libosmesa6 ffmpeg g++
 # 2 cores: one intra-op thread per process avoids the thread contention measured in LeRobot's TD-MPC (35x slower).
 export OMP_NUM_THREADS ?= 1
 export MKL_NUM_THREADS ?= 1

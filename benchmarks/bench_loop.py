@@ -59,13 +59,15 @@ def _update_step(policy, batch):
 def _loop_batch(bt):
     """The batch as the checkout's replay buffer hands it over: uint8 windows with one goal per sample where the
     checkout stores them so (it has the pixel kernel), float32 in [0, 1] with the goal per frame before."""
+    import torch
+
     batch = bt.ours_batch()
     try:
         from lerobot_gcvrl.policies.gcvrl_tdmpc import pixel_kernel  # noqa: F401
     except ImportError:
         return batch
     for k in ("observation.images.image", "observation.images.goal"):
-        batch[k] = (batch[k] * 255).round().to(dtype=__import__("torch").uint8)
+        batch[k] = (batch[k] * 255).round().to(torch.uint8)
     batch["observation.images.goal"] = batch["observation.images.goal"][:, 0].contiguous()
     return batch
 

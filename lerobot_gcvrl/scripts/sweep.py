@@ -128,11 +128,12 @@ def cmd_run(args) -> int:
     print(f"sweep root: {root}; {len(cells)} cells: " + ", ".join(
         f"{k} {sum(s.status == k for s in states.values())}" for k in ("done", "running", "resumable", "new")))
     deadline = None if args.deadline_min is None else time.time() + 60 * args.deadline_min
+    results_dir = _results_dir(args)
     for j in jobs:
         if isinstance(j, VIPJob):
             print(f"  [vip {j.task}] {shlex.join(vip_command(j.task, root))}")
         else:
-            eta = seconds_to_finish(j.cell, states[j.cell], root, _results_dir(args))
+            eta = seconds_to_finish(j.cell, states[j.cell], root, results_dir)
             eta_txt = "" if eta is None else f" (~{eta / 60:.0f} min to finish)"
             print(f"  [{j.cell.name} {states[j.cell].status}{eta_txt}] {shlex.join(j.command())}")
     if args.dry_run or not jobs:
@@ -151,8 +152,8 @@ def cmd_run(args) -> int:
     def skip_reason(job: TrainJob) -> str | None:  # asked when the job would start, with the rates measured then
         if deadline is None:
             return None
-        state = cell_state(job.cell, root, args.scale, args.agent_steps, args.config_dir, _results_dir(args))
-        eta = seconds_to_finish(job.cell, state, root, _results_dir(args))
+        state = cell_state(job.cell, root, args.scale, args.agent_steps, args.config_dir, results_dir)
+        eta = seconds_to_finish(job.cell, state, root, results_dir)
         left = deadline - time.time()
         if eta is not None and eta > left:
             return f"needs ~{eta / 60:.0f} min, {max(left, 0) / 60:.0f} min left before the deadline"

@@ -152,14 +152,22 @@ def clear_marker(run_dir: Path) -> None:
     marker_path(run_dir).unlink(missing_ok=True)
 
 
-def last_eval(run_dir: Path, phase: str | None = "step") -> dict | None:
-    """The last online-phase row of a run's eval_log.csv (or of a gathered CSV, which has no phase column)."""
-    path = Path(run_dir) if Path(run_dir).suffix == ".csv" else Path(run_dir) / "eval_log.csv"
+def _last_row(path: Path, phase: str | None) -> dict | None:
     if not path.is_file():
         return None
     with open(path, newline="") as f:
         rows = [r for r in csv.DictReader(f) if phase is None or r.get("phase") == phase]
     return rows[-1] if rows else None
+
+
+def last_eval(run_dir: Path) -> dict | None:
+    """The last online-phase row of a run's eval_log.csv."""
+    return _last_row(Path(run_dir) / "eval_log.csv", "step")
+
+
+def _eval_fields(row: dict | None) -> dict:
+    return dict(last_eval_step=int(row["step"]) if row else None,
+                last_success=float(row["success_rate"]) if row else None)
 
 
 @dataclass
@@ -190,9 +198,8 @@ def gathered_state(cell: Cell, results: Path | None, target: int) -> CellState |
     step = info.get("checkpoint_step")
     if info.get("status") != "done" or step is None or int(step) < target:
         return None
-    ev = last_eval(info_path.with_suffix(".csv"), phase=None)
-    return CellState("done", int(step), target, last_eval_step=int(ev["step"]) if ev else None,
-                     last_success=float(ev["success_rate"]) if ev else None, source=str(info_path.parent))
+    ev = _last_row(info_path.with_suffix(".csv"), phase=None)  # gathered CSVs hold the online phase only
+    return CellState("done", int(step), target, **_eval_fields(ev), source=str(info_path.parent))
 
 
 def cell_state(cell: Cell, root: Path, scale: str, agent_steps: int | None = None,
@@ -206,9 +213,7 @@ def cell_state(cell: Cell, root: Path, scale: str, agent_steps: int | None = Non
         finished = gathered_state(cell, results, target)
         if finished is not None:
             return finished
-    ev = last_eval(run_dir)
-    extra = dict(last_eval_step=int(ev["step"]) if ev else None,
-                 last_success=float(ev["success_rate"]) if ev else None)
+    extra = _eval_fields(last_eval(run_dir))
     if running_marker(run_dir) is not None:
         return CellState("running", step, target, **extra)
     if step is not None and step >= target:

@@ -17,6 +17,8 @@ import torch.nn.functional as F  # noqa: N812
 from torch import Tensor, nn
 from torch.optim.optimizer import register_optimizer_step_post_hook
 
+from lerobot_gcvrl.policies.gcvrl_tdmpc import pixel_kernel
+
 
 def _orthogonal_init(module: nn.Module) -> None:
     """TD-MPC's init: orthogonal weights (ReLU gain for convs), zero biases."""
@@ -386,14 +388,13 @@ def shifted_stacks(
     step = torch.arange(n, device=dev).repeat_interleave(b)  # step-major order of the crops
     sample = torch.arange(b, device=dev).repeat(n)
     one_goal = goal is not None and goal.shape[1] == 1  # one goal per sample (the buffer's), else one per frame
-    goal_frame = None if goal is None else step * 0 if one_goal else step + frame_stack - 1
+    goal_frame = None if goal is None else torch.zeros_like(step) if one_goal else step + frame_stack - 1
     kernel = _pixel_kernel(frames, goal, dtype, channels_last)
     if kernel is not None:  # the same crops in one C++ pass (pixel_kernel.py)
         empty = torch.empty(0, dtype=torch.uint8)
         out = kernel.shifted_stacks_uint8(frames.contiguous(), empty if goal is None else goal.contiguous(), sample,
-                                          step, step if goal_frame is None else goal_frame.contiguous(),
-                                          top.contiguous(), left.contiguous(), frame_stack, pad,
-                                          dtype == torch.bfloat16)
+                                          step, step if goal_frame is None else goal_frame, top.contiguous(),
+                                          left.contiguous(), frame_stack, pad, dtype == torch.bfloat16)
         return out.permute(0, 3, 1, 2).view(n, b, out.shape[3], h, w).transpose(0, 1)
 
     def crops(name: str, x: Tensor, frame: Tensor, length: int) -> Tensor:
@@ -414,8 +415,6 @@ def _pixel_kernel(frames: Tensor, goal: Tensor | None, dtype: torch.dtype, chann
     if not (channels_last and frames.dtype == torch.uint8 and frames.device.type == "cpu"
             and dtype in (torch.bfloat16, torch.float32) and (goal is None or goal.dtype == torch.uint8)):
         return None
-    from lerobot_gcvrl.policies.gcvrl_tdmpc import pixel_kernel
-
     return pixel_kernel.load()
 
 
