@@ -36,6 +36,7 @@ VIP_HOME_CACHE = Path("~/.vip/resnet50").expanduser()  # where VIP's own load_vi
 FORMAT_NAME = "lerobot_gcvrl.vip_encoder"
 FORMAT_VERSION = 1
 RESNET_FEATURES = {18: 512, 34: 512, 50: 2048}
+BACKBONES = ("resnet", "conv")
 
 
 class VIPWeightsUnavailableError(RuntimeError):
@@ -46,6 +47,9 @@ class VIPWeightsUnavailableError(RuntimeError):
 class VIPEncoderConfig:
     # ResNet depth of the backbone: 50 is the official VIP; 18 (or 34) for in-domain encoders trained on a CPU.
     size: int = 50
+    # "resnet" (torchvision ResNet-<size>, the official architecture) or "conv": a 4-layer convnet of the size of
+    # TD-MPC's encoder, ~15x fewer FLOPs than ResNet-18 at 64 px, so a CPU affords 10-30x more VIP steps.
+    backbone: str = "resnet"
     # Embedding dimension: the Linear layer that replaces the ResNet's fc (official: 1024).
     hidden_dim: int = 1024
     # Side of the square input the encoder sees; frames of another size are resized + centre-cropped to it.
@@ -57,10 +61,22 @@ class VIPEncoderConfig:
     extra: dict = field(default_factory=dict)
 
     def __post_init__(self):
-        if self.size not in RESNET_FEATURES:
+        if self.backbone not in BACKBONES:
+            raise ValueError(f"VIP backbone must be one of {BACKBONES}, got {self.backbone!r}.")
+        if self.backbone == "resnet" and self.size not in RESNET_FEATURES:
             raise ValueError(f"VIP backbone size must be one of {sorted(RESNET_FEATURES)}, got {self.size!r}.")
         if self.hidden_dim < 1 or self.input_size < 16:
             raise ValueError(f"Bad VIP encoder config: hidden_dim={self.hidden_dim}, input_size={self.input_size}.")
+
+
+def small_convnet(input_size: int, hidden_dim: int, channels: int = 32) -> nn.Sequential:
+    """Four 3x3 convs (strides 2, 2, 2, 1) with ReLU, then Linear to hidden_dim: the shape of TD-MPC's pixel encoder,
+    with one more stride so the Linear stays small (64 px -> 8 x 8 x 32 features)."""
+    layers, c_in, side = [], 3, input_size
+    for stride in (2, 2, 2, 1):
+        layers += [nn.Conv2d(c_in, channels, 3, stride=stride, padding=1), nn.ReLU(inplace=True)]
+        c_in, side = channels, (side - 1) // stride + 1
+    return nn.Sequential(*layers, nn.Flatten(), nn.Linear(channels * side * side, hidden_dim))
 
 
 class VIPEncoder(nn.Module):
@@ -69,9 +85,16 @@ class VIPEncoder(nn.Module):
     def __init__(self, config: VIPEncoderConfig | None = None):
         super().__init__()
         self.config = config or VIPEncoderConfig()
-        resnet = getattr(torchvision.models, f"resnet{self.config.size}")
-        self.convnet = resnet(weights=None)
-        self.convnet.fc = nn.Linear(RESNET_FEATURES[self.config.size], self.config.hidden_dim)
+        if self.config.backbone == "conv":
+            self.convnet = small_convnet(self.config.input_size, self.config.hidden_dim)
+        else:
+            resnet = getattr(torchvision.models, f"resnet{self.config.size}")
+            self.convnet = resnet(weights=None)
+            self.convnet.fc = nn.Linear(RESNET_FEATURES[self.config.size], self.config.hidden_dim)
+
+    @property
+    def name(self) -> str:
+        return "conv" if self.config.backbone == "conv" else f"ResNet-{self.config.size}"
 
     @property
     def device(self) -> torch.device:
@@ -133,6 +156,8 @@ def save_official_format(encoder: VIPEncoder, folder: str | Path) -> Path:
     """Write `model.pt` ({'vip': DataParallel state dict}) + `config.yaml` as VIP's release does (used by tests)."""
     import yaml
 
+    if encoder.config.backbone != "resnet":
+        raise ValueError(f"VIP's release format holds ResNets only; save a {encoder.name} encoder with save_vip_encoder.")
     folder = Path(folder)
     folder.mkdir(parents=True, exist_ok=True)
     torch.save({"vip": official_state_dict(encoder)}, folder / "model.pt")
@@ -229,7 +254,7 @@ def _load_safetensors_file(model_path: Path, device) -> VIPEncoder:
     raw = json.loads(config_path.read_text())
     if raw.get("format") != FORMAT_NAME:
         raise ValueError(f"{config_path} is not a {FORMAT_NAME} config (format={raw.get('format')!r}).")
-    names = {"size", "hidden_dim", "input_size", "resize_ratio", "extra"}
+    names = {"size", "backbone", "hidden_dim", "input_size", "resize_ratio", "extra"}
     encoder = VIPEncoder(VIPEncoderConfig(**{k: v for k, v in raw.items() if k in names}))
     from safetensors import SafetensorError
 
@@ -249,7 +274,7 @@ def _load_state(encoder: VIPEncoder, state: dict, where: Path) -> None:
     mismatched = [k for k in expected if k in state and tuple(state[k].shape) != tuple(expected[k].shape)]
     if missing or unexpected or mismatched:
         raise ValueError(
-            f"{where}: weights do not match a VIP ResNet-{encoder.config.size} / {encoder.config.hidden_dim}-d "
+            f"{where}: weights do not match a VIP {encoder.name} / {encoder.config.hidden_dim}-d "
             f"encoder: {len(missing)} missing (e.g. {missing[:3]}), {len(unexpected)} unexpected "
             f"(e.g. {unexpected[:3]}), {len(mismatched)} with other shapes (e.g. {mismatched[:3]})."
         )

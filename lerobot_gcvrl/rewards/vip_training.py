@@ -38,6 +38,8 @@ EPSILON = 1e-8  # inside VIP's log(eps + mean(exp(...)))
 class VIPTrainingConfig:
     # ResNet depth (18/34/50). 18 trains on a CPU in minutes; 50 is the official architecture (use a GPU).
     size: int = 18
+    # "resnet" (ResNet-<size>) or "conv" (vip_model.small_convnet: for many more steps on a CPU).
+    backbone: str = "resnet"
     # Embedding dimension (official 1024).
     hidden_dim: int = 1024
     # Square input side the encoder is trained and used at (official 224; 64 keeps CPU training to minutes and
@@ -89,7 +91,8 @@ class VIPTrainingConfig:
 
     def encoder_config(self) -> VIPEncoderConfig:
         return VIPEncoderConfig(
-            size=self.size, hidden_dim=self.hidden_dim, input_size=self.image_size, resize_ratio=self.resize_ratio
+            size=self.size, backbone=self.backbone, hidden_dim=self.hidden_dim, input_size=self.image_size,
+            resize_ratio=self.resize_ratio,
         )
 
 

@@ -1,3 +1,4 @@
+import json
 import time
 
 import numpy as np
@@ -125,6 +126,28 @@ def test_safetensors_round_trip(tmp_path):
     assert loaded.config.input_size == 48 and loaded.config.resize_ratio == 1.0 and loaded.config.extra == {"note": "x"}
     _same(enc, loaded, size=48)
     _same(enc, load_vip_encoder(tmp_path / "ckpt" / "model.safetensors"), size=48)
+
+
+def test_small_conv_backbone_round_trips_and_stays_out_of_the_release_format(tmp_path):
+    torch.manual_seed(3)
+    enc = VIPEncoder(VIPEncoderConfig(backbone="conv", hidden_dim=16, input_size=64, resize_ratio=1.0))
+    assert enc.name == "conv" and sum(p.numel() for p in enc.parameters()) < 0.2 * sum(
+        p.numel() for p in VIPEncoder(VIPEncoderConfig(size=18, hidden_dim=16)).parameters())
+    save_vip_encoder(enc, tmp_path / "conv")
+    loaded = load_vip_encoder(tmp_path / "conv")
+    assert loaded.config.backbone == "conv"
+    _same(enc, loaded)
+    with pytest.raises(ValueError, match="release format holds ResNets"):
+        save_official_format(enc, tmp_path / "official")
+    with pytest.raises(ValueError, match="backbone must be one of"):
+        VIPEncoderConfig(backbone="vit")
+    # an in-domain ResNet checkpoint written before the backbone field existed still loads as a ResNet
+    old = VIPEncoder(VIPEncoderConfig(size=18, hidden_dim=16, input_size=64, resize_ratio=1.0))
+    save_vip_encoder(old, tmp_path / "old")
+    cfg = json.loads((tmp_path / "old" / "config.json").read_text())
+    del cfg["backbone"]
+    (tmp_path / "old" / "config.json").write_text(json.dumps(cfg))
+    assert load_vip_encoder(tmp_path / "old").config.backbone == "resnet"
 
 
 def test_offline_mode_gives_one_clear_error(isolated_caches, monkeypatch):

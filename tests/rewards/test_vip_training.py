@@ -110,23 +110,25 @@ def _mean_rho(encoder, videos):
     return float(np.mean([value_order_rho(reward.values(v, v[-1])) for v in videos]))
 
 
-def test_training_on_tiny_videos_lowers_loss_and_raises_rho(square_videos, tmp_path):
+@pytest.mark.parametrize("backbone", ["resnet", "conv"])
+def test_training_on_tiny_videos_lowers_loss_and_raises_rho(square_videos, tmp_path, backbone):
     train, held_out = square_videos[:6], square_videos[6:]
+    steps = 30 if backbone == "resnet" else 150  # the small convnet takes more, ~15x cheaper, steps
     config = VIPTrainingConfig(
-        size=18, hidden_dim=32, image_size=32, steps=30, batch_size=8, lr=1e-3, crop_scale=None, log_every=10,
-        eval_every=30, num_threads=1, ema_decay=None,  # the objective itself, as the official trainer (no average)
+        size=18, backbone=backbone, hidden_dim=32, image_size=32, steps=steps, batch_size=8, lr=1e-3, crop_scale=None, log_every=10,
+        eval_every=steps, num_threads=1, ema_decay=None,  # the objective itself, as the official trainer (no average)
     )
     result = train_vip(train, config, eval_fn=lambda enc: {"rho": _mean_rho(enc, held_out)}, progress=False)
     loss = result.history["loss"]
-    assert len(loss) == 3 and loss[-1] < loss[0]
+    assert len(loss) == steps // 10 and loss[-1] < loss[0]
     rho0, rho1 = result.evals[0]["rho"], result.evals[-1]["rho"]
     print("rho", rho0, rho1, "loss", loss)
     assert rho1 > rho0 and rho1 > 0.8, (rho0, rho1)
     folder = save_training_run(result, config, tmp_path / "run")
     assert (folder / "loss_curve.png").stat().st_size > 1000
-    assert json.loads((folder / "history.json").read_text())["history"]["step"][-1] == 30
+    assert json.loads((folder / "history.json").read_text())["history"]["step"][-1] == steps
     loaded = load_vip_encoder(folder)
-    assert loaded.config.extra["training"]["steps"] == 30
+    assert loaded.config.extra["training"]["steps"] == steps and loaded.config.backbone == backbone
     frames = held_out[0]
     torch.testing.assert_close(loaded.embed(frames), result.encoder.embed(frames))
 
