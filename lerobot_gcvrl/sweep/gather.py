@@ -305,6 +305,9 @@ def write_table(results: dict[tuple[str, str], list[Curve]], budgets: dict[str, 
                   "| task | configuration | seed | evals | pooled success (%) | range (%) | dispersion p |",
                   "|---|---|---|---:|---:|---|---:|", *rows]
     out_md = Path(out_md)
+    if (out_md.parent / "stability.md").is_file():  # the hand-made checkpoint re-evals (eval noise vs policy)
+        lines += ["", "How much of the swing between evals is eval noise, measured by re-evaluating checkpoints: "
+                  "[stability.md](stability.md)."]
     out_md.parent.mkdir(parents=True, exist_ok=True)
     tmp = out_md.with_name(f".{out_md.name}.tmp")
     tmp.write_text("\n".join(lines) + "\n")

@@ -213,6 +213,9 @@ def test_statistics_of_the_figure_and_table(tmp_path):
     table = write_table(results, {"door": 4000}, tmp_path / "README.md").read_text()
     assert "| door | (a) sparse TD-MPC | 2 (0) | 50 ± " in table
     assert "| door | (d) + balanced sampling | 0 (1) | – |" in table
+    assert "stability.md" not in table  # linked only where the checkpoint re-evals exist
+    (tmp_path / "stability.md").write_text("# re-evals\n")
+    assert "[stability.md](stability.md)" in write_table(results, {"door": 4000}, tmp_path / "README.md").read_text()
 
 
 def test_stability_tells_eval_noise_from_a_swinging_policy():
