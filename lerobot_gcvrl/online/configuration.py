@@ -46,6 +46,10 @@ class OnlineConfig:
     # "the reward is too weak": with (d)'s other settings it is the ceiling of what a perfect reward buys. Demo
     # transitions get it by replaying their stored sim states; the sparse reward may be added (use_sparse_reward).
     oracle_dense_reward: bool = False
+    # Scale of the oracle reward. None = automatic: 1 / (range of the oracle reward over the demo transitions), as
+    # vip_scale does for VIP. Unscaled, door's dense reward reaches +20 per step and the twin Q grew to ~1000 (hammer
+    # ~1600) by 10K steps, with value losses of 10^3 swamping the model's other terms: no fair ceiling.
+    oracle_scale: float | None = None
     # --- Balanced sampling (uniform within each buffer) -------------------------------------------------------
     demo_schedule: str = "linear"  # demo share of each batch: none (a-c) | fixed (RLPD 0.5) | linear (MoDem)
     demo_share_start: float = 0.75  # demo share at agent step 0 (the constant share of "fixed")
@@ -78,6 +82,10 @@ class OnlineConfig:
             raise ValueError("online.seed_steps and online.utd must be >= 0.")
         if not (self.use_vip_reward or self.use_sparse_reward or self.oracle_dense_reward):
             raise ValueError("At least one of online.use_vip_reward and online.use_sparse_reward must be on.")
+        for name in ("vip_scale", "oracle_scale"):
+            if getattr(self, name) is not None and not getattr(self, name) > 0:
+                raise ValueError(f"online.{name} must be > 0 (or null for the automatic scale), got "
+                                 f"{getattr(self, name)}.")
         if self.oracle_dense_reward and self.use_vip_reward:
             raise ValueError("online.oracle_dense_reward=true (a diagnostic) replaces the VIP reward: set "
                              "online.use_vip_reward=false (use_sparse_reward may stay on, as in (d)).")

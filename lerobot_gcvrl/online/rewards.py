@@ -24,7 +24,9 @@ class TransitionRewards:
         self.cfg = online_cfg
         self.vip = None
         self.scale = 1.0 if online_cfg.vip_scale is None else float(online_cfg.vip_scale)
-        self.needs_calibration = online_cfg.use_vip_reward and online_cfg.vip_scale is None
+        self.oracle_scale = 1.0 if online_cfg.oracle_scale is None else float(online_cfg.oracle_scale)
+        self._calibrate_vip = online_cfg.use_vip_reward and online_cfg.vip_scale is None
+        self._calibrate_oracle = online_cfg.oracle_dense_reward and online_cfg.oracle_scale is None
         if online_cfg.use_vip_reward:
             from lerobot_gcvrl.rewards.vip_model import load_vip_encoder
             from lerobot_gcvrl.rewards.vip_reward import VIPReward
@@ -33,13 +35,22 @@ class TransitionRewards:
             self.vip = VIPReward(encoder, mode=online_cfg.vip_mode, scale=1.0,
                                  batch_size=online_cfg.vip_batch_size, layout="NHWC")
 
+    @property
+    def needs_calibration(self) -> bool:
+        return self._calibrate_vip or self._calibrate_oracle
+
     def calibrate(self, demos) -> float:
-        """Automatic VIP scale: 1 / (range of V(s; g) over the demo frames, each with its own goal)."""
-        if self.needs_calibration:
-            values = np.concatenate([self.vip.values(d.frames, d.goal) for d in demos])
-            spread = float(values.max() - values.min())
-            self.scale = 1.0 / spread if spread > 1e-8 else 1.0
-            self.needs_calibration = False
+        """Automatic scales: VIP 1 / (range of V(s; g) over the demo frames, each with its own goal); the oracle
+        diagnostic 1 / (range of its reward over the demo transitions). Returns the VIP scale."""
+        if self.needs_calibration and not demos:
+            raise ValueError("The automatic reward scale needs the demos (online.dataset): none were loaded. Give "
+                             "online.vip_scale / online.oracle_scale explicitly.")
+        if self._calibrate_vip:
+            self.scale = _inverse_spread(np.concatenate([self.vip.values(d.frames, d.goal) for d in demos]))
+            self._calibrate_vip = False
+        if self._calibrate_oracle:
+            self.oracle_scale = _inverse_spread(np.concatenate([d.oracle_rewards for d in demos]))
+            self._calibrate_oracle = False
         return self.scale
 
     def vip_rewards(self, frames: np.ndarray, goal: np.ndarray) -> np.ndarray:
@@ -65,10 +76,15 @@ class TransitionRewards:
             if oracle is None or len(oracle) != len(sparse) or not np.all(np.isfinite(oracle)):
                 raise ValueError("oracle_dense_reward needs the env's finite oracle reward of every transition (demos: "
                                  "a dataset with sim states).")
-            reward += np.asarray(oracle, np.float32)
+            reward += self.oracle_scale * np.asarray(oracle, np.float32)
         return LabelledRewards(reward.astype(np.float32), vip, sparse)
 
     def label_demo(self, demo) -> LabelledRewards:
         """A demo stores o_0 .. o_{T-1}: its last transition reuses o_{T-1} as the next frame."""
         frames = np.concatenate([demo.frames, demo.frames[-1:]])
         return self.label(frames, demo.goal, demo.sparse_rewards, demo.oracle_rewards)
+
+
+def _inverse_spread(values: np.ndarray) -> float:
+    spread = float(values.max() - values.min())
+    return 1.0 / spread if spread > 1e-8 else 1.0
