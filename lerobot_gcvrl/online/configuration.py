@@ -47,8 +47,9 @@ class OnlineConfig:
     # transitions get it by replaying their stored sim states; the sparse reward may be added (use_sparse_reward).
     oracle_dense_reward: bool = False
     # Scale of the oracle reward. None = automatic: 1 / (range of the oracle reward over the demo transitions), as
-    # vip_scale does for VIP. Unscaled, door's dense reward reaches +20 per step and the twin Q grew to ~1000 (hammer
-    # ~1600) by 10K steps, with value losses of 10^3 swamping the model's other terms: no fair ceiling.
+    # vip_scale does for VIP. Over the shipped demos the raw reward spans -0.6..+40 per step on door, -3.2..+204 on
+    # hammer (scales 0.025, 0.0048); unscaled, the twin Q grew to ~940 (door) and ~1600 (hammer) by 10K steps, with
+    # value losses of 10^3 swamping the model's other terms: no fair ceiling.
     oracle_scale: float | None = None
     # --- Balanced sampling (uniform within each buffer) -------------------------------------------------------
     demo_schedule: str = "linear"  # demo share of each batch: none (a-c) | fixed (RLPD 0.5) | linear (MoDem)
