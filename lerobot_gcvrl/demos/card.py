@@ -17,6 +17,8 @@ _SIM_STATE_TEXT = {
     "pen": "`target.body_quat` is the target pen orientation (drawn at reset).",
 }
 
+# The bias paragraph of the first pen recording (the probe's expert, one try per seed), for metadata without the
+# per-seed failures (meta "failed_episodes"); newer recordings get _pen_bias_text's, measured from the seeds.
 PEN_BIAS = (
     "**Bias of the pen demos.** The expert reaches only targets that need less than about 90 degrees of rotation "
     "(initial pen/target axis dot > 0); seeds with larger rotations fail and are skipped (listed under failed "
@@ -24,6 +26,8 @@ PEN_BIAS = (
     "After success the pen may drift out of the success region before the episode ends (success is sticky, as in "
     "MoDem)."
 )
+PEN_DRIFT = ("After success the pen may drift out of the success region before the episode ends (success is sticky, "
+             "as in MoDem).")
 
 
 # MoDem's released demos (5 per task, human-derived), as measured from their .pt files by another session (not
@@ -130,15 +134,45 @@ def _pen_cost_text(cost: dict) -> str:
     return text
 
 
+def _pen_target_words(e: dict) -> str:
+    """'113 deg' or, with the target's direction recorded, '113 deg, target azimuth +133 deg'."""
+    text = f"{pen_target_angle(e['initial_progress']['pen_orien']):.0f} deg"
+    if "target_direction" in e:
+        text += f", target azimuth {e['target_direction']['azimuth_deg']:+.0f} deg"
+    return text
+
+
+def _pen_bias_text(meta: dict) -> str:
+    """Why the kept pen targets are not the task's distribution: each skipped seed's target and what its tries did
+    (the first recording's fixed paragraph when the metadata lacks the per-seed failures)."""
+    failed = [f for f in meta.get("failed_episodes", []) if "pen_orien" in f.get("initial_progress", {})]
+    if not failed:
+        return PEN_BIAS
+    tries = meta.get("expert_tries", 1)
+    per = []
+    for f in failed:
+        runs = f.get("failed_tries") or [{"pen_dropped": f.get("aborted", False), "steps": f.get("length")}]
+        dropped = [i + 1 for i, r in enumerate(runs) if r.get("pen_dropped")]
+        outcome = (f"{len(runs)} tr{'y' if len(runs) == 1 else 'ies'}, never within the success region"
+                   + (f"; pen dropped on tr{'y' if len(dropped) == 1 else 'ies'} "
+                      + ", ".join(map(str, dropped)) if dropped else ""))
+        per.append(f"seed {f['seed']}: {_pen_target_words(f)} ({outcome})")
+    return ("**Bias of the pen demos.** Seeds are tried in order and only successful ones are kept, so the demos' "
+            "targets are those this expert solves, not a draw from the task's distribution. Skipped seeds "
+            f"({'up to ' + str(tries) + ' planner tries each' if tries > 1 else 'one try each'}; target azimuth: "
+            "the target axis' direction about the vertical, 0 = the pen's axis at reset, positive = its +x end "
+            "toward the fingertips): " + "; ".join(per) + ". " + PEN_DRIFT)
+
+
 def _pen_coverage_text(meta: dict, eps: list[dict]) -> str | None:
     """Which target rotations the pen demos cover, from each episode's initial axis dot (None without it)."""
-    rows = [(e.get("seed"), pen_target_angle(e["initial_progress"]["pen_orien"]), e.get("first_success"))
+    rows = [(e.get("seed"), pen_target_angle(e["initial_progress"]["pen_orien"]), e.get("first_success"), e)
             for e in eps if "pen_orien" in e.get("initial_progress", {})]
     if not rows:
         return None
-    angles = [a for _, a, _ in rows]
-    per = ", ".join(f"seed {s}: {a:.0f} deg ({'first success at step ' + str(f) if f else 'never succeeds'})"
-                    for s, a, f in rows)
+    angles = [a for _, a, _, _ in rows]
+    per = ", ".join(f"seed {s}: {_pen_target_words(e)} "
+                    f"({'first success at step ' + str(f) if f else 'never succeeds'})" for s, a, f, e in rows)
     beyond = sum(a > 90 for a in angles)
     return (f"**Target rotations covered.** The demos' targets need {min(angles):.0f}-{max(angles):.0f} degrees of "
             f"rotation (angle between the pen's axis at reset and the target axis), {beyond} of {len(rows)} beyond "
@@ -173,6 +207,11 @@ def _expert_text(meta: dict) -> str:
         seeds = ("Seeds are tried in order; only successful episodes are kept (success at any step, MoDem's sticky "
                  "episode success), and every kept episode runs the env's full episode length so it matches online "
                  "episodes.")
+        if meta.get("expert_tries", 1) > 1:
+            tries = ", ".join(f"seed {ep.get('seed')}: {ep.get('expert_try', 1)}" for ep in meta["episodes"])
+            seeds += (f" A seed whose episode failed was run again on the same target with another planner RNG "
+                      f"seed (seed + 100000 k), up to {meta['expert_tries']} tries; the first success is kept and "
+                      f"a seed is skipped only when every try failed. Tries used by the kept seeds: {tries}.")
     return (
         "The demonstrations come from a sampling-based MPC expert (MPPI) that plans on the true MuJoCo simulator "
         "with privileged state (the learner never sees it). Each agent step it saves the full MuJoCo state, rolls "
@@ -224,7 +263,7 @@ def _how_made_lines(meta: dict, eps: list[dict]) -> list[str]:
         lines.append(f"- failed (skipped) seeds: {meta['failed_seeds'] or 'none'}")
     if task == "pen" and source == "mppi_expert":
         if not meta.get("consecutive"):
-            lines += ["", PEN_BIAS]
+            lines += ["", _pen_bias_text(meta)]
         coverage = _pen_coverage_text(meta, eps)
         if coverage:
             lines += ["", coverage]

@@ -43,8 +43,8 @@ class RecordConfig:
     expert: dict = field(default_factory=dict)  # MPPIConfig overrides, e.g. {"num_samples": 16}
     require_success: bool = True  # keep only successful episodes (False: keep all; for tests and debugging)
     consecutive: bool = False  # exactly num_episodes consecutive seeds from start_seed, all kept, full length
-    # consecutive only: planner tries per seed. A failed episode is run again on the same seed (same target, same
-    # start) with another planner RNG seed (seed + 100000 k); the first success is kept, else the last try.
+    # Planner tries per seed. A failed episode is run again on the same seed (same target, same start) with another
+    # planner RNG seed (seed + 100000 k); the first success is kept, else (consecutive) the last try.
     expert_tries: int = 1
     notes: list = field(default_factory=list)  # extra paragraphs for the dataset card (meta "notes")
     progress: bool = True
@@ -72,9 +72,19 @@ class _ExpertActor:
     def reset(self) -> None:
         self.expert.reset(self.env, seed=self.seed)
         self.start = {k: round(v, 4) for k, v in self.env.task_progress().items()}  # e.g. the pen's initial axis dot
+        self.target = pen_target_direction(self.env) if self.env.task == "pen" else None
 
     def __call__(self, obs: dict) -> np.ndarray:
         return self.expert.act(self.env)
+
+
+def pen_target_direction(env) -> dict:
+    """The pen target axis' azimuth about the world z axis (0 = the pen's axis at reset, +x; positive: its +x end
+    toward the fingertips, +y) and elevation, in degrees (as benchmarks/bench_pen_expert.py measures them)."""
+    top, bottom = (env.data.site_xpos[env.model.site(name).id] for name in ("target_top", "target_bottom"))
+    axis = (top - bottom) / np.linalg.norm(top - bottom)
+    return {"azimuth_deg": round(float(np.degrees(np.arctan2(axis[1], axis[0]))), 1),
+            "elevation_deg": round(float(np.degrees(np.arcsin(np.clip(axis[2], -1.0, 1.0)))), 1)}
 
 
 def expert_episode(env, expert, seed: int, abort_on_drop: bool = True, expert_seed: int | None = None) -> Episode:
@@ -91,7 +101,8 @@ def expert_episode(env, expert, seed: int, abort_on_drop: bool = True, expert_se
     ep = rollout(env, actor, seed, keep=RECORD, stop=dropped).one_per_action()
     ep.info = {"seed": int(seed), "wall_time_s": round(time.perf_counter() - t0, 1), "aborted": ep.stopped,
                "source": "mppi_expert", "initial_progress": actor.start,
-               **({"expert_seed": expert_seed} if expert_seed != seed else {})}
+               **({"expert_seed": expert_seed} if expert_seed != seed else {}),
+               **({"target_direction": actor.target} if actor.target is not None else {})}
     return ep
 
 
@@ -109,6 +120,7 @@ def record_demos(cfg: RecordConfig) -> Path:
     from tqdm import tqdm
 
     from lerobot_gcvrl.envs.adroit import GoalImageAdroitEnv
+    from lerobot_gcvrl.experts.costs import pen_dropped
     from lerobot_gcvrl.experts.mppi import MPPIConfig, MPPIExpert
 
     cfg = cfg.resolved()
@@ -122,6 +134,7 @@ def record_demos(cfg: RecordConfig) -> Path:
                 "expert": expert_cfg.to_dict()}
     if cfg.consecutive:
         settings["consecutive"] = True  # (absent otherwise: staging dirs of earlier recordings stay valid)
+    if cfg.consecutive or cfg.expert_tries > 1:
         settings["expert_tries"] = cfg.expert_tries
     settings_file = cfg.staging_dir / "settings.json"
     if settings_file.exists() and json.loads(settings_file.read_text()) != settings:
@@ -130,7 +143,7 @@ def record_demos(cfg: RecordConfig) -> Path:
     settings_file.write_text(json.dumps(settings, indent=2))
 
     staged = _staged(cfg.staging_dir)
-    successes = [s for s, p in staged.items() if p.suffix == ".npz"]
+    successes = [s for s, p in staged.items() if p.suffix == ".npz" and s >= cfg.start_seed]  # not earlier seeds
     bar = tqdm(total=cfg.num_episodes, initial=min(len(successes), cfg.num_episodes), desc=f"{cfg.task} demos",
                unit="demo", disable=not cfg.progress)
     seed, tried = cfg.start_seed, 0
@@ -140,13 +153,20 @@ def record_demos(cfg: RecordConfig) -> Path:
                 raise RuntimeError(f"Only {len(successes)}/{cfg.num_episodes} successful {cfg.task} episodes after "
                                    f"{tried} seeds from {cfg.start_seed}; raise --max-attempts or change the expert.")
             if seed not in staged:
-                for k in range(cfg.expert_tries if cfg.consecutive else 1):
+                failed_tries = []
+                for k in range(cfg.expert_tries):
                     ep = expert_episode(env, expert, seed, abort_on_drop=not cfg.consecutive,
                                         expert_seed=seed + 100000 * k)
                     ep.info["expert_try"] = k + 1
                     if ep.success:
                         break
+                    run = {"expert_seed": seed + 100000 * k, "steps": len(ep), "wall_time_s": ep.info["wall_time_s"]}
+                    if cfg.task == "pen":  # dropped: abandoned for it, or (consecutive) on the floor at the end
+                        run["pen_dropped"] = bool(ep.info["aborted"] or pen_dropped(env.model, env.data))
+                    failed_tries.append(run)
                     log.info("seed %d: try %d failed", seed, k + 1)
+                if failed_tries and cfg.expert_tries > 1:
+                    ep.info["failed_tries"] = failed_tries
                 s = ep.summary()
                 log.info("seed %d: success=%s first=%s (%.0f s)", seed, ep.success, s["first_success"],
                          s["wall_time_s"])
@@ -173,9 +193,12 @@ def record_demos(cfg: RecordConfig) -> Path:
     else:
         keep = sorted(successes)[: cfg.num_episodes]
     episodes = [load_episode(staged[s]) for s in keep]
-    failed = [json.loads(p.read_text()) for s, p in staged.items() if p.suffix == ".json" and s < max(keep)]
+    failed = [json.loads(p.read_text()) for s, p in staged.items() if p.suffix == ".json"
+              and cfg.start_seed <= s < max(keep)]
     metadata = {**settings, "fps": FPS, "sim_state_layout": env.sim_state_layout,
                 "task_description": env.task_description, "failed_seeds": [f["seed"] for f in failed]}
+    if failed and cfg.expert_tries > 1:  # what each failed seed was like (the card says why it failed)
+        metadata["failed_episodes"] = failed
     if cfg.consecutive:
         metadata["seeds"] = f"{keep[0]}-{keep[-1]} (consecutive, every episode kept)"
         metadata["unsuccessful_seeds"] = [e.info["seed"] for e in episodes if not e.success]

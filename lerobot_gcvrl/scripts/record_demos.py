@@ -37,8 +37,8 @@ def parse_args(argv: list[str] | None = None) -> RecordConfig:
                    help="record exactly --num-episodes consecutive seeds from --start-seed and keep every one, "
                         "successful or not (full length, no abort on a dropped pen)")
     p.add_argument("--expert-tries", type=int, default=d.expert_tries,
-                   help="with --consecutive: re-run a failed seed (same target) with another planner RNG seed, up "
-                        "to this many tries; the first success is kept, else the last try")
+                   help="re-run a failed seed (same target) with another planner RNG seed, up to this many tries; "
+                        "the first success is kept, else (--consecutive) the last try")
     p.add_argument("--note", action="append", default=[], help="a paragraph for the dataset card (repeatable)")
     p.add_argument("--no-progress", action="store_true")
     a = p.parse_args(argv)

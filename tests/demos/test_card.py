@@ -92,3 +92,26 @@ def test_pen_card_says_which_target_angles_the_demos_cover():
     assert "Bias of the pen demos" not in text and "abandoned as soon as the pen is dropped" not in text
     old = dataset_description(_pen_meta(consecutive=False))  # the old recordings' card keeps its bias paragraph
     assert "Bias of the pen demos" in old and "only successful episodes are kept" in old
+
+
+def test_pen_card_says_why_skipped_seeds_failed():
+    """A recording that keeps the successful seeds with up to 3 planner tries each: the card gives each skipped
+    seed's target (angle, azimuth) and what its tries did, and the tries the kept seeds used."""
+    meta = _pen_meta(consecutive=False)
+    meta["expert_tries"] = 3
+    meta["episodes"][0]["target_direction"] = {"azimuth_deg": -20.0, "elevation_deg": 40.0}
+    meta["episodes"][1].update(first_success=30, success_steps=21, final_success=True, expert_try=2,
+                               target_direction={"azimuth_deg": -151.4, "elevation_deg": 59.6})
+    meta["failed_seeds"] = [22]
+    runs = [{"expert_seed": 22 + 100000 * k, "steps": n, "pen_dropped": n < 50} for k, n in enumerate((50, 31, 50))]
+    meta["failed_episodes"] = [{"seed": 22, "initial_progress": {"pen_dist": 0.0, "pen_orien": -0.3923},
+                                "target_direction": {"azimuth_deg": 132.9, "elevation_deg": 54.8},
+                                "failed_tries": runs, "length": 50, "first_success": None}]
+    text = dataset_description(meta)
+    assert "Skipped seeds (up to 3 planner tries each; target azimuth: " in text
+    assert ("seed 22: 113 deg, target azimuth +133 deg (3 tries, never within the success region; pen dropped on "
+            "try 2). After success") in text
+    assert "Tries used by the kept seeds: seed 20: 1, seed 21: 2." in text
+    assert "seed 21: 120 deg, target azimuth -151 deg (first success at step 30)" in text
+    assert "1 of 2 beyond 90 degrees" in text and "- failed (skipped) seeds: [22]" in text
+    assert "less than about 90 degrees" not in text  # the first recording's bias paragraph is not this one's

@@ -112,3 +112,27 @@ def test_consecutive_seeds_keep_every_episode(tmp_path):
     card = (root / "README.md").read_text()
     assert "Seeds 3-4 were recorded consecutively" in card and "A note." in card
     assert "up to 2 tries" in card and "tries used: seed 3: 2, seed 4: 2" in card
+
+
+def test_expert_tries_without_consecutive(tmp_path):
+    """--expert-tries also applies when only successes are kept: a failed seed is retried with another planner seed
+    before it is skipped, and its staged record says what every try did."""
+    cfg = RecordConfig(task="door", num_episodes=1, max_attempts=1, expert_tries=2, root=tmp_path / "gcvrl_adroit_door",
+                       staging_dir=tmp_path / "staging", image_size=SIZE, episode_length=STEPS, progress=False,
+                       expert={"num_samples": 4, "horizon": 2})
+    with pytest.raises(RuntimeError, match="Only 0/1 successful door episodes after 1 seeds"):
+        record_demos(cfg)  # a 4-step door episode never succeeds
+    staged = json.loads((tmp_path / "staging" / "seed_00000.json").read_text())
+    assert staged["expert_try"] == 2 and staged["expert_seed"] == 100000
+    assert [t["expert_seed"] for t in staged["failed_tries"]] == [0, 100000]
+    assert json.loads((tmp_path / "staging" / "settings.json").read_text())["expert_tries"] == 2
+
+
+def test_start_seed_ignores_earlier_staged_seeds(tmp_path):
+    """A staging dir shared by recordings from different start seeds: only seeds from --start-seed on are kept."""
+    kw = dict(task="door", num_episodes=1, require_success=False, root=tmp_path / "gcvrl_adroit_door",
+              staging_dir=tmp_path / "staging", image_size=SIZE, episode_length=STEPS, progress=False,
+              expert={"num_samples": 4, "horizon": 2})
+    record_demos(RecordConfig(start_seed=0, **kw))
+    root = record_demos(RecordConfig(start_seed=1, **kw))
+    assert [e["seed"] for e in json.loads((root / META_FILE).read_text())["episodes"]] == [1]
