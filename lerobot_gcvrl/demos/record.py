@@ -43,6 +43,9 @@ class RecordConfig:
     expert: dict = field(default_factory=dict)  # MPPIConfig overrides, e.g. {"num_samples": 16}
     require_success: bool = True  # keep only successful episodes (False: keep all; for tests and debugging)
     consecutive: bool = False  # exactly num_episodes consecutive seeds from start_seed, all kept, full length
+    # Exactly these seeds, each required to succeed (within expert_tries), in place of "the first num_episodes
+    # successes from start_seed": for a selection rule decided elsewhere (the card's notes should say which).
+    seeds: list | None = None
     # Planner tries per seed. A failed episode is run again on the same seed (same target, same start) with another
     # planner RNG seed (seed + 100000 k); the first success is kept, else (consecutive) the last try.
     expert_tries: int = 1
@@ -60,6 +63,10 @@ class RecordConfig:
                               "repo_id": self.repo_id or default_repo_id(self.task)})
         if out.consecutive:
             out.require_success, out.max_attempts = False, out.num_episodes
+        if out.seeds is not None:
+            if out.consecutive or not out.seeds or len(set(out.seeds)) != len(out.seeds) or min(out.seeds) < 0:
+                raise ValueError(f"seeds must be distinct seeds >= 0 and exclude consecutive, got {out.seeds}.")
+            out.seeds, out.num_episodes, out.max_attempts = sorted(out.seeds), len(out.seeds), len(out.seeds)
         return out
 
 
@@ -114,21 +121,29 @@ def _staged(staging: Path) -> dict[int, Path]:
     return out
 
 
-def record_demos(cfg: RecordConfig) -> Path:
-    """Record until `cfg.num_episodes` successful episodes are staged, then write the dataset at `cfg.root`."""
-    import lerobot_gcvrl  # noqa: F401  (MUJOCO_GL before mujoco)
-    from tqdm import tqdm
-
-    from lerobot_gcvrl.envs.adroit import GoalImageAdroitEnv
+def _record_seed(env, expert, cfg: RecordConfig, seed: int) -> Episode:
+    """One seed's episode: up to cfg.expert_tries planner seeds, the first success (else the last try) returned,
+    with what the failed tries did."""
     from lerobot_gcvrl.experts.costs import pen_dropped
-    from lerobot_gcvrl.experts.mppi import MPPIConfig, MPPIExpert
 
-    cfg = cfg.resolved()
-    cfg.staging_dir.mkdir(parents=True, exist_ok=True)
-    env = GoalImageAdroitEnv(task=cfg.task, image_size=cfg.image_size, camera=cfg.camera,
-                             episode_length=cfg.episode_length, success_threshold=cfg.success_threshold)
-    expert_cfg = MPPIConfig.for_task(cfg.task, **cfg.expert)
-    expert = MPPIExpert(cfg.task, expert_cfg)
+    failed_tries = []
+    for k in range(cfg.expert_tries):
+        ep = expert_episode(env, expert, seed, abort_on_drop=not cfg.consecutive, expert_seed=seed + 100000 * k)
+        ep.info["expert_try"] = k + 1
+        if ep.success:
+            break
+        run = {"expert_seed": seed + 100000 * k, "steps": len(ep), "wall_time_s": ep.info["wall_time_s"]}
+        if cfg.task == "pen":  # dropped: abandoned for it, or (consecutive) on the floor at the end
+            run["pen_dropped"] = bool(ep.info["aborted"] or pen_dropped(env.model, env.data))
+        failed_tries.append(run)
+        log.info("seed %d: try %d failed", seed, k + 1)
+    if failed_tries and cfg.expert_tries > 1:
+        ep.info["failed_tries"] = failed_tries
+    return ep
+
+
+def _recording_settings(cfg: RecordConfig, env, expert_cfg) -> dict:
+    """What a staging dir's episodes depend on (a staging dir recorded with other settings is refused)."""
     settings = {"task": cfg.task, "image_size": cfg.image_size, "camera": cfg.camera,
                 "success_threshold": cfg.success_threshold, "episode_length": env.episode_length,
                 "expert": expert_cfg.to_dict()}
@@ -141,48 +156,69 @@ def record_demos(cfg: RecordConfig) -> Path:
         raise ValueError(f"Staging dir {cfg.staging_dir} holds episodes recorded with other settings "
                          f"({settings_file}); use another --staging-dir or delete it.")
     settings_file.write_text(json.dumps(settings, indent=2))
+    return settings
+
+
+def _seeds_to_try(cfg: RecordConfig):
+    return iter(cfg.seeds) if cfg.seeds is not None else iter(range(cfg.start_seed, cfg.start_seed + cfg.max_attempts))
+
+
+def _stage_episodes(env, expert, cfg: RecordConfig) -> list[int]:
+    """Run seeds until cfg.num_episodes episodes are staged; returns the staged seeds kept so far."""
+    from tqdm import tqdm
 
     staged = _staged(cfg.staging_dir)
-    successes = [s for s, p in staged.items() if p.suffix == ".npz" and s >= cfg.start_seed]  # not earlier seeds
+    wanted = set(cfg.seeds) if cfg.seeds is not None else None
+    successes = [s for s, p in staged.items() if p.suffix == ".npz" and s >= cfg.start_seed  # not earlier seeds
+                 and (wanted is None or s in wanted)]
     bar = tqdm(total=cfg.num_episodes, initial=min(len(successes), cfg.num_episodes), desc=f"{cfg.task} demos",
                unit="demo", disable=not cfg.progress)
-    seed, tried = cfg.start_seed, 0
+    seeds = _seeds_to_try(cfg)
     try:
         while len(successes) < cfg.num_episodes:
-            if tried >= cfg.max_attempts:
-                raise RuntimeError(f"Only {len(successes)}/{cfg.num_episodes} successful {cfg.task} episodes after "
-                                   f"{tried} seeds from {cfg.start_seed}; raise --max-attempts or change the expert.")
-            if seed not in staged:
-                failed_tries = []
-                for k in range(cfg.expert_tries):
-                    ep = expert_episode(env, expert, seed, abort_on_drop=not cfg.consecutive,
-                                        expert_seed=seed + 100000 * k)
-                    ep.info["expert_try"] = k + 1
-                    if ep.success:
-                        break
-                    run = {"expert_seed": seed + 100000 * k, "steps": len(ep), "wall_time_s": ep.info["wall_time_s"]}
-                    if cfg.task == "pen":  # dropped: abandoned for it, or (consecutive) on the floor at the end
-                        run["pen_dropped"] = bool(ep.info["aborted"] or pen_dropped(env.model, env.data))
-                    failed_tries.append(run)
-                    log.info("seed %d: try %d failed", seed, k + 1)
-                if failed_tries and cfg.expert_tries > 1:
-                    ep.info["failed_tries"] = failed_tries
-                s = ep.summary()
-                log.info("seed %d: success=%s first=%s (%.0f s)", seed, ep.success, s["first_success"],
-                         s["wall_time_s"])
-                bar.set_postfix(seed=seed, ok=ep.success, first=s["first_success"], sec=s["wall_time_s"])
-                if (ep.success or not cfg.require_success) and not ep.info["aborted"]:
-                    save_episode(ep, cfg.staging_dir / f"seed_{seed:05d}.npz")
-                    successes.append(seed)
-                    bar.update(1)
-                else:
-                    (cfg.staging_dir / f"seed_{seed:05d}.json").write_text(json.dumps(s))
-            seed += 1
-            tried += 1
+            seed = next(seeds, None)
+            if seed is None:
+                tried = f"from seeds {cfg.seeds}" if cfg.seeds is not None else \
+                    f"after {cfg.max_attempts} seeds from {cfg.start_seed}"
+                raise RuntimeError(f"Only {len(successes)}/{cfg.num_episodes} successful {cfg.task} episodes "
+                                   f"{tried}; raise --max-attempts, pick other seeds or change the expert.")
+            if seed in staged:
+                continue
+            ep = _record_seed(env, expert, cfg, seed)
+            s = ep.summary()
+            log.info("seed %d: success=%s first=%s (%.0f s)", seed, ep.success, s["first_success"], s["wall_time_s"])
+            bar.set_postfix(seed=seed, ok=ep.success, first=s["first_success"], sec=s["wall_time_s"])
+            if (ep.success or not cfg.require_success) and not ep.info["aborted"]:
+                save_episode(ep, cfg.staging_dir / f"seed_{seed:05d}.npz")
+                successes.append(seed)
+                bar.update(1)
+            else:
+                (cfg.staging_dir / f"seed_{seed:05d}.json").write_text(json.dumps(s))
     finally:
         bar.close()
-        env.close()
+    return successes
 
+
+def record_demos(cfg: RecordConfig) -> Path:
+    """Record until `cfg.num_episodes` successful episodes are staged, then write the dataset at `cfg.root`."""
+    import lerobot_gcvrl  # noqa: F401  (MUJOCO_GL before mujoco)
+    from lerobot_gcvrl.envs.adroit import GoalImageAdroitEnv
+    from lerobot_gcvrl.experts.mppi import MPPIConfig, MPPIExpert
+
+    cfg = cfg.resolved()
+    cfg.staging_dir.mkdir(parents=True, exist_ok=True)
+    env = GoalImageAdroitEnv(task=cfg.task, image_size=cfg.image_size, camera=cfg.camera,
+                             episode_length=cfg.episode_length, success_threshold=cfg.success_threshold)
+    try:
+        expert_cfg = MPPIConfig.for_task(cfg.task, **cfg.expert)
+        settings = _recording_settings(cfg, env, expert_cfg)
+        successes = _stage_episodes(env, MPPIExpert(cfg.task, expert_cfg), cfg)
+    finally:
+        env.close()
+    return _write_recorded(cfg, env, settings, successes)
+
+
+def _write_recorded(cfg: RecordConfig, env, settings: dict, successes: list[int]) -> Path:
     staged = _staged(cfg.staging_dir)
     if cfg.consecutive:
         keep = list(range(cfg.start_seed, cfg.start_seed + cfg.num_episodes))
@@ -202,6 +238,8 @@ def record_demos(cfg: RecordConfig) -> Path:
     if cfg.consecutive:
         metadata["seeds"] = f"{keep[0]}-{keep[-1]} (consecutive, every episode kept)"
         metadata["unsuccessful_seeds"] = [e.info["seed"] for e in episodes if not e.success]
+    if cfg.seeds is not None:
+        metadata["seeds"] = f"{', '.join(map(str, keep))} (chosen: see the notes)"
     if cfg.notes:
         metadata["notes"] = list(cfg.notes)
     return write_dataset(episodes, cfg.root, cfg.repo_id, env.task_description, metadata, cfg.vcodec)

@@ -39,6 +39,9 @@ def parse_args(argv: list[str] | None = None) -> RecordConfig:
     p.add_argument("--expert-tries", type=int, default=d.expert_tries,
                    help="re-run a failed seed (same target) with another planner RNG seed, up to this many tries; "
                         "the first success is kept, else (--consecutive) the last try")
+    p.add_argument("--seeds", type=int, nargs="+", default=None,
+                   help="record exactly these seeds, each required to succeed (a selection rule stated in a --note), "
+                        "instead of the first --num-episodes successes from --start-seed")
     p.add_argument("--note", action="append", default=[], help="a paragraph for the dataset card (repeatable)")
     p.add_argument("--no-progress", action="store_true")
     a = p.parse_args(argv)
@@ -46,7 +49,7 @@ def parse_args(argv: list[str] | None = None) -> RecordConfig:
                         staging_dir=a.staging_dir, start_seed=a.start_seed, max_attempts=a.max_attempts,
                         image_size=a.image_size, camera=a.camera, success_threshold=a.success_threshold,
                         episode_length=a.episode_length, vcodec=a.vcodec, expert=a.expert,
-                        require_success=not a.keep_failures, consecutive=a.consecutive, expert_tries=a.expert_tries,
+                        require_success=not a.keep_failures, consecutive=a.consecutive, expert_tries=a.expert_tries, seeds=a.seeds,
                         notes=a.note,
                         progress=not a.no_progress)
 

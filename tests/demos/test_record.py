@@ -136,3 +136,17 @@ def test_start_seed_ignores_earlier_staged_seeds(tmp_path):
     record_demos(RecordConfig(start_seed=0, **kw))
     root = record_demos(RecordConfig(start_seed=1, **kw))
     assert [e["seed"] for e in json.loads((root / META_FILE).read_text())["episodes"]] == [1]
+
+
+def test_explicit_seeds_are_recorded_exactly_and_must_succeed(tmp_path):
+    """--seeds: exactly the given seeds (a selection rule stated in the card's notes), staged ones reused."""
+    kw = dict(task="door", root=tmp_path / "gcvrl_adroit_door", staging_dir=tmp_path / "staging", image_size=SIZE,
+              episode_length=STEPS, progress=False, expert={"num_samples": 4, "horizon": 2})
+    root = record_demos(RecordConfig(seeds=[2, 0], require_success=False, notes=["Seeds by rule X."], **kw))
+    meta = json.loads((root / META_FILE).read_text())
+    assert [e["seed"] for e in meta["episodes"]] == [0, 2] and meta["seeds"].startswith("0, 2")
+    assert sorted(p.name for p in (tmp_path / "staging").glob("seed_*")) == ["seed_00000.npz", "seed_00002.npz"]
+    with pytest.raises(RuntimeError, match=r"Only 0/1 successful door episodes from seeds \[5\]"):
+        record_demos(RecordConfig(seeds=[5], **kw))  # a 4-step door episode never succeeds
+    with pytest.raises(ValueError, match="distinct seeds"):
+        RecordConfig(seeds=[1, 1], **kw).resolved()

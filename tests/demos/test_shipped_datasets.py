@@ -68,3 +68,13 @@ def test_shipped_dataset(task, monkeypatch):
         stored_goal = ds[int(idx[0])][GOAL_KEY].numpy().transpose(1, 2, 0) * 255
         assert np.abs(goal - stored_goal).mean() < 6.0
     env.close()
+
+
+def test_pen_demos_cover_targets_beyond_90_degrees():
+    """Issue 16: the pen demos are not only the easy quarter of the task (rotations the expert always solves)."""
+    meta = json.loads((DATASETS / "gcvrl_adroit_pen" / META_FILE).read_text())
+    dots = np.array([e["initial_progress"]["pen_orien"] for e in meta["episodes"]])  # pen/target axis dot at reset
+    angles = np.degrees(np.arccos(np.clip(dots, -1.0, 1.0)))
+    assert (angles > 90).sum() >= 2 and angles.max() > 120 and angles.min() < 45, angles
+    card = (DATASETS / "gcvrl_adroit_pen" / "README.md").read_text()
+    assert f"{int((angles > 90).sum())} of 5 beyond 90 degrees" in card
