@@ -72,7 +72,7 @@ def test_ceiling_diagnostic_cells_run_without_vip(tmp_path, capsys):
     no VIP job and no --online.vip_path; gathered, they get their own row in the table."""
     root = tmp_path / "sweep"
     assert sweep_main(["run", "--root", str(root), "--tasks", "door", "--configs", "oracle_d", "--seeds", "1",
-                       "--dry-run"]) == 0
+                       "--results", "none", "--dry-run"]) == 0  # (the repo's results/fig3 holds this cell, done)
     lines = [ln for ln in capsys.readouterr().out.splitlines() if ln.startswith("  [")]
     assert len(lines) == 1 and "configs/door/oracle_d_cpu.json" in lines[0] and "vip" not in lines[0].lower()
     d = tmp_path / "gathered" / "door" / "oracle_d"
