@@ -19,15 +19,14 @@ _SIM_STATE_TEXT = {
 
 # The bias paragraph of the first pen recording (the probe's expert, one try per seed), for metadata without the
 # per-seed failures (meta "failed_episodes"); newer recordings get _pen_bias_text's, measured from the seeds.
+PEN_DRIFT = ("After success the pen may drift out of the success region before the episode ends (success is sticky, "
+             "as in MoDem).")
 PEN_BIAS = (
     "**Bias of the pen demos.** The expert reaches only targets that need less than about 90 degrees of rotation "
     "(initial pen/target axis dot > 0); seeds with larger rotations fail and are skipped (listed under failed "
     "seeds). The kept demos' targets are therefore biased toward smaller rotations than the task's distribution. "
-    "After success the pen may drift out of the success region before the episode ends (success is sticky, as in "
-    "MoDem)."
+    + PEN_DRIFT
 )
-PEN_DRIFT = ("After success the pen may drift out of the success region before the episode ends (success is sticky, "
-             "as in MoDem).")
 
 
 # MoDem's released demos (5 per task, human-derived), as measured from their .pt files by another session (not
@@ -166,13 +165,13 @@ def _pen_bias_text(meta: dict) -> str:
 
 def _pen_coverage_text(meta: dict, eps: list[dict]) -> str | None:
     """Which target rotations the pen demos cover, from each episode's initial axis dot (None without it)."""
-    rows = [(e.get("seed"), pen_target_angle(e["initial_progress"]["pen_orien"]), e.get("first_success"), e)
-            for e in eps if "pen_orien" in e.get("initial_progress", {})]
+    rows = [e for e in eps if "pen_orien" in e.get("initial_progress", {})]
     if not rows:
         return None
-    angles = [a for _, a, _, _ in rows]
-    per = ", ".join(f"seed {s}: {_pen_target_words(e)} "
-                    f"({'first success at step ' + str(f) if f else 'never succeeds'})" for s, a, f, e in rows)
+    angles = [pen_target_angle(e["initial_progress"]["pen_orien"]) for e in rows]
+    per = ", ".join(f"seed {e.get('seed')}: {_pen_target_words(e)} ("
+                    + (f"first success at step {e['first_success']}" if e.get("first_success") else "never succeeds")
+                    + ")" for e in rows)
     beyond = sum(a > 90 for a in angles)
     return (f"**Target rotations covered.** The demos' targets need {min(angles):.0f}-{max(angles):.0f} degrees of "
             f"rotation (angle between the pen's axis at reset and the target axis), {beyond} of {len(rows)} beyond "

@@ -160,7 +160,7 @@ def _recording_settings(cfg: RecordConfig, env, expert_cfg) -> dict:
 
 
 def _seeds_to_try(cfg: RecordConfig):
-    return iter(cfg.seeds) if cfg.seeds is not None else iter(range(cfg.start_seed, cfg.start_seed + cfg.max_attempts))
+    return iter(cfg.seeds if cfg.seeds is not None else range(cfg.start_seed, cfg.start_seed + cfg.max_attempts))
 
 
 def _stage_episodes(env, expert, cfg: RecordConfig) -> list[int]:

@@ -60,6 +60,10 @@ class VIPEncoderConfig:
     # Free-form provenance (training config, data) kept with in-domain checkpoints.
     extra: dict = field(default_factory=dict)
 
+    @property
+    def name(self) -> str:
+        return "conv" if self.backbone == "conv" else f"ResNet-{self.size}"
+
     def __post_init__(self):
         if self.backbone not in BACKBONES:
             raise ValueError(f"VIP backbone must be one of {BACKBONES}, got {self.backbone!r}.")
@@ -94,7 +98,7 @@ class VIPEncoder(nn.Module):
 
     @property
     def name(self) -> str:
-        return "conv" if self.config.backbone == "conv" else f"ResNet-{self.config.size}"
+        return self.config.name
 
     @property
     def device(self) -> torch.device:
@@ -157,7 +161,8 @@ def save_official_format(encoder: VIPEncoder, folder: str | Path) -> Path:
     import yaml
 
     if encoder.config.backbone != "resnet":
-        raise ValueError(f"VIP's release format holds ResNets only; save a {encoder.name} encoder with save_vip_encoder.")
+        raise ValueError(f"VIP's release format holds ResNets only; save a {encoder.name} encoder with "
+                         "save_vip_encoder.")
     folder = Path(folder)
     folder.mkdir(parents=True, exist_ok=True)
     torch.save({"vip": official_state_dict(encoder)}, folder / "model.pt")

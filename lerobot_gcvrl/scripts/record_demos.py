@@ -49,9 +49,8 @@ def parse_args(argv: list[str] | None = None) -> RecordConfig:
                         staging_dir=a.staging_dir, start_seed=a.start_seed, max_attempts=a.max_attempts,
                         image_size=a.image_size, camera=a.camera, success_threshold=a.success_threshold,
                         episode_length=a.episode_length, vcodec=a.vcodec, expert=a.expert,
-                        require_success=not a.keep_failures, consecutive=a.consecutive, expert_tries=a.expert_tries, seeds=a.seeds,
-                        notes=a.note,
-                        progress=not a.no_progress)
+                        require_success=not a.keep_failures, consecutive=a.consecutive, expert_tries=a.expert_tries,
+                        seeds=a.seeds, notes=a.note, progress=not a.no_progress)
 
 
 def main(argv: list[str] | None = None) -> None:

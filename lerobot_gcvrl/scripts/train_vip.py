@@ -17,6 +17,7 @@ import json
 from pathlib import Path
 
 from lerobot_gcvrl.features import IMAGE_KEY
+from lerobot_gcvrl.rewards.vip_model import BACKBONES
 from lerobot_gcvrl.rewards.vip_training import VIPTrainingConfig, save_training_run, train_vip
 
 SYNTH_TRAIN_SEED0 = 0  # seeds 0.. for training episodes; eval_vip_reward uses seeds from 1000 on (held out)
@@ -53,7 +54,7 @@ def build_parser() -> argparse.ArgumentParser:
         p.add_argument(f"--{name.replace('_', '-')}", type=int, default=getattr(defaults, name))
     for name in ("lr", "gamma", "l1weight", "l2weight", "resize_ratio"):
         p.add_argument(f"--{name.replace('_', '-')}", type=float, default=getattr(defaults, name))
-    p.add_argument("--backbone", choices=("resnet", "conv"), default=defaults.backbone,
+    p.add_argument("--backbone", choices=BACKBONES, default=defaults.backbone,
                    help="resnet = ResNet-<size> (VIP's architecture); conv = a small 4-layer convnet, ~15x cheaper")
     p.add_argument("--demo-share", type=float, default=None,
                    help="share of samples drawn from --dataset episodes, the rest from env-made ones "
@@ -217,7 +218,8 @@ def main(argv: list[str] | None = None) -> None:
     args = build_parser().parse_args(argv)
     crop = None if args.crop_scale is None or args.crop_scale[0] <= 0 else tuple(args.crop_scale)
     config = VIPTrainingConfig(
-        size=args.size, backbone=args.backbone, hidden_dim=args.hidden_dim, image_size=args.image_size, resize_ratio=args.resize_ratio,
+        size=args.size, backbone=args.backbone, hidden_dim=args.hidden_dim, image_size=args.image_size,
+        resize_ratio=args.resize_ratio,
         steps=args.steps, batch_size=args.batch_size, lr=args.lr, gamma=args.gamma,
         num_negatives=args.num_negatives, l1weight=args.l1weight, l2weight=args.l2weight, crop_scale=crop,
         ema_decay=args.ema_decay if args.ema_decay and args.ema_decay > 0 else None,
@@ -228,8 +230,7 @@ def main(argv: list[str] | None = None) -> None:
     config.extra = {"videos": sources, "demo_share": args.demo_share, "until_success": args.until_success,
                     "append_goal": args.append_goal, "append_goal_source": args.append_goal_source,
                     "object_progress": args.object_progress, "redraw": args.redraw}
-    name = "conv" if config.backbone == "conv" else f"ResNet-{config.size}"
-    print(f"Training VIP {name} at {config.image_size} px on {len(videos)} videos "
+    print(f"Training VIP {config.encoder_config().name} at {config.image_size} px on {len(videos)} videos "
           f"({sum(len(v) for v in videos)} frames) for {config.steps} steps.")
     if args.ensemble_seeds:
         if args.val_episodes:
