@@ -13,6 +13,7 @@ from lerobot.configs.train import TrainPipelineConfig
 from lerobot_gcvrl.online.mixer import SCHEDULES, DemoShareSchedule
 
 VIP_MODES = ("value", "delta")
+ORACLE_TRANSFORMS = ("linear", "symlog")
 
 
 @dataclass
@@ -51,6 +52,12 @@ class OnlineConfig:
     # hammer (scales 0.025, 0.0048); unscaled, the twin Q grew to ~940 (door) and ~1600 (hammer) by 10K steps, with
     # value losses of 10^3 swamping the model's other terms: no fair ceiling.
     oracle_scale: float | None = None
+    # Per-step transform of the oracle reward before its scale. "linear": as is. "symlog": sign(r) log(1 + |r|)
+    # (TD-MPC2's squashing of rewards of any magnitude). Door/hammer's rewards add +2..+10 per substep (door) and up
+    # to +200 per step (hammer) once the object moves, so with "linear" the range is those bonuses and the approach
+    # shaping (-0.6..0 door, -3..0 hammer) ends up at 1-2 % of it: ~0.01 per step beside the sparse -1, invisible to
+    # the learner. symlog keeps the order of every reward and lifts the approach to ~30 % of the range.
+    oracle_transform: str = "linear"
     # --- Balanced sampling (uniform within each buffer) -------------------------------------------------------
     demo_schedule: str = "linear"  # demo share of each batch: none (a-c) | fixed (RLPD 0.5) | linear (MoDem)
     demo_share_start: float = 0.75  # demo share at agent step 0 (the constant share of "fixed")
@@ -87,6 +94,9 @@ class OnlineConfig:
             if getattr(self, name) is not None and not getattr(self, name) > 0:
                 raise ValueError(f"online.{name} must be > 0 (or null for the automatic scale), got "
                                  f"{getattr(self, name)}.")
+        if self.oracle_transform not in ORACLE_TRANSFORMS:
+            raise ValueError(f"Unknown online.oracle_transform {self.oracle_transform!r}; choose one of "
+                             f"{list(ORACLE_TRANSFORMS)}.")
         if self.oracle_dense_reward and self.use_vip_reward:
             raise ValueError("online.oracle_dense_reward=true (a diagnostic) replaces the VIP reward: set "
                              "online.use_vip_reward=false (use_sparse_reward may stay on, as in (d)).")

@@ -49,9 +49,16 @@ class TransitionRewards:
             self.scale = _inverse_spread(np.concatenate([self.vip.values(d.frames, d.goal) for d in demos]))
             self._calibrate_vip = False
         if self._calibrate_oracle:
-            self.oracle_scale = _inverse_spread(np.concatenate([d.oracle_rewards for d in demos]))
+            self.oracle_scale = _inverse_spread(np.concatenate([self._transform(d.oracle_rewards) for d in demos]))
             self._calibrate_oracle = False
         return self.scale
+
+    def _transform(self, oracle) -> np.ndarray:
+        """The oracle reward as the learner gets it before its scale (online.oracle_transform)."""
+        oracle = np.asarray(oracle, np.float32)
+        if self.cfg.oracle_transform == "symlog":
+            return np.sign(oracle) * np.log1p(np.abs(oracle))
+        return oracle
 
     def vip_rewards(self, frames: np.ndarray, goal: np.ndarray) -> np.ndarray:
         """Scaled r_vip of the T transitions of an episode observed as frames o_0 .. o_T (T+1, H, W, 3)."""
@@ -76,7 +83,7 @@ class TransitionRewards:
             if oracle is None or len(oracle) != len(sparse) or not np.all(np.isfinite(oracle)):
                 raise ValueError("oracle_dense_reward needs the env's finite oracle reward of every transition (demos: "
                                  "a dataset with sim states).")
-            reward += self.oracle_scale * np.asarray(oracle, np.float32)
+            reward += self.oracle_scale * self._transform(oracle)
         return LabelledRewards(reward.astype(np.float32), vip, sparse)
 
     def label_demo(self, demo) -> LabelledRewards:

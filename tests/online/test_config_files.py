@@ -77,4 +77,5 @@ def test_oracle_ceiling_configs_are_d_with_the_oracle_in_place_of_vip(task):
     oracle, d = parse(CONFIGS / task / "oracle_d_cpu.json").online, parse(CONFIGS / task / "d_balanced_cpu.json").online
     assert oracle.oracle_dense_reward and not oracle.use_vip_reward and oracle.use_sparse_reward
     differ = {k for k in vars(d) if getattr(d, k) != getattr(oracle, k)}
-    assert differ <= {"oracle_dense_reward", "use_vip_reward", "vip_path"}, differ
+    assert differ <= {"oracle_dense_reward", "use_vip_reward", "vip_path", "oracle_transform"}, differ
+    assert oracle.oracle_transform == "symlog"  # the linear-scaled ceiling hid the approach shaping (test_rewards)
