@@ -24,7 +24,13 @@ FREE_CAMERAS = {
     "pen": ((0.05, -0.2, 0.25), 0.6, 90.0, -45.0),
 }
 MODEL_CAMERAS = ("view_1", "fixed", "vil_camera")
-CAMERAS = MODEL_CAMERAS + ("free",)
+# Hammer only: a camera mounted on the nail board, 0.35 m from the nail, looking along +y 10 deg down at it. In view_1
+# the nail's travel changes ~30 pixels at 64 px; here ~300 (the shaft vanishes into the board). Mounted on the board
+# body, it follows the board's random height, as a camera bolted to the board would.
+NAIL_VIEW = "nail_view"
+NAIL_VIEW_OFFSET = (0.0, -0.345, 0.061)  # camera position - nail tip (S_target) at reset, world frame (m)
+NAIL_VIEW_XYAXES = (1.0, 0.0, 0.0, 0.0, 0.174, 0.985)  # camera x (right) and y (up) axes, world frame
+CAMERAS = MODEL_CAMERAS + ("free", NAIL_VIEW)
 
 
 def view_1_quat() -> np.ndarray:
@@ -38,12 +44,30 @@ def load_model_with_cameras(xml_path: str, max_size: int) -> mujoco.MjModel:
     spec = mujoco.MjSpec.from_file(xml_path)
     if "view_1" not in {cam.name for cam in spec.cameras}:
         spec.worldbody.add_camera(name="view_1", pos=list(VIEW_1_POS), quat=list(view_1_quat()))
+    if spec.body("nail_board") is not None:
+        _add_nail_view(spec)
     model = spec.compile()
     # Multisampling must be off before a GL context exists; the framebuffer must hold the largest image we ask for.
     model.vis.quality.offsamples = 0
     model.vis.global_.offwidth = max(model.vis.global_.offwidth, max_size)
     model.vis.global_.offheight = max(model.vis.global_.offheight, max_size)
     return model
+
+
+def _add_nail_view(spec: mujoco.MjSpec) -> None:
+    """Add NAIL_VIEW to the nail board body: its world pose at reset, expressed in the board's frame."""
+    model = spec.compile()
+    data = mujoco.MjData(model)
+    mujoco.mj_forward(model, data)
+    board = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_BODY, "nail_board")
+    nail = data.site_xpos[mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_SITE, "S_target")]
+    rot = data.xmat[board].reshape(3, 3)  # board -> world
+    pos = rot.T @ (nail + np.asarray(NAIL_VIEW_OFFSET) - data.xpos[board])
+    x, y = (rot.T @ np.asarray(v) for v in np.asarray(NAIL_VIEW_XYAXES).reshape(2, 3))  # in the board frame
+    x, y = x / np.linalg.norm(x), y / np.linalg.norm(y)
+    quat = np.zeros(4)
+    mujoco.mju_mat2Quat(quat, np.column_stack([x, y, np.cross(x, y)]).reshape(-1))  # camera looks along its -z
+    spec.body("nail_board").add_camera(name=NAIL_VIEW, pos=list(pos), quat=list(quat))
 
 
 class OffscreenCamera:
@@ -62,6 +86,8 @@ class OffscreenCamera:
         else:
             self._camera.type = mujoco.mjtCamera.mjCAMERA_FIXED
             self._camera.fixedcamid = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_CAMERA, camera)
+            if self._camera.fixedcamid < 0:
+                raise ValueError(f"The {task} scene has no camera {camera!r}.")
         self._renderer: mujoco.Renderer | None = None
 
     def _make_renderer(self) -> mujoco.Renderer:

@@ -12,7 +12,7 @@ from lerobot.utils.constants import ACTION, OBS_STATE
 from lerobot_gcvrl.envs.task_table import SUCCESS_THRESHOLDS, TASK_TABLE
 from lerobot_gcvrl.features import GOAL_KEY, IMAGE_KEY
 
-CAMERAS = ("view_1", "fixed", "vil_camera", "free")
+CAMERAS = ("view_1", "fixed", "vil_camera", "free", "nail_view")  # nail_view: hammer only (envs/camera.py)
 SUCCESS_THRESHOLD_NAMES = tuple(SUCCESS_THRESHOLDS)  # modem, gymnasium
 log = logging.getLogger(__name__)
 
@@ -45,6 +45,8 @@ class GCVRLAdroitEnvConfig(EnvConfig):
             raise _invalid(f"Unknown gcvrl_adroit task {self.task!r}; choose one of {sorted(TASK_TABLE)}.")
         if self.camera not in CAMERAS:
             raise _invalid(f"Unknown camera {self.camera!r}; choose one of {list(CAMERAS)}.")
+        if self.camera == "nail_view" and self.task != "hammer":
+            raise _invalid(f"Camera 'nail_view' exists only in the hammer scene, not in {self.task!r}.")
         if self.success_threshold not in SUCCESS_THRESHOLD_NAMES:
             raise _invalid(
                 f"Unknown success_threshold {self.success_threshold!r}; choose one of {list(SUCCESS_THRESHOLD_NAMES)}."

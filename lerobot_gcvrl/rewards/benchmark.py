@@ -134,13 +134,14 @@ def expand_model_spec(spec: str, random_seeds: list[int]) -> tuple[str, list[tup
 
 # ----------------------------------------------------------------------------------------------- frames, goals
 def render_heldout(task: str, episodes: list[HeldoutEpisode], image_size: int, goals: tuple[str, ...],
-                   dataset_root: str | Path | None = None) -> tuple[list[np.ndarray], dict[str, list[np.ndarray]]]:
-    """Frames of every episode and, per goal kind, each episode's goal image, all at image_size."""
+                   dataset_root: str | Path | None = None,
+                   camera: str = "view_1") -> tuple[list[np.ndarray], dict[str, list[np.ndarray]]]:
+    """Frames of every episode and, per goal kind, each episode's goal image, all at image_size through camera."""
     import lerobot_gcvrl  # noqa: F401  (MUJOCO_GL before mujoco)
     from lerobot_gcvrl.envs.adroit import GoalImageAdroitEnv
     from lerobot_gcvrl.rewards.heldout import env_goal_image, render_episode
 
-    env = GoalImageAdroitEnv(task=task, image_size=image_size)
+    env = GoalImageAdroitEnv(task=task, image_size=image_size, camera=camera)
     try:
         frames = [render_episode(env, ep) for ep in episodes]
         out: dict[str, list[np.ndarray]] = {}

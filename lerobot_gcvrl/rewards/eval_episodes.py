@@ -86,9 +86,25 @@ def dataset_episodes(
     image_key: str = "observation.images.image",
     goal_key: str = "observation.images.goal",
     success_key: str = "next.success",
+    env=None,
 ) -> list[Clip]:
-    """Episodes of a LeRobotDataset as uint8 NHWC frames with their first goal frame and per-frame success."""
+    """Episodes of a LeRobotDataset as uint8 NHWC frames with their first goal frame and per-frame success.
+    With `env` (a GoalImageAdroitEnv of the dataset's task), frames and goal are re-rendered from the stored sim
+    states through env's camera at its image size instead of decoded from the videos (any camera of the scene)."""
     from lerobot_gcvrl.rewards.vip_reward import episode_frames
+
+    if env is not None:
+        from lerobot_gcvrl.features import SIM_STATE_KEY
+        from lerobot_gcvrl.online.demos import load_demo_episodes
+
+        if SIM_STATE_KEY not in dataset.meta.features:
+            raise ValueError(f"Dataset {dataset.repo_id} stores no {SIM_STATE_KEY!r}: its episodes cannot be "
+                             f"re-rendered through camera {env.camera_name!r} (only its videos can be used).")
+
+        all_eps = load_demo_episodes(dataset, env)
+        picked = range(len(all_eps)) if episodes is None else episodes
+        return [Clip(all_eps[i].frames, all_eps[i].goal, all_eps[i].successes, source=f"{dataset.repo_id}-ep{i}")
+                for i in picked]
 
     table = dataset.hf_dataset.with_format(None)
     ep_col = np.asarray(table["episode_index"])

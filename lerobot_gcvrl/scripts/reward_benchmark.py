@@ -23,6 +23,8 @@ import json
 import logging
 from pathlib import Path
 
+from lerobot_gcvrl.envs.configs import CAMERAS
+
 RESULTS = Path("results/rewards")
 
 
@@ -52,6 +54,8 @@ def build_parser() -> argparse.ArgumentParser:
     r.add_argument("--dataset", type=Path, default=None, help="demo dataset for demo_final goals")
     r.add_argument("--image-size", type=int, default=64,
                    help="render size of frames and goals (64 = the CPU configs' env image size; encoders resize)")
+    r.add_argument("--camera", choices=CAMERAS, default="view_1",
+                   help="camera the held-out frames and goals are rendered through (models trained on that view)")
     r.add_argument("--random-seeds", type=int, nargs="+", default=[0, 1, 2], help="torch seeds of random-init models")
     r.add_argument("--device", default="cpu")
     r.add_argument("--batch-size", type=int, default=64)
@@ -96,12 +100,12 @@ def run_cmd(args) -> None:
     if {ep.task for ep in episodes} != {args.task}:
         raise SystemExit(f"{heldout} holds {sorted({ep.task for ep in episodes})} episodes, not {args.task}.")
     dataset = args.dataset or Path("datasets") / f"gcvrl_adroit_{args.task}"
-    frames, goals = render_heldout(args.task, episodes, args.image_size, tuple(args.goal), dataset)
+    frames, goals = render_heldout(args.task, episodes, args.image_size, tuple(args.goal), dataset, args.camera)
     results, curves = {}, {}
     for spec in args.model:
         name, sources = expand_model_spec(spec, args.random_seeds)
         res, cur = evaluate_model(sources, episodes, frames, goals, args.device, args.batch_size)
-        results[name] = {"sources": [s for s, _ in sources], "goals": res}
+        results[name] = {"sources": [s for s, _ in sources], "camera": args.camera, "goals": res}
         curves[name] = cur
         for g, agg in res.items():
             print(f"{args.task} | {name} | goal {g} | {agg['n_seeds']} seed(s): rho_progress mean "

@@ -16,6 +16,7 @@ import argparse
 import json
 from pathlib import Path
 
+from lerobot_gcvrl.envs.configs import CAMERAS
 from lerobot_gcvrl.features import IMAGE_KEY
 from lerobot_gcvrl.rewards.vip_model import BACKBONES
 from lerobot_gcvrl.rewards.vip_training import VIPTrainingConfig, save_training_run, train_vip
@@ -38,6 +39,9 @@ def build_parser() -> argparse.ArgumentParser:
                    help="per-frame probability that an object-progress video draws a new demo pose")
     p.add_argument("--task", default="door", help="env task for --random-episodes and --object-progress")
     p.add_argument("--env-image-size", type=int, default=84)
+    p.add_argument("--camera", choices=CAMERAS, default=None,
+                   help="render every clip through this camera of --task's scene at --env-image-size: dataset "
+                        "episodes are re-rendered from their sim states (default: the dataset videos, view_1)")
     p.add_argument("--episode-length", type=int, default=None, help="env-made episodes' length (default: task's)")
     p.add_argument("--append-goal", type=int, default=0,
                    help="append N copies of each successful episode's goal image as its last frames, so VIP learns "
@@ -98,6 +102,20 @@ def until_first_success(ep, min_frames: int = 3):
     return ep
 
 
+def _camera(args) -> str:
+    return getattr(args, "camera", None) or "view_1"
+
+
+def _camera_env(args):
+    """The env that re-renders dataset episodes through --camera (None: use the dataset's videos)."""
+    if getattr(args, "camera", None) is None:
+        return None
+    import lerobot_gcvrl  # noqa: F401  (sets MUJOCO_GL before mujoco loads)
+    from lerobot_gcvrl.envs.adroit import GoalImageAdroitEnv
+
+    return GoalImageAdroitEnv(task=args.task, image_size=args.env_image_size, camera=args.camera)
+
+
 def collect_videos(args) -> tuple[list, list[str], int]:
     """Training videos, their source names, and how many of them (the first ones) are dataset episodes."""
     videos, sources, datasets = [], [], []
@@ -109,7 +127,7 @@ def collect_videos(args) -> tuple[list, list[str], int]:
         root = Path(root)
         ds = LeRobotDataset(args.repo_id or f"local/{root.name}", root=root)
         datasets.append(ds)
-        for ep in dataset_episodes(ds, args.train_episodes, image_key=args.image_key):
+        for ep in dataset_episodes(ds, args.train_episodes, image_key=args.image_key, env=_camera_env(args)):
             if getattr(args, "until_success", False):
                 ep = until_first_success(ep)
             videos.append(_with_goal(ep, args.append_goal, getattr(args, "append_goal_source", "env")))
@@ -127,14 +145,14 @@ def collect_videos(args) -> tuple[list, list[str], int]:
         from lerobot_gcvrl.rewards.eval_episodes import interpolated_door_episode, random_policy_episode
 
         if args.synthetic_door:
-            env = GoalImageAdroitEnv(task="door", image_size=args.env_image_size)
+            env = GoalImageAdroitEnv(task="door", image_size=args.env_image_size, camera=_camera(args))
             for i in range(args.synthetic_door):
                 ep = interpolated_door_episode(env, SYNTH_TRAIN_SEED0 + i, args.episode_length)
                 videos.append(_with_goal(ep, args.append_goal, getattr(args, "append_goal_source", "env")))
                 sources.append(ep.source)
             env.close()
         if args.random_episodes:
-            env = GoalImageAdroitEnv(task=args.task, image_size=args.env_image_size)
+            env = GoalImageAdroitEnv(task=args.task, image_size=args.env_image_size, camera=_camera(args))
             for i in range(args.random_episodes):
                 ep = random_policy_episode(env, SYNTH_TRAIN_SEED0 + i, args.episode_length)
                 videos.append(ep.frames)
@@ -154,7 +172,7 @@ def object_progress_videos(args, dataset) -> tuple[list, list[str]]:
     from lerobot_gcvrl.envs.adroit import GoalImageAdroitEnv
     from lerobot_gcvrl.rewards.object_progress import demo_qpos, object_progress_episode
 
-    env = GoalImageAdroitEnv(task=args.task, image_size=args.env_image_size)
+    env = GoalImageAdroitEnv(task=args.task, image_size=args.env_image_size, camera=_camera(args))
     videos, sources = [], []
     try:
         try:
@@ -229,7 +247,7 @@ def main(argv: list[str] | None = None) -> None:
     weights = video_weights(len(videos), n_dataset, args.demo_share)
     config.extra = {"videos": sources, "demo_share": args.demo_share, "until_success": args.until_success,
                     "append_goal": args.append_goal, "append_goal_source": args.append_goal_source,
-                    "object_progress": args.object_progress, "redraw": args.redraw}
+                    "object_progress": args.object_progress, "redraw": args.redraw, "camera": _camera(args)}
     print(f"Training VIP {config.encoder_config().name} at {config.image_size} px on {len(videos)} videos "
           f"({sum(len(v) for v in videos)} frames) for {config.steps} steps.")
     if args.ensemble_seeds:

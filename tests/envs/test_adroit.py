@@ -189,6 +189,34 @@ def test_cameras_and_pen_target_hiding():
         e.close()
 
 
+def _changed_pixels(a: np.ndarray, b: np.ndarray) -> int:
+    return int((np.abs(a.astype(int) - b.astype(int)).sum(-1) > 30).sum())
+
+
+def test_hammer_nail_view_shows_the_nail_go_in_and_follows_the_board():
+    """The reward question of issue 11: in view_1 the driven nail changes ~30 pixels at 64 px; the board-mounted
+    nail_view shows it (the shaft disappears into the board) in several times more, on boards at any height."""
+    near = GoalImageAdroitEnv(task="hammer", image_size=64, camera="nail_view")
+    far = GoalImageAdroitEnv(task="hammer", image_size=64)
+    for seed in (0, 5000):  # board heights 0.196 m and 0.108 m
+        o_near, _ = near.reset(seed=seed)
+        o_far, _ = far.reset(seed=seed)
+        changed_near = _changed_pixels(o_near["pixels"]["image"], o_near["pixels"]["goal"])
+        changed_far = _changed_pixels(o_far["pixels"]["image"], o_far["pixels"]["goal"])
+        assert changed_near > 100 and changed_near > 3 * changed_far, (seed, changed_near, changed_far)
+    for e in (near, far):
+        e.close()
+
+
+def test_nail_view_is_hammer_only():
+    from lerobot_gcvrl.envs.configs import GCVRLAdroitEnvConfig
+
+    with pytest.raises(ValueError, match="only in the hammer scene"):
+        GCVRLAdroitEnvConfig(task="door", camera="nail_view")
+    with pytest.raises(ValueError, match="no camera 'nail_view'"):
+        GoalImageAdroitEnv(task="door", image_size=32, camera="nail_view")
+
+
 def test_render_size_for_videos():
     env = GoalImageAdroitEnv(task="hammer", image_size=32, render_size=96)
     env.reset(seed=0)

@@ -223,6 +223,7 @@ def test_cli_make_heldout_run_and_table(tmp_path):
     main(run + ["--model", "rand18b=random18@64", "--random-seeds", "3"])
     data = json.loads((out / "door.json").read_text())
     assert set(data["models"]) == {"rand18", "rand18b"}
+    assert data["models"]["rand18"]["camera"] == "view_1"  # --camera's default, kept with each model's rows
     res = data["models"]["rand18"]["goals"]
     assert set(res) == {"env", "demo_final"} and res["env"]["n_seeds"] == 2
     seeds = res["env"]["per_seed"]

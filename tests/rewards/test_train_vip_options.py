@@ -39,3 +39,39 @@ def test_append_goal_source():
         np.testing.assert_array_equal(lf[-2:], np.stack([c[-1], c[-1]]))
         assert not np.array_equal(g[-1], c[-1])  # the env goal image (door open, hand at reset) is another image
         np.testing.assert_array_equal(g[-1], g[-2])
+
+
+def test_camera_rerenders_the_demos_from_their_sim_states_through_that_camera():
+    """--camera nail_view: hammer demos re-rendered at --env-image-size through the board camera (their videos are
+    view_1); the clip's first frame is what the env shows at that demo's reset."""
+    import json
+
+    from lerobot_gcvrl.envs.adroit import GoalImageAdroitEnv
+
+    def hammer(*extra):
+        args = build_parser().parse_args(["--dataset", "datasets/gcvrl_adroit_hammer", "--repo-id",
+                                          "lerobot_gcvrl/gcvrl_adroit_hammer", "--task", "hammer",
+                                          "--train-episodes", "1", "--env-image-size", "32",
+                                          "--output-dir", "unused", *extra])
+        return collect_videos(args)[0]
+
+    (nail,), (view_1,) = hammer("--camera", "nail_view"), hammer("--camera", "view_1")
+    assert nail.shape == view_1.shape == (125, 32, 32, 3) and nail.dtype == np.uint8
+    assert not np.array_equal(nail, view_1)
+    seed = json.load(open("datasets/gcvrl_adroit_hammer/meta/gcvrl_demos.json"))["episodes"][1]["seed"]
+    env = GoalImageAdroitEnv(task="hammer", image_size=32, camera="nail_view")
+    obs, _ = env.reset(seed=seed)
+    np.testing.assert_array_equal(nail[0], obs["pixels"]["image"])
+    env.close()
+
+
+def test_rerendering_needs_stored_sim_states():
+    from types import SimpleNamespace
+
+    import pytest
+
+    from lerobot_gcvrl.rewards.eval_episodes import dataset_episodes
+
+    videos_only = SimpleNamespace(repo_id="local/videos_only", meta=SimpleNamespace(features={"action": {}}))
+    with pytest.raises(ValueError, match="cannot be re-rendered through camera 'nail_view'"):
+        dataset_episodes(videos_only, env=SimpleNamespace(camera_name="nail_view"))
