@@ -52,7 +52,7 @@ def replay_table(task: str, env, demos, seeds: list[int]) -> None:
         print(f"| {name} | {' | '.join('yes' if o else 'no' for o in ok)} | {sum(ok)}/{len(ok)} |")
 
 
-def bc_table(task: str, bc_steps: int, seeds: list[int]) -> None:
+def bc_table(task: str, bc_steps: int, seeds: list[int], root: Path, repo_id: str, heldout: int = 10) -> None:
     import draccus
 
     from lerobot_gcvrl.envs.tasks import _site
@@ -63,6 +63,7 @@ def bc_table(task: str, bc_steps: int, seeds: list[int]) -> None:
     out = Path(tempfile.mkdtemp(prefix=f"diag_bc_{task}_")) / "run"
     cfg = draccus.parse(GCVRLTrainConfig, config_path=f"configs/{task}/b_bc_cpu.json",
                         args=[f"--output_dir={out}", f"--online.bc_steps={bc_steps}", "--online.eval_episodes=1",
+                              f"--dataset.root={root}", f"--dataset.repo_id={repo_id}",
                               "--online.eval_videos=0"])
     run = loop.make_run(cfg, loop.check_inputs(cfg))
     loop.start(run)
@@ -72,13 +73,9 @@ def bc_table(task: str, bc_steps: int, seeds: list[int]) -> None:
     run.policy.eval()
     print(f"\n{task}: BC prior after {bc_steps} phase-1 updates (batch {cfg.batch_size}; last BC loss "
           f"{run.last_losses['bc']:.4f}), on the demo seeds")
-    steps = [0, 10, 20, 40, 80]
     door = task == "door"
-    print("| seed | prior solved | demo solved |" + (" palm-handle (m) at t=" + ",".join(map(str, steps)) +
-                                                     ": prior / demo |" if door else ""))
-    print("|---|---|---|" + ("---|" if door else ""))
 
-    def trace(act):
+    def trace(act, seed):
         actor.reset()
         obs, _ = env.reset(seed=seed)
         dist, solved = [], False
@@ -89,10 +86,20 @@ def bc_table(task: str, bc_steps: int, seeds: list[int]) -> None:
                 dist.append(float(np.linalg.norm(_site(env.sim, "S_grasp") - _site(env.sim, "S_handle"))))
         return solved, np.array(dist)
 
+    held = [cfg.online.eval_seed + i for i in range(heldout)]
+    solved = []
+    for seed in held:
+        solved.append(trace(lambda o, t: actor(o), seed)[0])
+    if held:
+        print(f"heldout: the prior solves {sum(solved)}/{len(held)} of the eval seeds {held[0]}..{held[-1]}")
+    steps = [0, 10, 20, 40, 80]
+    print("| seed | prior solved | demo solved |" + (" palm-handle (m) at t=" + ",".join(map(str, steps)) +
+                                                     ": prior / demo |" if door else ""))
+    print("|---|---|---|" + ("---|" if door else ""))
     for i, seed in enumerate(seeds):
         demo = run.demos[i]
-        ok_p, d_p = trace(lambda o, t: actor(o))
-        ok_d, d_d = trace(lambda o, t: demo.actions[t])
+        ok_p, d_p = trace(lambda o, t: actor(o), seed)
+        ok_d, d_d = trace(lambda o, t: demo.actions[t], seed)
         row = f"| {seed} | {'yes' if ok_p else 'no'} | {'yes' if ok_d else 'no'} |"
         if door:
             row += f" {', '.join(f'{d_p[t]:.2f}' for t in steps)} / {', '.join(f'{d_d[t]:.2f}' for t in steps)} |"
@@ -104,6 +111,9 @@ def main() -> None:
     p.add_argument("--task", choices=("door", "hammer", "pen"), default="door")
     p.add_argument("--bc-steps", type=int, default=1000)
     p.add_argument("--skip-bc", action="store_true", help="only the replay table")
+    p.add_argument("--heldout", type=int, default=10, help="also run the prior on this many held-out eval seeds")
+    p.add_argument("--dataset", type=Path, default=None, help="demo dataset (default datasets/gcvrl_adroit_<task>)")
+    p.add_argument("--repo-id", default=None, help="its repo id (default lerobot_gcvrl/gcvrl_adroit_<task>)")
     args = p.parse_args()
     import lerobot_gcvrl  # noqa: F401  (MUJOCO_GL before mujoco)
     from lerobot.datasets.lerobot_dataset import LeRobotDataset
@@ -111,14 +121,15 @@ def main() -> None:
     from lerobot_gcvrl.envs.adroit import GoalImageAdroitEnv
     from lerobot_gcvrl.online.demos import load_demo_episodes
 
-    root = Path(f"datasets/gcvrl_adroit_{args.task}")
+    root = args.dataset or Path(f"datasets/gcvrl_adroit_{args.task}")
+    repo_id = args.repo_id or f"lerobot_gcvrl/gcvrl_adroit_{args.task}"
     seeds = [e["seed"] for e in json.loads((root / "meta" / "gcvrl_demos.json").read_text())["episodes"]]
     env = GoalImageAdroitEnv(task=args.task, image_size=64)
-    demos = load_demo_episodes(LeRobotDataset(f"lerobot_gcvrl/gcvrl_adroit_{args.task}", root=root), env)
+    demos = load_demo_episodes(LeRobotDataset(repo_id, root=root), env)
     replay_table(args.task, env, demos, seeds)
     env.close()
     if not args.skip_bc:
-        bc_table(args.task, args.bc_steps, seeds)
+        bc_table(args.task, args.bc_steps, seeds, root, repo_id, args.heldout)
 
 
 if __name__ == "__main__":

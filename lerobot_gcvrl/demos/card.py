@@ -220,8 +220,16 @@ def _expert_text(meta: dict) -> str:
         f"{e['noise_std']}) at {e['num_knots']} knots linearly interpolated over the horizon (the unperturbed mean "
         f"is one candidate), weights candidates by exp({e['temperature']} (R - Rmax) / (Rmax - Rmin)), "
         f"{e['num_iterations']} iteration(s), executes the first action through the env's action repeat 2 and "
-        f"shifts the mean. Planning reward: {planning}.\n\n" + seeds
+        f"shifts the mean. Planning reward: {planning}.\n\n" + seeds + _execution_noise_text(meta)
     )
+
+
+def _execution_noise_text(meta: dict) -> str:
+    if not meta.get("execution_noise"):
+        return ""
+    return (f" The env executed each expert action plus Gaussian noise of std {meta['execution_noise']} (clipped to "
+            "[-1, 1]; DART), and the executed action is what is stored: the expert recovers from its own "
+            "perturbations, so the episodes show recoveries, and every stored transition is what the simulator did.")
 
 
 def _merge_stats(eps: list[dict], stats: list[dict] | None) -> list[dict]:

@@ -49,6 +49,11 @@ class RecordConfig:
     # Planner tries per seed. A failed episode is run again on the same seed (same target, same start) with another
     # planner RNG seed (seed + 100000 k); the first success is kept, else (consecutive) the last try.
     expert_tries: int = 1
+    # Std of Gaussian noise added to every expert action before the env executes it (DART, Laskey et al. 2017): the
+    # closed-loop expert then recovers from its own perturbations, so 5 demos show recoveries, not one knife-edge
+    # path each. The executed (noisy) action is recorded, so every stored transition is what the simulator did; BC's
+    # regression to it still targets the expert's action (zero-mean noise). 0 = the plain expert.
+    execution_noise: float = 0.0
     notes: list = field(default_factory=list)  # extra paragraphs for the dataset card (meta "notes")
     progress: bool = True
 
@@ -61,6 +66,8 @@ class RecordConfig:
             staging = base / "lerobot_gcvrl" / "staging" / root.name
         out = RecordConfig(**{**self.__dict__, "root": root, "staging_dir": Path(staging),
                               "repo_id": self.repo_id or default_repo_id(self.task)})
+        if not out.execution_noise >= 0:
+            raise ValueError(f"execution_noise must be >= 0, got {out.execution_noise}.")
         if out.consecutive:
             out.require_success, out.max_attempts = False, out.num_episodes
         if out.seeds is not None:
@@ -73,16 +80,20 @@ class RecordConfig:
 class _ExpertActor:
     """The MPPI expert as rollout's actor: its planning copy is reset after each env.reset, with the planner seed."""
 
-    def __init__(self, env, expert, seed: int):
-        self.env, self.expert, self.seed = env, expert, seed
+    def __init__(self, env, expert, seed: int, execution_noise: float = 0.0):
+        self.env, self.expert, self.seed, self.noise = env, expert, seed, execution_noise
 
     def reset(self) -> None:
         self.expert.reset(self.env, seed=self.seed)
         self.start = {k: round(v, 4) for k, v in self.env.task_progress().items()}  # e.g. the pen's initial axis dot
         self.target = pen_target_direction(self.env) if self.env.task == "pen" else None
+        self.rng = np.random.default_rng([self.seed, 7])  # the execution noise: its own stream, per planner seed
 
     def __call__(self, obs: dict) -> np.ndarray:
-        return self.expert.act(self.env)
+        action = self.expert.act(self.env)
+        if self.noise > 0:
+            action = np.clip(action + self.rng.normal(0.0, self.noise, action.shape), -1.0, 1.0).astype(np.float32)
+        return action
 
 
 def pen_target_direction(env) -> dict:
@@ -94,9 +105,11 @@ def pen_target_direction(env) -> dict:
             "elevation_deg": round(float(np.degrees(np.arcsin(np.clip(axis[2], -1.0, 1.0)))), 1)}
 
 
-def expert_episode(env, expert, seed: int, abort_on_drop: bool = True, expert_seed: int | None = None) -> Episode:
+def expert_episode(env, expert, seed: int, abort_on_drop: bool = True, expert_seed: int | None = None,
+                   execution_noise: float = 0.0) -> Episode:
     """One full-length expert episode from `env.reset(seed=seed)`, one frame per action (pen: stops early once the
-    pen is dropped unless not `abort_on_drop`). The planner's RNG is seeded with `expert_seed` (default: `seed`)."""
+    pen is dropped unless not `abort_on_drop`). The planner's RNG is seeded with `expert_seed` (default: `seed`);
+    `execution_noise`: RecordConfig.execution_noise."""
     from lerobot_gcvrl.experts.costs import pen_dropped
 
     def dropped(e, info) -> bool:  # no planner recovers a dropped pen
@@ -104,7 +117,7 @@ def expert_episode(env, expert, seed: int, abort_on_drop: bool = True, expert_se
 
     t0 = time.perf_counter()
     expert_seed = seed if expert_seed is None else int(expert_seed)
-    actor = _ExpertActor(env, expert, expert_seed)
+    actor = _ExpertActor(env, expert, expert_seed, execution_noise)
     ep = rollout(env, actor, seed, keep=RECORD, stop=dropped).one_per_action()
     ep.info = {"seed": int(seed), "wall_time_s": round(time.perf_counter() - t0, 1), "aborted": ep.stopped,
                "source": "mppi_expert", "initial_progress": actor.start,
@@ -128,7 +141,8 @@ def _record_seed(env, expert, cfg: RecordConfig, seed: int) -> Episode:
 
     failed_tries = []
     for k in range(cfg.expert_tries):
-        ep = expert_episode(env, expert, seed, abort_on_drop=not cfg.consecutive, expert_seed=seed + 100000 * k)
+        ep = expert_episode(env, expert, seed, abort_on_drop=not cfg.consecutive, expert_seed=seed + 100000 * k,
+                            execution_noise=cfg.execution_noise)
         ep.info["expert_try"] = k + 1
         if ep.success:
             break
@@ -151,6 +165,8 @@ def _recording_settings(cfg: RecordConfig, env, expert_cfg) -> dict:
         settings["consecutive"] = True  # (absent otherwise: staging dirs of earlier recordings stay valid)
     if cfg.consecutive or cfg.expert_tries > 1:
         settings["expert_tries"] = cfg.expert_tries
+    if cfg.execution_noise > 0:
+        settings["execution_noise"] = cfg.execution_noise
     settings_file = cfg.staging_dir / "settings.json"
     if settings_file.exists() and json.loads(settings_file.read_text()) != settings:
         raise ValueError(f"Staging dir {cfg.staging_dir} holds episodes recorded with other settings "

@@ -42,6 +42,9 @@ def parse_args(argv: list[str] | None = None) -> RecordConfig:
     p.add_argument("--seeds", type=int, nargs="+", default=None,
                    help="record exactly these seeds, each required to succeed (a selection rule stated in a --note), "
                         "instead of the first --num-episodes successes from --start-seed")
+    p.add_argument("--execution-noise", type=float, default=d.execution_noise,
+                   help="std of Gaussian noise on each executed expert action (DART: demos with recoveries); "
+                        "the executed action is recorded")
     p.add_argument("--note", action="append", default=[], help="a paragraph for the dataset card (repeatable)")
     p.add_argument("--no-progress", action="store_true")
     a = p.parse_args(argv)
@@ -50,7 +53,7 @@ def parse_args(argv: list[str] | None = None) -> RecordConfig:
                         image_size=a.image_size, camera=a.camera, success_threshold=a.success_threshold,
                         episode_length=a.episode_length, vcodec=a.vcodec, expert=a.expert,
                         require_success=not a.keep_failures, consecutive=a.consecutive, expert_tries=a.expert_tries,
-                        seeds=a.seeds, notes=a.note, progress=not a.no_progress)
+                        seeds=a.seeds, execution_noise=a.execution_noise, notes=a.note, progress=not a.no_progress)
 
 
 def main(argv: list[str] | None = None) -> None:

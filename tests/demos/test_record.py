@@ -150,3 +150,32 @@ def test_explicit_seeds_are_recorded_exactly_and_must_succeed(tmp_path):
         record_demos(RecordConfig(seeds=[5], **kw))  # a 4-step door episode never succeeds
     with pytest.raises(ValueError, match="distinct seeds"):
         RecordConfig(seeds=[1, 1], **kw).resolved()
+
+
+def test_execution_noise_perturbs_the_expert_and_stores_what_was_executed(tmp_path):
+    """DART-style demos: the env executes expert action + noise; the stored actions replay the stored states exactly
+    (every transition is what the simulator did), and the setting is part of the staging settings."""
+    from lerobot_gcvrl.envs.adroit import GoalImageAdroitEnv
+    from lerobot_gcvrl.envs.rollout import Keep, rollout
+    from lerobot_gcvrl.experts.mppi import MPPIConfig, MPPIExpert
+
+    env = GoalImageAdroitEnv(task="door", image_size=SIZE, episode_length=STEPS)
+    expert = MPPIExpert("door", MPPIConfig.for_task("door", num_samples=4, horizon=2))
+    plain = record_mod.expert_episode(env, expert, seed=3)
+    noisy = record_mod.expert_episode(env, expert, seed=3, execution_noise=0.2)
+    again = record_mod.expert_episode(env, expert, seed=3, execution_noise=0.2)
+    np.testing.assert_array_equal(noisy.actions, again.actions)  # seeded: the same demo twice
+    step = np.abs(noisy.actions - plain.actions)
+    assert step.mean() > 0.05 and np.all(np.abs(noisy.actions) <= 1.0)
+    it = iter(noisy.actions)
+    replay = rollout(env, lambda o: next(it), seed=3, keep=Keep(frames=False, states=False, sim_states=True))
+    np.testing.assert_array_equal(replay.sim_states[:STEPS], noisy.sim_states)
+    env.close()
+    cfg = RecordConfig(task="door", num_episodes=1, max_attempts=1, execution_noise=0.1, require_success=False,
+                       root=tmp_path / "gcvrl_adroit_door", staging_dir=tmp_path / "staging", image_size=SIZE,
+                       episode_length=STEPS, progress=False, expert={"num_samples": 4, "horizon": 2})
+    root = record_demos(cfg)
+    assert json.loads((tmp_path / "staging" / "settings.json").read_text())["execution_noise"] == 0.1
+    assert "plus Gaussian noise of std 0.1" in (root / "README.md").read_text()
+    with pytest.raises(ValueError, match="execution_noise must be >= 0"):
+        RecordConfig(execution_noise=-0.1).resolved()
