@@ -55,8 +55,9 @@ class OnlineConfig:
     # Per-step transform of the oracle reward before its scale. "linear": as is. "symlog": sign(r) log(1 + |r|)
     # (TD-MPC2's squashing of rewards of any magnitude). Door/hammer's rewards add +2..+10 per substep (door) and up
     # to +200 per step (hammer) once the object moves, so with "linear" the range is those bonuses and the approach
-    # shaping (-0.6..0 door, -3..0 hammer) ends up at 1-2 percent of it: ~0.01 per step beside the sparse -1, invisible to
-    # the learner. symlog keeps the order of every reward and lifts the approach to ~30 percent of the range.
+    # shaping (-0.6..0 door, -3..0 hammer) ends up at 1-2 percent of it: ~0.01 per step beside the sparse -1,
+    # invisible to the learner. symlog keeps the order of every reward and lifts the approach to ~30 percent of the
+    # range.
     oracle_transform: str = "linear"
     # --- Balanced sampling (uniform within each buffer) -------------------------------------------------------
     demo_schedule: str = "linear"  # demo share of each batch: none (a-c) | fixed (RLPD 0.5) | linear (MoDem)

@@ -103,8 +103,8 @@ def dataset_episodes(
 
         all_eps = load_demo_episodes(dataset, env)
         picked = range(len(all_eps)) if episodes is None else episodes
-        return [Clip(all_eps[i].frames, all_eps[i].goal, all_eps[i].successes, source=f"{dataset.repo_id}-ep{i}")
-                for i in picked]
+        return [Clip(all_eps[i].frames, all_eps[i].goal, all_eps[i].successes,
+                     source=f"{dataset.repo_id}-ep{i}") for i in picked]
 
     table = dataset.hf_dataset.with_format(None)
     ep_col = np.asarray(table["episode_index"])
