@@ -12,6 +12,7 @@ import mujoco
 import numpy as np
 
 from lerobot_gcvrl.envs.rendering import RenderingBackendError, check_backend, install_hint
+from lerobot_gcvrl.envs.task_table import CAMERAS
 
 # MoDem's view_1 (DAPG XMLs): pos and intrinsic-xyz euler angles in radians.
 VIEW_1_POS = (-0.8, -0.8, 0.8)
@@ -30,7 +31,6 @@ MODEL_CAMERAS = ("view_1", "fixed", "vil_camera")
 NAIL_VIEW = "nail_view"
 NAIL_VIEW_OFFSET = (0.0, -0.345, 0.061)  # camera position - nail tip (S_target) at reset, world frame (m)
 NAIL_VIEW_XYAXES = (1.0, 0.0, 0.0, 0.0, 0.174, 0.985)  # camera x (right) and y (up) axes, world frame
-CAMERAS = MODEL_CAMERAS + ("free", NAIL_VIEW)
 
 
 def view_1_quat() -> np.ndarray:

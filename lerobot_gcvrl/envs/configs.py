@@ -9,10 +9,9 @@ from lerobot.configs import FeatureType, PolicyFeature
 from lerobot.envs.configs import EnvConfig
 from lerobot.utils.constants import ACTION, OBS_STATE
 
-from lerobot_gcvrl.envs.task_table import SUCCESS_THRESHOLDS, TASK_TABLE
+from lerobot_gcvrl.envs.task_table import CAMERAS, SUCCESS_THRESHOLDS, TASK_TABLE
 from lerobot_gcvrl.features import GOAL_KEY, IMAGE_KEY
 
-CAMERAS = ("view_1", "fixed", "vil_camera", "free", "nail_view")  # nail_view: hammer only (envs/camera.py)
 SUCCESS_THRESHOLD_NAMES = tuple(SUCCESS_THRESHOLDS)  # modem, gymnasium
 log = logging.getLogger(__name__)
 

@@ -23,6 +23,10 @@ TASK_TABLE: dict[str, TaskInfo] = {
                     "Rotate the pen in the hand to the orientation shown in the goal image."),
 }
 
+# Camera names of the scenes (the renderer is envs/camera.py): the DAPG XMLs' three, a free camera per task, and
+# nail_view, hammer only (mounted on the nail board).
+CAMERAS = ("view_1", "fixed", "vil_camera", "free", "nail_view")
+
 # Success thresholds. "modem" = mj_envs v0 as MoDem used them; "gymnasium" = gymnasium-robotics v1.
 SUCCESS_THRESHOLDS = {
     "modem": {"door_hinge": 1.0, "nail": 0.02},

@@ -25,17 +25,22 @@ def _resize(frames: torch.Tensor, size: int) -> np.ndarray:
 
 
 def load_demo_episodes(dataset, env=None, max_episodes: int | None = None,
-                       oracle_rewards: bool = False) -> list[Episode]:
+                       oracle_rewards: bool = False, episodes: list[int] | None = None) -> list[Episode]:
     """Episodes of a LeRobotDataset (uint8 items) in `env`'s view when sim states are stored, else resized videos;
     one frame per action (o_0 .. o_{T-1}), as the dataset stores them.
 
     `env`: a GoalImageAdroitEnv with the learner's task, camera and image size (required for re-rendering).
+    `episodes`: load only these episode indices (in this order); default all, the first `max_episodes`.
     `oracle_rewards`: also replay each stored (state, action) in the env for its corrected dense reward (the
     oracle_dense_reward diagnostic); needs sim states.
     """
     hf = dataset.hf_dataset
     ep_index = np.asarray(hf["episode_index"])
-    episodes = sorted(set(ep_index.tolist()))[:max_episodes]
+    stored = sorted(set(ep_index.tolist()))
+    if episodes is None:
+        episodes = stored[:max_episodes]
+    elif missing := sorted(set(episodes) - set(stored)):
+        raise ValueError(f"Dataset {dataset.repo_id} has no episode(s) {missing}; it stores {stored}.")
     has_sim_state = SIM_STATE_KEY in dataset.meta.features and env is not None
     if oracle_rewards and not has_sim_state:
         raise ValueError(f"Dataset {dataset.repo_id} has no {SIM_STATE_KEY!r} per frame (or no env was given): "

@@ -101,10 +101,10 @@ def dataset_episodes(
             raise ValueError(f"Dataset {dataset.repo_id} stores no {SIM_STATE_KEY!r}: its episodes cannot be "
                              f"re-rendered through camera {env.camera_name!r} (only its videos can be used).")
 
-        all_eps = load_demo_episodes(dataset, env)
-        picked = range(len(all_eps)) if episodes is None else episodes
-        return [Clip(all_eps[i].frames, all_eps[i].goal, all_eps[i].successes,
-                     source=f"{dataset.repo_id}-ep{i}") for i in picked]
+        picked = list(range(dataset.meta.total_episodes)) if episodes is None else list(episodes)
+        loaded = load_demo_episodes(dataset, env, episodes=picked)  # renders only the picked episodes
+        return [Clip(ep.frames, ep.goal, ep.successes, source=f"{dataset.repo_id}-ep{i}")
+                for i, ep in zip(picked, loaded)]
 
     table = dataset.hf_dataset.with_format(None)
     ep_col = np.asarray(table["episode_index"])

@@ -127,7 +127,13 @@ def collect_videos(args) -> tuple[list, list[str], int]:
         root = Path(root)
         ds = LeRobotDataset(args.repo_id or f"local/{root.name}", root=root)
         datasets.append(ds)
-        for ep in dataset_episodes(ds, args.train_episodes, image_key=args.image_key, env=_camera_env(args)):
+        camera_env = _camera_env(args)
+        try:
+            episodes = dataset_episodes(ds, args.train_episodes, image_key=args.image_key, env=camera_env)
+        finally:
+            if camera_env is not None:
+                camera_env.close()
+        for ep in episodes:
             if getattr(args, "until_success", False):
                 ep = until_first_success(ep)
             videos.append(_with_goal(ep, args.append_goal, getattr(args, "append_goal_source", "env")))

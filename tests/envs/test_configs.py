@@ -98,3 +98,14 @@ def test_one_task_table_without_mujoco():
     assert tuple(TASKS) == tuple(TASK_TABLE) == SWEEP_TASKS == ("door", "hammer", "pen")
     for name, spec in TASKS.items():
         assert spec.info is TASK_TABLE[name] and spec.episode_length == TASK_TABLE[name].episode_length
+
+
+def test_the_config_accepts_exactly_the_cameras_the_renderer_draws():
+    # One list (task_table.CAMERAS) serves the MuJoCo-free config checks; the renderer must draw each of them.
+    from lerobot_gcvrl.envs import camera
+    from lerobot_gcvrl.envs.task_table import CAMERAS
+
+    assert camera.CAMERAS is CAMERAS
+    assert set(CAMERAS) == set(camera.MODEL_CAMERAS) | {"free", camera.NAIL_VIEW}
+    with pytest.raises(ValueError, match="Unknown camera 'top'"):
+        GCVRLAdroitEnvConfig(task="door", camera="top")
