@@ -20,6 +20,9 @@ import numpy as np
 from lerobot_gcvrl.online.plots import pyplot, save_figure, style_success_axis, t95, write_csv
 from lerobot_gcvrl.sweep.grid import ALL_CONFIGS, LABELS, TASKS, Cell, CellState
 
+# "At the end" and "at half budget" pool the evals of the last 1/WINDOW_FRACTION of the steps before the mark
+# (at 20K with an eval every 1K: 18K, 19K and 20K, 30 episodes).
+WINDOW_FRACTION = 10
 EVAL_COLUMNS = ["step", "wall_s", "success_rate", "avg_return", "avg_dense_return", "n_episodes"]
 
 
@@ -104,6 +107,13 @@ def value_at(curve: Curve, step: int) -> float:
     return curve.success[len(pts) - 1] if pts else float("nan")
 
 
+def window_mean(curve: Curve, step: int, width: int) -> float:
+    """Mean success of the evals in [step - width, step]: at 10 episodes per eval one eval is too noisy to read
+    (results/fig3/stability.md: one checkpoint reads 0-30 % from repeat to repeat), the last few pooled are not."""
+    vals = [v for s, v in zip(curve.steps, curve.success) if step - width <= s <= step + 200]
+    return float(np.mean(vals)) if vals else value_at(curve, step)
+
+
 def auc(curve: Curve, budget: int) -> float:
     """Area under success-vs-steps over [0, budget] divided by the budget (= mean success, in %)."""
     xs = [0, *[min(s, budget) for s in curve.steps]]
@@ -124,8 +134,9 @@ def cell_stats(curves: list[Curve], budget: int) -> CellStats | None:
     done = [c for c in curves if c.finished]
     if not done:
         return None
-    finals = [value_at(c, budget) for c in done]
-    return CellStats(len(done), mean_ci(finals), mean_ci([value_at(c, budget // 2) for c in done]),
+    width = budget // WINDOW_FRACTION
+    finals = [window_mean(c, budget, width) for c in done]
+    return CellStats(len(done), mean_ci(finals), mean_ci([window_mean(c, budget // 2, width) for c in done]),
                      mean_ci([auc(c, budget) for c in done]), finals)
 
 
@@ -273,8 +284,8 @@ def write_table(results: dict[tuple[str, str], list[Curve]], budgets: dict[str, 
                 header: str = "") -> Path:
     stats = {k: s for k, v in results.items() if (s := cell_stats(v, budgets[k[0]])) is not None}
     lines = [header, "",
-             "| task | configuration | finished seeds (unfinished: running or lost) | success at end (%) | at half budget (%) | "
-             "AUC (mean success, %) |", "|---|---|---|---|---|---|"]
+             "| task | configuration | finished seeds (unfinished: running or lost) | success at end (%) "
+             "| at half budget (%) | AUC (mean success, %) |", "|---|---|---|---|---|---|"]
     for task in TASKS:
         for config in ALL_CONFIGS:
             curves = results.get((task, config), [])
@@ -288,7 +299,9 @@ def write_table(results: dict[tuple[str, str], list[Curve]], budgets: dict[str, 
                 lines.append(f"| {task} | {LABELS[config]} | {s.n} ({running}) | {_fmt(s.final)} | {_fmt(s.half)} "
                              f"| {_fmt(s.auc)} |")
     lines += ["", "Mean ± Student-t 95 % half-width over finished seeds; budget per task: "
-              + ", ".join(f"{t} {b // 1000}K" for t, b in budgets.items()) + " agent steps.", "",
+              + ", ".join(f"{t} {b // 1000}K" for t, b in budgets.items()) + " agent steps. 'At end' and 'at half "
+              f"budget' are each seed's mean over the evals in the last {100 // WINDOW_FRACTION} % of the budget "
+              "before the mark (at 20K: the evals at 18K, 19K and 20K), not one 10-episode eval.", "",
               "| paper's finding | ours | evidence (final success) |", "|---|---|---|"]
     lines += [f"| {f} | {v} | {e} |" for f, v, e in findings(stats)]
     rows = []

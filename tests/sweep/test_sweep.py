@@ -190,6 +190,11 @@ def test_statistics_of_the_figure_and_table(tmp_path):
     assert auc(_curve([100, 100]), 2000) == pytest.approx(75.0)  # (0 -> 100 over the first 1K, then 100) / 2K
     s = cell_stats([c1, c2, c3, _curve([0, 0], finished=False)], budget=4000)
     assert s.n == 3 and s.final[0] == pytest.approx(50) and s.half[0] == pytest.approx(50 / 3)
+    # At 20K (an eval every 1K) "at the end" pools 18K-20K and "at half budget" 8K-10K: one lucky eval is diluted.
+    spike = _curve([0] * 17 + [0, 0, 30])
+    late = _curve([0] * 7 + [10, 20, 30] + [0] * 10)
+    s20 = cell_stats([spike, late], budget=20000)
+    assert s20.finals == pytest.approx([10, 0]) and s20.half[0] == pytest.approx(10)
     stats = {("door", "a_sparse"): cell_stats([_curve([0, 0]), _curve([0, 0])], 2000),
              ("door", "b_bc"): cell_stats([_curve([0, 10]), _curve([0, 0])], 2000),
              ("door", "c_vip"): cell_stats([_curve([0, 10]), _curve([0, 0])], 2000),
