@@ -11,3 +11,6 @@ STATE_KEY = "observation.state"  # proprioception (env `agent_pos`)
 # (lerobot.utils.feature_utils.dataset_to_policy_features) and the learner must never see privileged sim state.
 # Keys outside observation./action are skipped by policies but kept in the dataset for re-rendering.
 SIM_STATE_KEY = "sim_state"
+# Prioritized replay: each sampled window's importance weight, from the online buffer to the policy's loss (never
+# in a dataset).
+PER_WEIGHT_KEY = "per_weight"

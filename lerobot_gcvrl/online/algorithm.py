@@ -1,7 +1,8 @@
 """The TD-MPC update as a LeRobot `RLAlgorithm`, so LeRobot's `RLTrainer` + our `BalancedMixer` drive training.
 
 One `update` = one gradient step: draw a batch of windows, run LeRobot's policy preprocessor on it (as lerobot-train
-does), policy.forward (Eq. 2 or the BC loss, by the policy's phase), clip, step, EMA (policy.update()).
+does), policy.forward (Eq. 2 or the BC loss, by the policy's phase), clip, step, EMA (policy.update()). With
+prioritized replay, the windows' importance weights go to the loss and their new priorities back to the mixer.
 LeRobot's `make_algorithm` factory only knows "sac", so the loop builds this class directly.
 """
 
@@ -14,6 +15,8 @@ from dataclasses import dataclass
 import torch
 from lerobot.rl import RLAlgorithm, RLAlgorithmConfig
 from lerobot.rl.algorithms.configs import TrainingStats
+
+from lerobot_gcvrl.features import PER_WEIGHT_KEY
 
 
 class NonFiniteLossError(FloatingPointError):
@@ -41,6 +44,8 @@ class TDMPCAlgorithm(RLAlgorithm):
         self.policy, self.optimizer, self.config = policy, optimizer, config
         self.preprocessor, self.scheduler = preprocessor, scheduler
         self.optimization_step = 0
+        # Where new replay priorities go (the mixer's update_priorities), set by the loop under prioritized replay.
+        self.priority_sink = None
 
     def make_optimizers_and_scheduler(self) -> dict[str, torch.optim.Optimizer]:
         return {"model": self.optimizer}  # built by LeRobot's make_optimizer_and_scheduler from the policy preset
@@ -50,9 +55,13 @@ class TDMPCAlgorithm(RLAlgorithm):
 
     def update(self, batch_iterator: Iterator[dict]) -> TrainingStats:
         batch = next(batch_iterator)
-        batch.pop("is_demo", None)
+        is_demo = batch.pop("is_demo", None)
+        weight = batch.pop(PER_WEIGHT_KEY, None)  # kept away from the preprocessor; the loss reads it
+        start_frames = batch.get("index")
         if self.preprocessor is not None:
             batch = self.preprocessor(batch)
+        if weight is not None:
+            batch[PER_WEIGHT_KEY] = weight
         self.policy.train()
         loss, info = self.policy.forward(batch)
         bad = {k: float(v) for k, v in info.items() if not math.isfinite(float(v))}
@@ -68,6 +77,9 @@ class TDMPCAlgorithm(RLAlgorithm):
         self.optimizer.step()
         if self.scheduler is not None:
             self.scheduler.step()
+        priority = getattr(self.policy, "td_priority", None)
+        if self.priority_sink is not None and weight is not None and priority is not None:
+            self.priority_sink(start_frames.numpy(), is_demo.numpy(), priority.float().cpu().numpy())
         self.policy.update()  # EMA target (tau every update_freq steps)
         self.optimization_step += 1
         return TrainingStats(losses=info, grad_norms={"model": float(grad_norm)})

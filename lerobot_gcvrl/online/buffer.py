@@ -14,13 +14,27 @@ as in LeRobot datasets. Each episode also stores its goal image once. When full,
 from __future__ import annotations
 
 import os
+from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
 import torch
 
-from lerobot_gcvrl.features import GOAL_KEY, STATE_KEY
+from lerobot_gcvrl.features import GOAL_KEY, PER_WEIGHT_KEY, STATE_KEY
 from lerobot_gcvrl.policies.gcvrl_tdmpc.windows import WindowSpec
+
+
+PRIORITY_EPS = 1e-6  # TD-MPC / MoDem: a priority never reaches 0 once the frame has been trained on
+
+
+@dataclass(frozen=True)
+class Prioritized:
+    """Prioritized replay as TD-MPC and MoDem use it (`per: true`): a window starts at frame i with probability
+    p_i^alpha / sum_j p_j^alpha, p_i its last L1 TD error (new frames: the highest priority so far), and its loss is
+    weighted by (N P(i))^-beta / max over the batch."""
+
+    alpha: float = 0.6
+    beta: float = 0.4
 
 
 class SequenceBuffer:
@@ -50,6 +64,8 @@ class SequenceBuffer:
         self.successes = np.zeros(capacity, bool)
         self.episode_of = np.full(capacity, -1, np.int64)  # episode number of each ring slot
         self.steps_to_end = np.zeros(capacity, np.int64)  # T - 1 - t of each slot's frame
+        self.priorities = np.zeros(capacity, np.float32)  # prioritized replay (unused by uniform sampling)
+        self.max_priority = 1.0
         # Per episode (absolute frame counters, never wrapped): first frame and length; goal image.
         self.episode_starts: list[int] = []
         self.episode_lengths: list[int] = []
@@ -70,7 +86,7 @@ class SequenceBuffer:
 
     @staticmethod
     def bytes_needed(capacity, image_keys, image_shape, state_dim, action_dim) -> int:
-        per_frame = len(image_keys) * int(np.prod(image_shape)) + 4 * (state_dim + action_dim + 3) + 1 + 8
+        per_frame = len(image_keys) * int(np.prod(image_shape)) + 4 * (state_dim + action_dim + 4) + 1 + 8
         return capacity * per_frame
 
     # ----------------------------------------------------------------------------------------- writing
@@ -110,6 +126,7 @@ class SequenceBuffer:
         self.successes[slots] = False if successes is None else successes
         self.episode_of[slots] = ep
         self.steps_to_end[slots] = T - 1 - np.arange(T)
+        self.priorities[slots] = self.max_priority  # new data is replayed at least once soon (TD-MPC)
         self.episode_starts.append(self.total_frames)
         self.episode_lengths.append(T)
         self.goals.append(goal)
@@ -124,11 +141,14 @@ class SequenceBuffer:
 
     # ----------------------------------------------------------------------------------------- sampling
     def sample(self, batch_size: int, spec: WindowSpec, rng: np.random.Generator,
-               drop_n_last_frames: int = 0) -> dict[str, torch.Tensor]:
+               drop_n_last_frames: int = 0, prioritized: Prioritized | None = None) -> dict[str, torch.Tensor]:
         """B windows starting at uniformly drawn live frames, never in the last `drop_n_last_frames` of an episode
-        (as LeRobot's EpisodeAwareSampler; MoDem gives them priority 0). Images uint8 (the policy scales them)."""
+        (as LeRobot's EpisodeAwareSampler; MoDem gives them priority 0). Images uint8 (the policy scales them).
+        With `prioritized`, starts are drawn by priority and the batch carries their weights under PER_WEIGHT_KEY."""
         if len(self) == 0:
             raise RuntimeError("Cannot sample from an empty buffer.")
+        if prioritized is not None:
+            return self._sample_prioritized(batch_size, spec, rng, drop_n_last_frames, prioritized)
         starts = rng.integers(self.oldest_frame, self.total_frames, size=batch_size)
         if drop_n_last_frames > 0:
             ok = self.steps_to_end[self._slot(self.live_frames())] >= drop_n_last_frames
@@ -139,6 +159,37 @@ class SequenceBuffer:
                 starts[bad] = rng.integers(self.oldest_frame, self.total_frames, size=int(bad.sum()))
                 bad = self.steps_to_end[self._slot(starts)] < drop_n_last_frames
         return self.windows(starts, spec)
+
+    def _sample_prioritized(self, batch_size: int, spec: WindowSpec, rng: np.random.Generator,
+                            drop_n_last_frames: int, per: Prioritized) -> dict[str, torch.Tensor]:
+        live = self.live_frames()
+        slots = self._slot(live)
+        p = self.priorities[slots].astype(np.float64) ** per.alpha
+        if drop_n_last_frames > 0:
+            allowed = self.steps_to_end[slots] >= drop_n_last_frames
+            if allowed.any():  # else episodes shorter than the drop: every frame may start (as uniform sampling)
+                p[~allowed] = 0.0
+        if not p.sum() > 0:
+            p[:] = 1.0
+        probs = p / p.sum()
+        pick = rng.choice(len(live), size=batch_size, p=probs)
+        weights = (len(live) * probs[pick]) ** -per.beta
+        batch = self.windows(live[pick], spec)
+        batch[PER_WEIGHT_KEY] = torch.from_numpy((weights / weights.max()).astype(np.float32))
+        return batch
+
+    def update_priorities(self, frames: np.ndarray, priorities: np.ndarray) -> None:
+        """New priorities (per-window L1 TD errors) for windows that started at these absolute frames; frames
+        overwritten since they were sampled are skipped."""
+        frames, priorities = np.asarray(frames, np.int64), np.asarray(priorities, np.float64)
+        if frames.shape != priorities.shape:
+            raise ValueError(f"{frames.shape} frames but {priorities.shape} priorities.")
+        if not np.all(np.isfinite(priorities)) or (priorities < 0).any():
+            raise ValueError("Priorities must be finite and >= 0.")
+        keep = (frames >= self.oldest_frame) & (frames < self.total_frames)
+        if keep.any():
+            self.priorities[self._slot(frames[keep])] = priorities[keep] + PRIORITY_EPS
+            self.max_priority = max(self.max_priority, float(priorities[keep].max()) + PRIORITY_EPS)
 
     def windows(self, starts: np.ndarray, spec: WindowSpec) -> dict[str, torch.Tensor]:
         eps = self.episode_of[self._slot(starts)]
@@ -177,7 +228,8 @@ class SequenceBuffer:
         arrays.update(states=self.states[live], actions=self.actions[live], rewards=self.rewards[live],
                       sparse_rewards=self.sparse_rewards[live], vip_rewards=self.vip_rewards[live],
                       successes=self.successes[live], episode_of=self.episode_of[live],
-                      steps_to_end=self.steps_to_end[live],
+                      steps_to_end=self.steps_to_end[live], priorities=self.priorities[live],
+                      max_priority=np.asarray(self.max_priority, np.float64),
                       episode_starts=np.asarray(self.episode_starts, np.int64),
                       episode_lengths=np.asarray(self.episode_lengths, np.int64),
                       meta=np.asarray([self.capacity, self.total_frames, self.state_dim, self.action_dim,
@@ -208,6 +260,11 @@ class SequenceBuffer:
             for name in ("states", "actions", "rewards", "sparse_rewards", "vip_rewards", "successes", "episode_of",
                          "steps_to_end"):
                 getattr(buf, name)[live] = z[name]
+            if "priorities" in z.files:  # buffers saved before prioritized replay: every frame at priority 1
+                buf.priorities[live] = z["priorities"]
+                buf.max_priority = float(z["max_priority"])
+            else:
+                buf.priorities[live] = 1.0
             buf.episode_starts = z["episode_starts"].tolist()
             buf.episode_lengths = z["episode_lengths"].tolist()
             buf.goals = list(z["goals"]) if "goals" in z.files else []

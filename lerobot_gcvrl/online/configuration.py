@@ -10,6 +10,7 @@ from dataclasses import dataclass, field
 
 from lerobot.configs.train import TrainPipelineConfig
 
+from lerobot_gcvrl.online.buffer import Prioritized
 from lerobot_gcvrl.online.mixer import SCHEDULES, DemoShareSchedule
 
 VIP_MODES = ("value", "delta")
@@ -59,11 +60,17 @@ class OnlineConfig:
     # invisible to the learner. symlog keeps the order of every reward and lifts the approach to ~30 percent of the
     # range.
     oracle_transform: str = "linear"
-    # --- Balanced sampling (uniform within each buffer) -------------------------------------------------------
+    # --- Balanced sampling ----------------------------------------------------------------------------------
     demo_schedule: str = "linear"  # demo share of each batch: none (a-c) | fixed (RLPD 0.5) | linear (MoDem)
     demo_share_start: float = 0.75  # demo share at agent step 0 (the constant share of "fixed")
     demo_share_end: float = 0.25  # demo share from demo_share_steps on ("linear" only)
     demo_share_steps: int = 50_000  # agent steps over which "linear" goes from start to end
+    # Inside each buffer: windows drawn uniformly (false) or by their last TD error (true: TD-MPC and MoDem's PER,
+    # per_alpha 0.6, per_beta 0.4, on the demo and the online buffer; phase 1 stays uniform). Default false so that
+    # runs started before it resume unchanged.
+    prioritized_replay: bool = False
+    per_alpha: float = 0.6  # priority exponent (0 = uniform)
+    per_beta: float = 0.4  # importance-weight exponent (0 = no correction)
     # --- Buffer ----------------------------------------------------------------------------------------------
     buffer_capacity: int | None = None  # online buffer size in agent steps; None = agent_steps (nothing is evicted)
     # --- Eval, logs, checkpoints (all in agent steps; eval and checkpoints happen at episode ends) ----------
@@ -101,7 +108,13 @@ class OnlineConfig:
         if self.oracle_dense_reward and self.use_vip_reward:
             raise ValueError("online.oracle_dense_reward=true (a diagnostic) replaces the VIP reward: set "
                              "online.use_vip_reward=false (use_sparse_reward may stay on, as in (d)).")
+        for name in ("per_alpha", "per_beta"):
+            if not 0.0 <= getattr(self, name) <= 1.0:
+                raise ValueError(f"online.{name} must be in [0, 1], got {getattr(self, name)}.")
         self.schedule()  # validates the shares
+
+    def prioritized(self) -> Prioritized | None:
+        return Prioritized(self.per_alpha, self.per_beta) if self.prioritized_replay else None
 
     def schedule(self) -> DemoShareSchedule:
         return DemoShareSchedule(self.demo_schedule, self.demo_share_start, self.demo_share_end,

@@ -125,6 +125,10 @@ class LoopState:
     next_save: int = 0  # agent step of the next checkpoint
     mixer_rng: dict | None = None  # the BalancedMixer's numpy bit-generator state
     bc_success: float | None = None  # success rate of the BC-only policy after phase 1
+    # Prioritized replay: the demo buffer's priorities (it is rebuilt from the dataset at resume; the online
+    # buffer's priorities are saved with it) and their running maximum.
+    demo_priorities: list | None = None
+    demo_max_priority: float | None = None
 
     @classmethod
     def start(cls, oc: OnlineConfig) -> "LoopState":
@@ -132,10 +136,14 @@ class LoopState:
 
     @classmethod
     def from_dict(cls, d: dict) -> "LoopState":
-        return cls(**{f.name: d[f.name] for f in fields(cls)})
+        return cls(**{f.name: d[f.name] for f in fields(cls) if f.name in d or f.name not in _PER_STATE})
 
     def to_dict(self) -> dict:
-        return asdict(self)
+        # Without prioritized replay the file keeps the keys it always had (older code resumes from it).
+        return {k: v for k, v in asdict(self).items() if k not in _PER_STATE or v is not None}
+
+
+_PER_STATE = {"demo_priorities", "demo_max_priority"}  # only in checkpoints of prioritized-replay runs
 
 
 @dataclass
@@ -258,11 +266,17 @@ def start(run: Run) -> None:
     """The balanced mixer, LeRobot's RLTrainer driving our TDMPCAlgorithm, the actor; output dir, W&B, clock."""
     cfg, oc, policy = run.cfg, run.oc, run.policy
     run.mixer = BalancedMixer(run.online, run.demo_buffer if oc.uses_demos_online else None, oc.schedule(), run.spec,
-                              seed=cfg.seed, drop_n_last_frames=policy.config.drop_n_last_frames)
+                              seed=cfg.seed, drop_n_last_frames=policy.config.drop_n_last_frames,
+                              prioritized=oc.prioritized())
     if run.state.mixer_rng is not None:
         run.mixer.rng.bit_generator.state = run.state.mixer_rng
+    if run.state.demo_priorities is not None and run.demo_buffer is not None:
+        run.demo_buffer.priorities[: len(run.demo_buffer)] = run.state.demo_priorities
+        run.demo_buffer.max_priority = run.state.demo_max_priority
     algorithm = TDMPCAlgorithm(policy, run.optimizer, TDMPCAlgorithmConfig.from_policy_config(policy.config), run.pre,
                                run.scheduler)
+    if oc.prioritized_replay:
+        algorithm.priority_sink = run.mixer.update_priorities
     run.trainer = RLTrainer(algorithm, run.mixer, cfg.batch_size)
     run.actor = PolicyActor(policy, run.pre, run.post)
     run.out.mkdir(parents=True, exist_ok=True)  # the run starts: every input checked and loaded
@@ -391,6 +405,9 @@ def checkpoint(run: Run) -> None:
     state = run.state
     state.wall_s = run.wall()
     state.mixer_rng = run.mixer.rng.bit_generator.state
+    if run.oc.prioritized_replay and run.demo_buffer is not None:
+        state.demo_priorities = run.demo_buffer.priorities[: len(run.demo_buffer)].tolist()
+        state.demo_max_priority = run.demo_buffer.max_priority
     save_online_checkpoint(run.out, state.step, run.oc.agent_steps, run.cfg, run.policy, run.optimizer, run.scheduler,
                            run.pre, run.post, run.online if run.oc.save_buffer else None, state.to_dict())
 

@@ -5,6 +5,7 @@ share follows a schedule of the agent step:
 - "none":   0 (online only; configurations a-c),
 - "fixed":  a constant share (0.5, as RLPD),
 - "linear": start -> end over `steps` agent steps, then constant (MoDem on Adroit: 0.75 -> 0.25 over 50K).
+Inside each buffer windows are drawn uniformly, or by priority (`prioritized`, MoDem's PER on both buffers).
 """
 
 from __future__ import annotations
@@ -15,7 +16,7 @@ import numpy as np
 import torch
 from lerobot.rl import DataMixer
 
-from lerobot_gcvrl.online.buffer import SequenceBuffer
+from lerobot_gcvrl.online.buffer import Prioritized, SequenceBuffer
 from lerobot_gcvrl.policies.gcvrl_tdmpc.windows import WindowSpec
 
 SCHEDULES = ("none", "fixed", "linear")
@@ -51,10 +52,12 @@ class BalancedMixer(DataMixer):
     """Draws TD-MPC windows from a demo and an online `SequenceBuffer` with a scheduled demo share."""
 
     def __init__(self, online: SequenceBuffer, demo: SequenceBuffer | None, schedule: DemoShareSchedule,
-                 spec: WindowSpec, seed: int = 0, drop_n_last_frames: int = 0):
+                 spec: WindowSpec, seed: int = 0, drop_n_last_frames: int = 0,
+                 prioritized: Prioritized | None = None):
         if schedule.kind != "none" and demo is None:
             raise ValueError(f"Demo schedule {schedule.kind!r} needs a demo buffer.")
         self.online, self.demo, self.schedule, self.spec = online, demo, schedule, spec
+        self.prioritized = prioritized
         self.rng = np.random.default_rng(seed)
         self.drop_n_last_frames = drop_n_last_frames
         self.step = 0  # agent step driving the schedule; the loop sets it
@@ -74,12 +77,21 @@ class BalancedMixer(DataMixer):
         n_demo = self.demo_count(batch_size)
         parts = []
         if n_demo > 0:
-            parts.append(self.demo.sample(n_demo, self.spec, self.rng, self.drop_n_last_frames))
+            parts.append(self.demo.sample(n_demo, self.spec, self.rng, self.drop_n_last_frames, self.prioritized))
         if batch_size - n_demo > 0:
-            parts.append(self.online.sample(batch_size - n_demo, self.spec, self.rng, self.drop_n_last_frames))
+            parts.append(self.online.sample(batch_size - n_demo, self.spec, self.rng, self.drop_n_last_frames,
+                                            self.prioritized))
         if len(parts) == 1:
             batch = parts[0]
         else:
             batch = {k: torch.cat([p[k] for p in parts]) for k in parts[0]}
         batch["is_demo"] = torch.arange(batch_size) < n_demo
         return batch
+
+    def update_priorities(self, index: np.ndarray, is_demo: np.ndarray, priorities: np.ndarray) -> None:
+        """Each window's new priority, back to the buffer it came from (`index`: its start frame there)."""
+        index, is_demo, priorities = np.asarray(index), np.asarray(is_demo, bool), np.asarray(priorities)
+        if is_demo.any():
+            self.demo.update_priorities(index[is_demo], priorities[is_demo])
+        if (~is_demo).any():
+            self.online.update_priorities(index[~is_demo], priorities[~is_demo])

@@ -145,3 +145,61 @@ def test_sampling_skips_the_last_frames_of_each_episode():
     lengths = torch.tensor([10, 7, 12])[batch["episode_index"]]
     assert (step_in_episode <= lengths - 4).all()
     assert (step_in_episode == 0).any()
+
+
+# ------------------------------------------------------------------------------------- prioritized replay (MoDem PER)
+def test_prioritized_sampling_follows_priorities_and_weights_correct_for_it():
+    from lerobot_gcvrl.features import PER_WEIGHT_KEY
+    from lerobot_gcvrl.online.buffer import Prioritized
+
+    buf = make_buffer(lengths=(10, 7, 12))
+    assert np.all(buf.priorities[:29] == 1.0)  # new frames enter at the highest priority so far (1 at first)
+    hot = 100 + 2  # episode 1, step 2: absolute frame 10 + 2
+    buf.update_priorities(np.arange(29), np.full(29, 0.01))
+    buf.update_priorities(np.array([12]), np.array([100.0]))
+    batch = buf.sample(2000, SPEC, np.random.default_rng(0), drop_n_last_frames=3, prioritized=Prioritized(1.0, 1.0))
+    codes = batch["observation.state"][:, 1, 0].long()
+    share = (codes == hot).float().mean().item()
+    p_hot = 100 / (100 + 0.01 * (29 - 3 * 3 - 1))  # 19 other allowed starts at 0.01
+    assert share == pytest.approx(p_hot, abs=0.02)
+    step_in_episode = codes % 100
+    lengths = torch.tensor([10, 7, 12])[batch["episode_index"]]
+    assert (step_in_episode <= lengths - 4).all()  # never in the last frames, whatever their priority
+    w = batch[PER_WEIGHT_KEY]
+    assert w.dtype == torch.float32 and w.max().item() == pytest.approx(1.0)
+    # beta = 1: weight ∝ 1 / P(i), so the hot window's is the smallest, 0.01/100 of the others'
+    assert w[codes == hot].max().item() == pytest.approx(1e-4, rel=1e-3)
+    # Uniform sampling is untouched: no weights, and priorities do not matter.
+    assert PER_WEIGHT_KEY not in buf.sample(8, SPEC, np.random.default_rng(0))
+    # New data enters at the running maximum.
+    buf.add_episode({IMG: np.zeros((4, 3, 4, 4), np.uint8)}, np.zeros((4, 2), np.float32),
+                    np.zeros((4, 3), np.float32), np.zeros(4, np.float32), goal=np.zeros((3, 4, 4), np.uint8))
+    assert buf.priorities[29:33] == pytest.approx([100.0 + 1e-6] * 4)
+
+
+def test_priorities_survive_save_load_and_skip_overwritten_frames(tmp_path):
+    buf = make_buffer(capacity=20, lengths=(10, 7, 12))  # 29 frames in a ring of 20: frames 0-8 are gone
+    buf.update_priorities(np.array([3, 15, 25]), np.array([5.0, 2.0, 0.5]))
+    assert buf.priorities[15 % 20] == pytest.approx(2.0, abs=1e-5)
+    assert buf.priorities[25 % 20] == pytest.approx(0.5, abs=1e-5)
+    assert buf.priorities[3] == pytest.approx(1.0)  # frame 3 was overwritten by frame 23: its update is dropped
+    buf.save(tmp_path / "b.npz")
+    back = SequenceBuffer.load(tmp_path / "b.npz")
+    np.testing.assert_array_equal(back.priorities, buf.priorities)
+    assert back.max_priority == buf.max_priority == pytest.approx(2.0, abs=1e-5)
+    with pytest.raises(ValueError, match="finite and >= 0"):
+        buf.update_priorities(np.array([15]), np.array([np.nan]))
+
+
+def test_mixer_sends_each_priority_back_to_its_own_buffer():
+    from lerobot_gcvrl.online.buffer import Prioritized
+
+    demo, online = make_buffer(offset=50), make_buffer()
+    mixer = BalancedMixer(online, demo, DemoShareSchedule("fixed", 0.5), SPEC, prioritized=Prioritized())
+    batch = mixer.sample(8)
+    assert batch["per_weight"].shape == (8,)
+    mixer.update_priorities(batch["index"].numpy(), batch["is_demo"].numpy(), np.arange(8, dtype=np.float64) + 10)
+    frames = batch["index"].numpy()
+    assert len(set(frames[:4])) == 4 and len(set(frames[4:])) == 4  # (seed 0: no window drawn twice)
+    assert demo.priorities[frames[:4]] == pytest.approx(np.arange(4) + 10 + 1e-6)
+    assert online.priorities[frames[4:]] == pytest.approx(np.arange(4, 8) + 10 + 1e-6)

@@ -248,3 +248,30 @@ def test_a_bc_phase_policy_config_still_trains_tdmpc_windows(tiny_door_dataset, 
     assert res.returncode == 0, res.stderr[-4000:]
     summary = json.loads((out / "summary.json").read_text())
     assert summary["agent_steps"] == 2 * EPISODE_LENGTH and summary["updates"] == 2 * EPISODE_LENGTH
+
+
+def test_prioritized_replay_run_keeps_its_priorities_across_a_resume(tiny_door_dataset, tiny_vip, tmp_path):
+    """--online.prioritized_replay=true (MoDem's PER): TD errors reach both buffers' priorities, the checkpoint
+    holds them (online buffer file; the demo buffer's in online_state.json, as it is rebuilt from the dataset), and a
+    resumed run starts from exactly those."""
+    out = tmp_path / "run"
+    res = run_cli(cli_args(tiny_door_dataset, out, tiny_vip, agent_steps=3 * EPISODE_LENGTH, prioritized_replay=True,
+                           save_freq=3 * EPISODE_LENGTH))
+    assert res.returncode == 0, res.stderr[-4000:]
+    state_file = out / "checkpoints" / "last" / "training_state" / "online_state.json"
+    state = json.loads(state_file.read_text())
+    demo_p = np.asarray(state["demo_priorities"])
+    assert demo_p.shape == (2 * EPISODE_LENGTH,)  # the tiny dataset's 2 episodes
+    assert len(set(demo_p.round(6))) > 3 and state["demo_max_priority"] >= demo_p.max() - 1e-6
+    with np.load(out / "checkpoints" / "last" / "training_state" / "online_buffer.npz") as z:
+        online_p = z["priorities"]
+    assert online_p.shape == (3 * EPISODE_LENGTH,) and len(set(online_p.round(6))) > 3  # TD errors, not all equal
+
+    from lerobot_gcvrl.online.loop import LoopState
+
+    assert LoopState.from_dict(state).demo_priorities == state["demo_priorities"]
+    res = run_cli([f"--config_path={out}/checkpoints/last/pretrained_model/train_config.json", "--resume=true",
+                   f"--online.agent_steps={4 * EPISODE_LENGTH}"])
+    assert res.returncode == 0, res.stderr[-4000:]
+    resumed = json.loads(state_file.read_text())
+    assert resumed["step"] == 4 * EPISODE_LENGTH and resumed["demo_priorities"] != state["demo_priorities"]

@@ -296,3 +296,55 @@ def test_uint8_windows_with_one_goal_give_the_float_batch_numbers(bf16):
         results.append((loss.item(), info))
     assert results[0] == results[1]
     assert CPU_CONFIG["bf16_autocast"]  # the CPU config the loop runs is the bf16 case
+
+
+def test_prioritized_replay_weights_the_model_loss_and_reports_td_priorities(tiny_dataset_root):
+    """TD-MPC's PER: unit weights change nothing; a window's weight scales its model loss; the new priority of each
+    window is its discounted L1 TD error, sum_t rho^t mask_t sum_i |Q_i - y_t|, and one zero weight removes it."""
+    from lerobot_gcvrl.features import PER_WEIGHT_KEY
+
+    cfg = tiny_config()
+    (batch,) = fixed_batches(tiny_dataset_root, cfg, n_batches=1)
+    policy = GCVRLTDMPCPolicy(cfg)
+    torch.manual_seed(3)
+    loss_plain, info_plain = policy.forward(batch)
+    prio_plain = policy.td_priority
+    torch.manual_seed(3)
+    loss_ones, _ = policy.forward({**batch, PER_WEIGHT_KEY: torch.ones(8)})
+    assert loss_ones.item() == pytest.approx(loss_plain.item(), rel=1e-6)
+    assert prio_plain.shape == (8,) and (prio_plain >= 0).all() and not prio_plain.requires_grad
+    # Priority by hand from the same forward: the Q(z_t, a_t) of the latent rollout and the TD targets y_t.
+    q_pred, q_next = [], []
+    orig_q, orig_tq = policy.model.Q, policy.model_target.Q
+
+    def spy_q(z, a, **kw):
+        out = orig_q(z, a, **kw)
+        if not kw.get("detach_params"):  # the pi loss calls Q with detached parameters
+            q_pred.append(out.detach().float())
+        return out
+
+    def spy_tq(z, a):
+        out = orig_tq(z, a)
+        q_next.append(out.float())
+        return out
+
+    policy.model.Q, policy.model_target.Q = spy_q, spy_tq
+    torch.manual_seed(3)
+    policy.forward(batch)
+    policy.model.Q, policy.model_target.Q = orig_q, orig_tq
+    h = cfg.horizon
+    assert len(q_pred) == h and len(q_next) == 1
+    y = batch["next.reward"][:, :h].float() + cfg.discount * q_next[0].min(dim=0).values  # (B, H)
+    err = (torch.stack(q_pred, dim=-1) - y[None]).abs().sum(dim=0)  # (B, H)
+    w_t = cfg.rho ** torch.arange(h, dtype=torch.float32) * policy._valid_mask(batch, h).float()
+    assert policy.td_priority == pytest.approx((w_t * err).sum(dim=1), rel=1e-4, abs=1e-5)
+    assert torch.equal(policy.td_priority, prio_plain)  # same seed, same numbers
+    # A zero weight on every window but one leaves 1/8 of that window's model loss.
+    w = torch.zeros(8)
+    w[2] = 1.0
+    torch.manual_seed(3)
+    loss_one, _ = policy.forward({**batch, PER_WEIGHT_KEY: w})
+    assert loss_one.item() != pytest.approx(loss_plain.item())
+    policy.set_phase("bc")
+    policy.forward(batch)
+    assert policy.td_priority is None  # phase 1 never updates priorities

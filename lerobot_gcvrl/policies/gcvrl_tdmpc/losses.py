@@ -8,6 +8,8 @@ Per-sample model loss = sum_t rho^t mask_t (c_coef ||d(z_t,a_t) - h_tgt(aug o_{t
   y_t = r_t + gamma min_i Q_tgt_i(z'_{t+1}, pi(z'_{t+1})) with z'_{t+1} = h(aug o_{t+1}) (online encoder, no grad).
 BC auxiliary (cfg.bc_coef > 0) = MSE(pi(z_0), a_0).
 Policy loss = -sum_t rho^t mask min_i Q_i(sg z_t, pi(sg z_t)) with Q's parameters detached (moves pi only).
+Prioritized replay (TD-MPC's PER): the per-sample model loss is weighted by the window's importance weight, and each
+window's new priority is sum_t rho^t mask_t sum_i |Q_i(z_t, a_t) - y_t|.
 """
 
 from __future__ import annotations
@@ -34,8 +36,10 @@ def tdmpc_loss(
     rewards: Tensor,
     mask: Tensor,
     cfg,
-) -> tuple[Tensor, dict[str, Tensor]]:
-    """Returns (loss to backprop, dict of detached terms). Windows are sampled uniformly (no prioritized replay)."""
+    weights: Tensor | None = None,
+) -> tuple[Tensor, dict[str, Tensor], Tensor]:
+    """Returns (loss to backprop, dict of detached terms, (B,) detached priorities). `weights` (B,): importance
+    weights of prioritized replay (None: windows drawn uniformly)."""
     b, horizon = actions.shape[:2]
     mask = mask.float()
     rho = cfg.rho ** torch.arange(horizon + 1, device=actions.device, dtype=torch.float32)  # (H+1,)
@@ -73,7 +77,9 @@ def tdmpc_loss(
     reward = (w_t * reward).sum(dim=1).clamp(max=cfg.loss_clamp)
     value = (w_t * value).sum(dim=1).clamp(max=cfg.loss_clamp)
     per_sample = cfg.consistency_coef * consistency + cfg.reward_coef * reward + cfg.value_coef * value
-    model_loss = per_sample.mean()
+    model_loss = per_sample.mean() if weights is None else (weights.float() * per_sample).mean()
+    with torch.no_grad():
+        priority = (w_t * (q_pred - td_target[None]).abs().sum(dim=0)).sum(dim=1).clamp(max=1e4)
 
     # Policy loss on detached latents z_0..z_H; Q frozen (detached parameters): only pi gets gradients.
     zs = torch.stack([lat.detach() for lat in latents], dim=1)  # (B, H+1, L)
@@ -97,4 +103,4 @@ def tdmpc_loss(
     }
     if bc is not None:
         terms["bc"] = bc.detach()
-    return loss, terms
+    return loss, terms, priority

@@ -21,6 +21,7 @@ from torch import Tensor
 from lerobot.policies.pretrained import PreTrainedPolicy
 from lerobot.utils.constants import ACTION, OBS_STATE, REWARD
 
+from lerobot_gcvrl.features import PER_WEIGHT_KEY
 from lerobot_gcvrl.policies.gcvrl_tdmpc import losses
 from lerobot_gcvrl.policies.gcvrl_tdmpc.configuration_gcvrl_tdmpc import PHASES, GCVRLTDMPCConfig
 from lerobot_gcvrl.policies.gcvrl_tdmpc.planner import plan
@@ -58,6 +59,7 @@ class GCVRLTDMPCPolicy(PreTrainedPolicy):
         self.register_buffer("training_step", torch.zeros((), dtype=torch.long))
         self.register_buffer("num_updates", torch.zeros((), dtype=torch.long))
         self._stack_workspace: dict[str, Tensor] = {}  # padded-frame buffers reused across training batches
+        self.td_priority: Tensor | None = None  # (B,) new replay priorities of the last tdmpc-phase forward's windows
         self.reset()
 
     @classmethod
@@ -220,6 +222,7 @@ class GCVRLTDMPCPolicy(PreTrainedPolicy):
         actions = actions[:, None] if actions.ndim == 2 else actions
         with self._autocast():
             if cfg.phase == "bc":
+                self.td_priority = None
                 obs, state = self._stack_window(batch, pad, n_stacks=1)
                 loss = losses.bc_loss(
                     self.model, obs[:, 0], None if state is None else state[:, 0], actions[:, 0].float()
@@ -233,7 +236,7 @@ class GCVRLTDMPCPolicy(PreTrainedPolicy):
             rewards = batch[REWARD]
             rewards = rewards[:, None] if rewards.ndim == 1 else rewards
             mask = self._valid_mask(batch, horizon)
-            loss, terms = losses.tdmpc_loss(
+            loss, terms, self.td_priority = losses.tdmpc_loss(
                 self.model,
                 self.model_target,
                 obs[:, : horizon + 1],
@@ -242,6 +245,7 @@ class GCVRLTDMPCPolicy(PreTrainedPolicy):
                 rewards[:, :horizon].float(),
                 mask,
                 cfg,
+                batch.get(PER_WEIGHT_KEY),
             )
         info = {k: float(v) for k, v in terms.items()}
         info["total"] = float(loss.detach())
