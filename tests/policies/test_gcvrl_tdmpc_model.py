@@ -7,6 +7,7 @@ import torch
 from tests.policies.conftest import ACTION_DIM, GOAL_KEY, IMAGE_KEY, IMG, STATE_DIM, fixed_batches, tiny_config
 
 from lerobot_gcvrl.policies.gcvrl_tdmpc.modeling_gcvrl_tdmpc import GCVRLTDMPCPolicy
+from lerobot_gcvrl.policies.gcvrl_tdmpc.precision import bf16_runs_natively
 from lerobot_gcvrl.policies.gcvrl_tdmpc.world_model import conv_layout
 
 
@@ -271,7 +272,8 @@ def test_shifted_stacks_layouts_agree(dtype):
         torch.testing.assert_close(out.float(), ref.to(dtype).float(), rtol=0, atol=0)
 
 
-@pytest.mark.parametrize("bf16", [False, True])
+@pytest.mark.parametrize("bf16", [False, pytest.param(True, marks=pytest.mark.skipif(
+    not bf16_runs_natively("cpu"), reason="this CPU has no native bf16: the policy runs fp32 (precision.py)"))])
 def test_uint8_windows_with_one_goal_give_the_float_batch_numbers(bf16):
     """The replay buffer's batches (uint8 frames, one uint8 goal per sample) and LeRobot's (float32 in [0, 1], the goal
     repeated over the window) are the same data: same loss and terms bit for bit, in fp32 and under bf16 autocast."""
@@ -348,3 +350,21 @@ def test_prioritized_replay_weights_the_model_loss_and_reports_td_priorities(tin
     policy.set_phase("bc")
     policy.forward(batch)
     assert policy.td_priority is None  # phase 1 never updates priorities
+
+
+def test_bf16_config_runs_fp32_where_the_cpu_has_no_native_bf16(monkeypatch, caplog):
+    """A bf16 config (the CPU configs) must act and train on any CPU: fp32 where oneDNN has no bf16 convs (they fail
+    there, and emulated bf16 matmuls are ~40x slower), with one warning."""
+    from lerobot_gcvrl.policies.gcvrl_tdmpc import precision
+
+    policy = GCVRLTDMPCPolicy(tiny_config(bf16_autocast=True)).eval()
+    assert policy.use_bf16 == precision.bf16_runs_natively("cpu")
+    policy.reset()
+    assert policy.select_action(_obs(2)).shape == (2, ACTION_DIM)  # raised on an AVX2-only CPU before the fallback
+    monkeypatch.setattr(precision, "bf16_runs_natively", lambda device_type: False)
+    precision._warn_once.cache_clear()
+    caplog.clear()
+    with caplog.at_level("WARNING"):
+        assert precision.resolve_bf16(True, "cpu") is False and precision.resolve_bf16(True, "cpu") is False
+    assert sum("no native bf16" in r.message for r in caplog.records) == 1
+    assert precision.resolve_bf16(False, "cpu") is False

@@ -7,6 +7,7 @@ from pathlib import Path
 
 import numpy as np
 
+from lerobot_gcvrl.policies.gcvrl_tdmpc.precision import bf16_runs_natively
 from tests.policies.reference_losses import first_losses
 
 REFERENCE = Path(__file__).parent / "data" / "losses_9d13b7e.json"
@@ -19,7 +20,10 @@ def test_first_100_update_losses_match_the_reference():
         a = np.array([r[key] for r in ref])
         b = np.array([r[key] for r in ours])
         # bf16 matmuls: ~3 significant digits per op; 100 Adam steps on the same batches stay within 2 % (measured 0.2 %).
-        np.testing.assert_allclose(b, a, rtol=0.02, atol=1e-3, err_msg=key)
+        # Without native bf16 the policy runs fp32 (precision.py) against this bf16 reference: bf16's own rounding
+        # then shows in full (max 2.7 % measured on an AVX2-only AMD EPYC, 2026-12-17).
+        rtol = 0.02 if bf16_runs_natively("cpu") else 0.05
+        np.testing.assert_allclose(b, a, rtol=rtol, atol=1e-3, err_msg=key)
     # and learning happens in both (a frozen model would match a frozen reference too)
     for losses in (ref, ours):
         assert losses[-1]["consistency"] < 0.5 * losses[0]["consistency"]

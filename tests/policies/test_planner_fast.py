@@ -10,6 +10,7 @@ from tests.policies.conftest import GOAL_KEY, IMAGE_KEY, IMG, STATE_DIM, tiny_co
 
 from lerobot_gcvrl.policies.gcvrl_tdmpc.modeling_gcvrl_tdmpc import GCVRLTDMPCPolicy
 from lerobot_gcvrl.policies.gcvrl_tdmpc.planner import plan
+from lerobot_gcvrl.policies.gcvrl_tdmpc.precision import bf16_runs_natively
 from lerobot_gcvrl.policies.gcvrl_tdmpc.world_model import PlannerView, elu_bf16, planner_view
 
 
@@ -28,6 +29,10 @@ class Plain:
 
     def Q(self, z, a):  # noqa: N802
         return self.m.Q(z, a)
+
+
+# The fast path exists for bf16; a CPU without native bf16 runs the policy in fp32 and never takes it.
+needs_bf16 = pytest.mark.skipif(not bf16_runs_natively("cpu"), reason="this CPU has no native bf16 (oneDNN)")
 
 
 def _policy(seed: int = 0) -> GCVRLTDMPCPolicy:
@@ -71,6 +76,7 @@ def test_elu_table_is_f_elu_on_every_bf16_value():
     assert torch.equal(one_by_one[keep], ref[::7][keep])
 
 
+@needs_bf16
 @pytest.mark.parametrize("explore", [False, True])
 @pytest.mark.parametrize("inference", [False, True])
 def test_fast_planner_actions_equal_the_plain_path(explore, inference):
@@ -85,6 +91,7 @@ def test_fast_planner_actions_equal_the_plain_path(explore, inference):
     assert torch.equal(a, a_ref)
 
 
+@needs_bf16
 def test_select_action_equals_the_plain_path():
     policy = _policy()
     g = torch.Generator().manual_seed(2)
@@ -107,6 +114,7 @@ def test_select_action_equals_the_plain_path():
     assert all(torch.equal(a, b) for a, b in zip(fast, plain))
 
 
+@needs_bf16
 def test_view_is_kept_while_weights_stay_and_refreshed_when_they_change(tmp_path):
     policy = _policy()
     model, cfg = policy.model, policy.config

@@ -99,7 +99,9 @@ class GCVRLTDMPCConfig(PreTrainedConfig):
     prior_std: float | None = None
 
     # --- CPU speed (not MoDem settings; results are unchanged up to precision) ------------------------------
-    bf16_autocast: bool = False  # run convs/matmuls in bfloat16 (fast on AMX CPUs / GPUs); losses stay fp32
+    # Run convs/matmuls in bfloat16 (fast on AMX CPUs / GPUs); losses stay fp32. Where the device has no native
+    # bf16 (e.g. AVX2-only CPUs) the policy runs fp32 and says so once (precision.py).
+    bf16_autocast: bool = False
     # NHWC frame stacks and convs: oneDNN's fast conv layout on CPU (bf16 update ~2x faster than NCHW, fp32 ~1.2x,
     # benchmarks/bench_tdmpc.py); the stacks are built NHWC directly, so there is no conversion cost.
     channels_last: bool = True

@@ -25,6 +25,7 @@ from lerobot_gcvrl.features import PER_WEIGHT_KEY
 from lerobot_gcvrl.policies.gcvrl_tdmpc import losses
 from lerobot_gcvrl.policies.gcvrl_tdmpc.configuration_gcvrl_tdmpc import PHASES, GCVRLTDMPCConfig
 from lerobot_gcvrl.policies.gcvrl_tdmpc.planner import plan
+from lerobot_gcvrl.policies.gcvrl_tdmpc.precision import resolve_bf16
 from lerobot_gcvrl.policies.gcvrl_tdmpc.world_model import (
     TargetModel,
     WorldModel,
@@ -124,9 +125,14 @@ class GCVRLTDMPCPolicy(PreTrainedPolicy):
         """Hard copy online -> target (e.g. after BC pretraining)."""
         self.model_target.copy_(self.model)
 
+    @property
+    def use_bf16(self) -> bool:
+        """bf16_autocast as it runs here: fp32 where the device has no native bf16 (precision.py)."""
+        return resolve_bf16(self.config.bf16_autocast, next(self.parameters()).device.type)
+
     def _autocast(self):
         device = next(self.parameters()).device.type
-        return torch.autocast(device_type=device, dtype=torch.bfloat16, enabled=self.config.bf16_autocast)
+        return torch.autocast(device_type=device, dtype=torch.bfloat16, enabled=self.use_bf16)
 
     # ---------------------------------------------------------------- observations
     def _frame(self, batch: dict[str, Tensor], copy: bool = True) -> Tensor:
@@ -161,7 +167,7 @@ class GCVRLTDMPCPolicy(PreTrainedPolicy):
             pad,
             goal=goal,
             n_stacks=n_stacks,
-            dtype=torch.bfloat16 if self.config.bf16_autocast else None,
+            dtype=torch.bfloat16 if self.use_bf16 else None,
             channels_last=self.config.channels_last,
             workspace=self._stack_workspace,
         )

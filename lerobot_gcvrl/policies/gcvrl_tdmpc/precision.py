@@ -1,0 +1,39 @@
+"""Where `bf16_autocast` can run: bf16 convs and matmuls need hardware support.
+
+On CPU, oneDNN's bf16 convolutions need AVX512-BF16 / AMX or AVX-NE-CONVERT (Xeons since Cooper Lake); elsewhere
+(e.g. AVX2-only AMD EPYC, measured here 2026-12-17) they fail ("mkldnn_convolution: bf16 path needs the cpu
+support ...") and bf16 matmuls are emulated, ~40x slower than fp32. There the policy runs fp32: the same method,
+numbers within bf16 tolerance of the bf16 path (tests/policies/test_learning_unchanged.py).
+"""
+
+from __future__ import annotations
+
+import functools
+import logging
+
+import torch
+
+log = logging.getLogger(__name__)
+
+
+@functools.cache
+def bf16_runs_natively(device_type: str) -> bool:
+    if device_type == "cpu":
+        return bool(torch.ops.mkldnn._is_mkldnn_bf16_supported())
+    if device_type == "cuda":
+        return torch.cuda.is_available() and torch.cuda.is_bf16_supported()
+    return False
+
+
+def resolve_bf16(requested: bool, device_type: str) -> bool:
+    """bf16_autocast as it will run on this device: off (with one warning) where bf16 is not native."""
+    if requested and not bf16_runs_natively(device_type):
+        _warn_once(device_type)
+        return False
+    return requested
+
+
+@functools.cache
+def _warn_once(device_type: str) -> None:
+    log.warning("policy.bf16_autocast=true, but this %s has no native bf16 (oneDNN needs AVX512-BF16/AMX or "
+                "AVX-NE-CONVERT): running fp32 instead (same method, numbers within bf16 tolerance).", device_type)
