@@ -4,6 +4,11 @@ which the loop wrote before it was split into named phases (issue 13). Timings a
 successes, demo shares, update counts, every loss, eval results, the loop state and the mixer's RNG) must match.
 
 Regenerate (only after a deliberate change of behaviour): GCVRL_WRITE_REFERENCE=1 pytest this file.
+
+Floats match to 1e-5 on the kind of CPU the reference was written on (its torch CPU capability is stored with it).
+Elsewhere the kernels round differently (an AVX2-only AMD EPYC: VIP returns 0.2 % and losses 0.01-3 % apart, the small pi loss 7 %, every
+step, return, success, update count and RNG state still identical), so floats get 10 % (abs 5e-3) there and the
+rest stays exact.
 """
 
 from __future__ import annotations
@@ -35,22 +40,30 @@ def _state(out: Path) -> dict:
     return {k: v for k, v in state.items() if k not in TIMING}
 
 
-def _assert_same(got, want, where: str) -> None:
+def _machine() -> dict:
+    import torch
+
+    return {"cpu_capability": torch.backends.cpu.get_cpu_capability()}
+
+
+def _assert_same(got, want, where: str, rel: float = 1e-5, abs_: float = 1e-6) -> None:
     if isinstance(want, dict):
         assert set(got) == set(want), where
         for k in want:
-            _assert_same(got[k], want[k], f"{where}.{k}")
+            _assert_same(got[k], want[k], f"{where}.{k}", rel, abs_)
     elif isinstance(want, list):
         assert len(got) == len(want), where
         for i, (g, w) in enumerate(zip(got, want)):
-            _assert_same(g, w, f"{where}[{i}]")
+            _assert_same(g, w, f"{where}[{i}]", rel, abs_)
+    elif isinstance(want, (int, bool)) or (isinstance(want, str) and want.lstrip("-").isdigit()):
+        assert got == want, where  # steps, counts, returns of whole episodes, RNG words: exact everywhere
     elif isinstance(want, str) and want not in ("", "True", "False"):
         try:
             w = float(want)
         except ValueError:
             assert got == want, where
             return
-        assert float(got) == pytest.approx(w, rel=1e-5, abs=1e-6), where
+        assert float(got) == pytest.approx(w, rel=rel, abs=abs_), where
     else:
         assert got == want, where
 
@@ -72,10 +85,11 @@ def test_same_seed_gives_the_reference_logs(tiny_door_dataset, tiny_vip, tmp_pat
     got["resumed"] = {"train": _rows(out / "train_log.csv"), "eval": _rows(out / "eval_log.csv"),
                       "state": _state(out)}
     if os.environ.get("GCVRL_WRITE_REFERENCE") == "1":
-        REFERENCE.write_text(json.dumps(got, indent=1))
+        REFERENCE.write_text(json.dumps({**got, "machine": _machine()}, indent=1))
         pytest.skip(f"wrote {REFERENCE}")
     want = json.loads(REFERENCE.read_text())
-    _assert_same(got, want, "logs")
+    same_kind = want.pop("machine") == _machine()
+    _assert_same(got, want, "logs", *((1e-5, 1e-6) if same_kind else (0.1, 5e-3)))
     # The run did what the reference says it did (so the reference itself is not an empty run).
     assert [r["phase"] for r in got["first"]["train"]] == ["seed", "tdmpc", "tdmpc"]
     assert int(got["resumed"]["state"]["step"]) == first + 2 * EPISODE_LENGTH

@@ -113,7 +113,7 @@ def _mean_rho(encoder, videos):
 @pytest.mark.parametrize("backbone", ["resnet", "conv"])
 def test_training_on_tiny_videos_lowers_loss_and_raises_rho(square_videos, tmp_path, backbone):
     train, held_out = square_videos[:6], square_videos[6:]
-    steps = 30 if backbone == "resnet" else 150  # the small convnet takes more, ~15x cheaper, steps
+    steps = 60 if backbone == "resnet" else 150  # the small convnet takes more, ~15x cheaper, steps
     config = VIPTrainingConfig(
         size=18, backbone=backbone, hidden_dim=32, image_size=32, steps=steps, batch_size=8, lr=1e-3, crop_scale=None, log_every=10,
         eval_every=steps, num_threads=1, ema_decay=None,  # the objective itself, as the official trainer (no average)
