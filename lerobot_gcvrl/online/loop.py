@@ -428,11 +428,26 @@ def finish(run: Run, eval_success: float | None) -> dict:
         "peak_rss_mib": round(resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024, 1),
         "bc_success": state.bc_success, "final_eval_success": eval_success,
         "buffer_frames": len(run.online),
+        # Where it ran: results of one config differ in speed (and in the last digits) across CPUs and precisions.
+        "machine": {"cpu": _cpu_model(), "torch_cpu_capability": torch.backends.cpu.get_cpu_capability(),
+                    "bf16": bool(getattr(run.policy, "use_bf16", False))},
     }
     (run.out / "summary.json").write_text(json.dumps(summary, indent=2))
     for e in (run.env, *run.eval_envs):
         e.close()
     return summary
+
+
+def _cpu_model() -> str:
+    try:
+        for line in Path("/proc/cpuinfo").read_text().splitlines():
+            if line.startswith("model name"):
+                return line.split(":", 1)[1].strip()
+    except OSError:
+        pass
+    import platform
+
+    return platform.processor() or platform.machine()
 
 
 # ---------------------------------------------------------------------------------------------------- Algorithm 1

@@ -62,7 +62,8 @@ def gather(cells: list[Cell], states: dict[Cell, CellState], root: Path, out: Pa
         summary = cell.run_dir(root) / "summary.json"
         if summary.is_file() and st.status == "done":
             s = json.loads(summary.read_text())
-            info.update({k: s.get(k) for k in ("wall_s", "agent_steps_per_s", "peak_rss_mib", "bc_success")})
+            info.update({k: s[k] for k in ("wall_s", "agent_steps_per_s", "peak_rss_mib", "bc_success", "machine")
+                         if k in s})
         dest.with_suffix(".json").write_text(json.dumps(info, indent=2) + "\n")
         written.append(dest)
     return written

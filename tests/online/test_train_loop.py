@@ -54,6 +54,7 @@ def test_end_to_end_run_through_the_cli(tiny_door_dataset, tiny_vip, tmp_path):
     assert summary["agent_steps"] == 4 * EPISODE_LENGTH and summary["buffer_frames"] == 4 * EPISODE_LENGTH
     assert summary["updates"] == 4 * EPISODE_LENGTH  # seed_steps at once, then one per agent step
     assert set(summary["time_split_s"]) >= {"env", "act", "vip", "update", "bc", "eval"}
+    assert summary["machine"]["cpu"] and summary["machine"]["bf16"] is False  # where it ran (this run is fp32)
     evals = list(csv.DictReader(open(out / "eval_log.csv")))
     assert [int(r["step"]) for r in evals] == [0, 12, 24]
     assert [r["phase"] for r in evals] == ["bc", "step", "step"]
