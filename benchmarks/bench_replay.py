@@ -56,7 +56,8 @@ def main() -> None:
     per = Prioritized()
     print(f"# {platform.processor() or platform.machine()}, torch {torch.__version__}, batch {args.batch}, "
           f"median of {args.repeats}")
-    print("| buffer frames | uniform sample (ms) | prioritized sample (ms) | update_priorities (ms) | PER overhead (ms) |")
+    print("| buffer frames | uniform sample (ms) | prioritized sample (ms) | update_priorities (ms) "
+          "| PER overhead (ms) |")
     print("|---:|---:|---:|---:|---:|")
     for frames in args.frames:
         buf = filled_buffer(frames)
