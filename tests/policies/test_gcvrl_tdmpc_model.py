@@ -354,7 +354,7 @@ def test_prioritized_replay_weights_the_model_loss_and_reports_td_priorities(tin
 
 def test_bf16_config_runs_fp32_where_the_cpu_has_no_native_bf16(monkeypatch, caplog):
     """A bf16 config (the CPU configs) must act and train on any CPU: fp32 where oneDNN has no bf16 convs (they fail
-    there, and emulated bf16 matmuls are ~40x slower), with one warning."""
+    there, and emulated bf16 matmuls ran BC ~8x slower), with one warning."""
     from lerobot_gcvrl.policies.gcvrl_tdmpc import precision
 
     policy = GCVRLTDMPCPolicy(tiny_config(bf16_autocast=True)).eval()

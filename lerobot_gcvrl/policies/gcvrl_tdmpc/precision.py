@@ -1,9 +1,9 @@
 """Where `bf16_autocast` can run: bf16 convs and matmuls need hardware support.
 
 On CPU, oneDNN's bf16 convolutions need AVX512-BF16 / AMX or AVX-NE-CONVERT (Xeons since Cooper Lake); elsewhere
-(e.g. AVX2-only AMD EPYC, measured here 2026-12-17) they fail ("mkldnn_convolution: bf16 path needs the cpu
-support ...") and bf16 matmuls are emulated, ~40x slower than fp32. There the policy runs fp32: the same method,
-numbers within bf16 tolerance of the bf16 path (tests/policies/test_learning_unchanged.py).
+(e.g. an AVX2-only AMD EPYC, 2026-12-17) the fused no-grad convs fail ("mkldnn_convolution: bf16 path needs the cpu
+support ...") and the rest is emulated: BC updates ran ~8x slower than fp32 there (1.16 s vs 0.14 s). So the policy
+runs fp32 on such a device: the same method, numbers within bf16 tolerance (tests/policies/test_learning_unchanged.py).
 """
 
 from __future__ import annotations
