@@ -65,7 +65,6 @@ class SequenceBuffer:
         self.episode_of = np.full(capacity, -1, np.int64)  # episode number of each ring slot
         self.steps_to_end = np.zeros(capacity, np.int64)  # T - 1 - t of each slot's frame
         self.priorities = np.zeros(capacity, np.float32)  # prioritized replay (unused by uniform sampling)
-        self.max_priority = 1.0
         # Per episode (absolute frame counters, never wrapped): first frame and length; goal image.
         self.episode_starts: list[int] = []
         self.episode_lengths: list[int] = []
@@ -79,6 +78,13 @@ class SequenceBuffer:
     @property
     def num_episodes(self) -> int:
         return len(self.episode_starts)
+
+    @property
+    def max_priority(self) -> float:
+        """The highest priority among the live frames (1 while empty), what new frames enter with."""
+        if len(self) == 0:
+            return 1.0
+        return float(self.priorities[self._slot(self.live_frames())].max())
 
     @property
     def oldest_frame(self) -> int:
@@ -126,7 +132,7 @@ class SequenceBuffer:
         self.successes[slots] = False if successes is None else successes
         self.episode_of[slots] = ep
         self.steps_to_end[slots] = T - 1 - np.arange(T)
-        self.priorities[slots] = self.max_priority  # new data is replayed at least once soon (TD-MPC)
+        self.priorities[slots] = self.max_priority  # new data is replayed soon (TD-MPC: the current maximum)
         self.episode_starts.append(self.total_frames)
         self.episode_lengths.append(T)
         self.goals.append(goal)
@@ -189,7 +195,6 @@ class SequenceBuffer:
         keep = (frames >= self.oldest_frame) & (frames < self.total_frames)
         if keep.any():
             self.priorities[self._slot(frames[keep])] = priorities[keep] + PRIORITY_EPS
-            self.max_priority = max(self.max_priority, float(priorities[keep].max()) + PRIORITY_EPS)
 
     def windows(self, starts: np.ndarray, spec: WindowSpec) -> dict[str, torch.Tensor]:
         eps = self.episode_of[self._slot(starts)]
@@ -229,7 +234,6 @@ class SequenceBuffer:
                       sparse_rewards=self.sparse_rewards[live], vip_rewards=self.vip_rewards[live],
                       successes=self.successes[live], episode_of=self.episode_of[live],
                       steps_to_end=self.steps_to_end[live], priorities=self.priorities[live],
-                      max_priority=np.asarray(self.max_priority, np.float64),
                       episode_starts=np.asarray(self.episode_starts, np.int64),
                       episode_lengths=np.asarray(self.episode_lengths, np.int64),
                       meta=np.asarray([self.capacity, self.total_frames, self.state_dim, self.action_dim,
@@ -262,7 +266,6 @@ class SequenceBuffer:
                 getattr(buf, name)[live] = z[name]
             if "priorities" in z.files:  # buffers saved before prioritized replay: every frame at priority 1
                 buf.priorities[live] = z["priorities"]
-                buf.max_priority = float(z["max_priority"])
             else:
                 buf.priorities[live] = 1.0
             buf.episode_starts = z["episode_starts"].tolist()

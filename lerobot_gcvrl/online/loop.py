@@ -126,9 +126,8 @@ class LoopState:
     mixer_rng: dict | None = None  # the BalancedMixer's numpy bit-generator state
     bc_success: float | None = None  # success rate of the BC-only policy after phase 1
     # Prioritized replay: the demo buffer's priorities (it is rebuilt from the dataset at resume; the online
-    # buffer's priorities are saved with it) and their running maximum.
+    # buffer's priorities are saved with it).
     demo_priorities: list | None = None
-    demo_max_priority: float | None = None
 
     @classmethod
     def start(cls, oc: OnlineConfig) -> "LoopState":
@@ -143,7 +142,7 @@ class LoopState:
         return {k: v for k, v in asdict(self).items() if k not in _PER_STATE or v is not None}
 
 
-_PER_STATE = {"demo_priorities", "demo_max_priority"}  # only in checkpoints of prioritized-replay runs
+_PER_STATE = {"demo_priorities"}  # only in checkpoints of prioritized-replay runs
 
 
 @dataclass
@@ -272,7 +271,6 @@ def start(run: Run) -> None:
         run.mixer.rng.bit_generator.state = run.state.mixer_rng
     if run.state.demo_priorities is not None and run.demo_buffer is not None:
         run.demo_buffer.priorities[: len(run.demo_buffer)] = run.state.demo_priorities
-        run.demo_buffer.max_priority = run.state.demo_max_priority
     algorithm = TDMPCAlgorithm(policy, run.optimizer, TDMPCAlgorithmConfig.from_policy_config(policy.config), run.pre,
                                run.scheduler)
     if oc.prioritized_replay:
@@ -407,7 +405,6 @@ def checkpoint(run: Run) -> None:
     state.mixer_rng = run.mixer.rng.bit_generator.state
     if run.oc.prioritized_replay and run.demo_buffer is not None:
         state.demo_priorities = run.demo_buffer.priorities[: len(run.demo_buffer)].tolist()
-        state.demo_max_priority = run.demo_buffer.max_priority
     save_online_checkpoint(run.out, state.step, run.oc.agent_steps, run.cfg, run.policy, run.optimizer, run.scheduler,
                            run.pre, run.post, run.online if run.oc.save_buffer else None, state.to_dict())
 

@@ -171,10 +171,16 @@ def test_prioritized_sampling_follows_priorities_and_weights_correct_for_it():
     assert w[codes == hot].max().item() == pytest.approx(1e-4, rel=1e-3)
     # Uniform sampling is untouched: no weights, and priorities do not matter.
     assert PER_WEIGHT_KEY not in buf.sample(8, SPEC, np.random.default_rng(0))
-    # New data enters at the running maximum.
-    buf.add_episode({IMG: np.zeros((4, 3, 4, 4), np.uint8)}, np.zeros((4, 2), np.float32),
-                    np.zeros((4, 3), np.float32), np.zeros(4, np.float32), goal=np.zeros((3, 4, 4), np.uint8))
-    assert buf.priorities[29:33] == pytest.approx([100.0 + 1e-6] * 4)
+    # New data enters at the current maximum (TD-MPC), not at the highest priority ever seen.
+    def add4():
+        buf.add_episode({IMG: np.zeros((4, 3, 4, 4), np.uint8)}, np.zeros((4, 2), np.float32),
+                        np.zeros((4, 3), np.float32), np.zeros(4, np.float32), goal=np.zeros((3, 4, 4), np.uint8))
+
+    add4()
+    assert buf.priorities[29:33] == pytest.approx([100.0] * 4)
+    buf.update_priorities(np.array([12, 29, 30, 31, 32]), np.array([3.0, 0.5, 0.5, 0.5, 0.5]))
+    add4()
+    assert buf.max_priority == pytest.approx(3.0) and buf.priorities[33:37] == pytest.approx([3.0] * 4)
 
 
 def test_priorities_survive_save_load_and_skip_overwritten_frames(tmp_path):
@@ -186,7 +192,7 @@ def test_priorities_survive_save_load_and_skip_overwritten_frames(tmp_path):
     buf.save(tmp_path / "b.npz")
     back = SequenceBuffer.load(tmp_path / "b.npz")
     np.testing.assert_array_equal(back.priorities, buf.priorities)
-    assert back.max_priority == buf.max_priority == pytest.approx(2.0, abs=1e-5)
+    assert back.max_priority == buf.max_priority == pytest.approx(2.0, abs=1e-5)  # frame 15: the live maximum
     with pytest.raises(ValueError, match="finite and >= 0"):
         buf.update_priorities(np.array([15]), np.array([np.nan]))
 

@@ -263,7 +263,7 @@ def test_prioritized_replay_run_keeps_its_priorities_across_a_resume(tiny_door_d
     state = json.loads(state_file.read_text())
     demo_p = np.asarray(state["demo_priorities"])
     assert demo_p.shape == (2 * EPISODE_LENGTH,)  # the tiny dataset's 2 episodes
-    assert len(set(demo_p.round(6))) > 3 and state["demo_max_priority"] >= demo_p.max() - 1e-6
+    assert len(set(demo_p.round(6))) > 3 and "demo_max_priority" not in state
     with np.load(out / "checkpoints" / "last" / "training_state" / "online_buffer.npz") as z:
         online_p = z["priorities"]
     assert online_p.shape == (3 * EPISODE_LENGTH,) and len(set(online_p.round(6))) > 3  # TD errors, not all equal
