@@ -38,6 +38,7 @@ from lerobot.utils.random_utils import set_seed
 from tqdm import tqdm
 
 from lerobot_gcvrl.envs.rollout import Episode, Timer, rollout
+from lerobot_gcvrl.machine import cpu_model
 from lerobot_gcvrl.online.algorithm import TDMPCAlgorithm, TDMPCAlgorithmConfig
 from lerobot_gcvrl.online.buffer import SequenceBuffer
 from lerobot_gcvrl.online.checkpoint import load_online_state, resumable_checkpoint, save_online_checkpoint
@@ -426,25 +427,13 @@ def finish(run: Run, eval_success: float | None) -> dict:
         "bc_success": state.bc_success, "final_eval_success": eval_success,
         "buffer_frames": len(run.online),
         # Where it ran: results of one config differ in speed (and in the last digits) across CPUs and precisions.
-        "machine": {"cpu": _cpu_model(), "torch_cpu_capability": torch.backends.cpu.get_cpu_capability(),
+        "machine": {"cpu": cpu_model(), "torch_cpu_capability": torch.backends.cpu.get_cpu_capability(),
                     "bf16": bool(getattr(run.policy, "use_bf16", False))},
     }
     (run.out / "summary.json").write_text(json.dumps(summary, indent=2))
     for e in (run.env, *run.eval_envs):
         e.close()
     return summary
-
-
-def _cpu_model() -> str:
-    try:
-        for line in Path("/proc/cpuinfo").read_text().splitlines():
-            if line.startswith("model name"):
-                return line.split(":", 1)[1].strip()
-    except OSError:
-        pass
-    import platform
-
-    return platform.processor() or platform.machine()
 
 
 # ---------------------------------------------------------------------------------------------------- Algorithm 1

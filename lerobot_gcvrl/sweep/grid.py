@@ -19,6 +19,7 @@ from dataclasses import dataclass
 from pathlib import Path
 
 from lerobot_gcvrl.envs.task_table import TASK_TABLE
+from lerobot_gcvrl.machine import cpu_model
 
 TASKS = tuple(TASK_TABLE)  # door, hammer, pen
 CONFIGS = ("a_sparse", "b_bc", "c_vip", "d_balanced", "e_vip_only")
@@ -240,21 +241,31 @@ def recent_rate(run_dir: Path, rows: int = 20) -> float | None:
 
 def finished_rate(cell: Cell, root: Path, results: Path | None = None) -> float | None:
     """Mean agent steps/s of finished runs of the same task and configuration (this root's summaries, then the
-    gathered results' state files): the estimate for a cell that has not run yet."""
+    gathered results' state files of runs on this CPU model): the estimate for a cell that has not run yet. Rates
+    measured on another CPU do not count (the same config ran 2.8x slower on an AVX2 EPYC than on an AMX Xeon)."""
     rates = []
     for summary in (Path(root) / "runs" / cell.task / cell.config).glob("seed_*/summary.json"):
         rates.append(json.loads(summary.read_text()).get("agent_steps_per_s"))
     if results is not None:
         for info in (Path(results) / cell.task / cell.config).glob("seed_*.json"):
-            rates.append(json.loads(info.read_text()).get("agent_steps_per_s"))
+            info = json.loads(info.read_text())
+            if (info.get("machine") or {}).get("cpu") == cpu_model():
+                rates.append(info.get("agent_steps_per_s"))
     rates = [float(r) for r in rates if r]
     return sum(rates) / len(rates) if rates else None
 
 
+def machine_rate(root: Path) -> float | None:
+    """Mean recent agent steps/s of every run under this root: what this machine does now, for a cell none of whose
+    siblings has run here."""
+    rates = [r for d in sorted((Path(root) / "runs").glob("*/*/seed_*")) if (r := recent_rate(d))]
+    return sum(rates) / len(rates) if rates else None
+
+
 def seconds_to_finish(cell: Cell, state: CellState, root: Path, results: Path | None = None) -> float | None:
-    """Estimated seconds until the cell reaches its budget at the rate it (or its finished siblings) ran; None when
-    nothing has been measured yet."""
-    rate = recent_rate(cell.run_dir(root)) or finished_rate(cell, root, results)
+    """Estimated seconds until the cell reaches its budget at the rate it (or its finished siblings, or the runs
+    of this root) ran; None when nothing has been measured yet."""
+    rate = recent_rate(cell.run_dir(root)) or finished_rate(cell, root, results) or machine_rate(root)
     if rate is None:
         return None
     return max(state.target - (state.step or 0), 0) / rate

@@ -15,6 +15,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+from lerobot_gcvrl.machine import cpu_model
 from lerobot_gcvrl.scripts.sweep import main as sweep_main
 from lerobot_gcvrl.sweep.gather import Curve, auc, cell_stats, findings, load_results, mean_ci, plot_fig3, write_table
 from lerobot_gcvrl.sweep.grid import Cell, cell_state, checkpoint_step, make_grid, train_command
@@ -301,7 +302,8 @@ def test_cells_finished_in_committed_results_are_not_rerun_on_a_fresh_machine(tm
 
 def test_deadline_starts_only_cells_that_can_finish(tmp_path, capsys):
     """--deadline-min: a cell starts only if its remaining steps at its measured rate (its own recent train log, else
-    its finished siblings') fit before the deadline; the dry run shows each estimate."""
+    its finished siblings' on this CPU, else this root's runs') fit before the deadline; the dry run shows each
+    estimate."""
     root, results = tmp_path / "sweep", tmp_path / "fig3"
     resumable = Cell("hammer", "a_sparse", 7)
     run_dir = resumable.run_dir(root)
@@ -313,8 +315,13 @@ def test_deadline_starts_only_cells_that_can_finish(tmp_path, capsys):
     (run_dir / "train_log.csv").write_text("\n".join(rows) + "\n")
     (results / "hammer" / "a_sparse").mkdir(parents=True)
     (results / "hammer" / "a_sparse" / "seed_1.json").write_text(json.dumps(
-        {"status": "done", "checkpoint_step": 20000, "target_steps": 20000, "agent_steps_per_s": 2.0}))
+        {"status": "done", "checkpoint_step": 20000, "target_steps": 20000, "agent_steps_per_s": 2.0,
+         "machine": {"cpu": cpu_model()}}))
     (results / "hammer" / "a_sparse" / "seed_1.csv").write_text("step,success_rate\n20000,0.0\n")
+    (results / "hammer" / "a_sparse" / "seed_2.json").write_text(json.dumps(  # another CPU's rate: not counted
+        {"status": "done", "checkpoint_step": 20000, "target_steps": 20000, "agent_steps_per_s": 20.0,
+         "machine": {"cpu": "some other CPU"}}))
+    (results / "hammer" / "a_sparse" / "seed_2.csv").write_text("step,success_rate\n20000,0.0\n")
     args = ["--root", str(root), "--tasks", "hammer", "--configs", "a_sparse", "--seeds", "7", "8",
             "--results", str(results), "--nice", "0"]
     assert sweep_main(["run", *args, "--dry-run"]) == 0
@@ -326,6 +333,10 @@ def test_deadline_starts_only_cells_that_can_finish(tmp_path, capsys):
     assert "hammer/a_sparse/seed_7: skipped, needs ~53 min, 30 min left before the deadline" in out
     assert "hammer/a_sparse/seed_8: skipped, needs ~167 min, 30 min left before the deadline" in out
     assert not (root / "logs").exists()  # nothing was started
+    # No sibling ran on this CPU: a new cell is estimated at the rate of this root's runs (seed 7's 5 /s).
+    (results / "hammer" / "a_sparse" / "seed_1.json").unlink()
+    assert sweep_main(["run", *args, "--dry-run"]) == 0
+    assert "[hammer/a_sparse/seed_8 new (~67 min to finish)]" in capsys.readouterr().out
 
 
 def test_gather_marks_unfinished_runs_of_a_lost_machine(tmp_path, capsys):
