@@ -58,8 +58,8 @@ def ours_policy(**overrides):
     from lerobot_gcvrl.policies.gcvrl_tdmpc.configuration_gcvrl_tdmpc import GCVRLTDMPCConfig
     from lerobot_gcvrl.policies.gcvrl_tdmpc.modeling_gcvrl_tdmpc import GCVRLTDMPCPolicy
 
+    overrides = {"device": "cpu", **overrides}
     cfg = GCVRLTDMPCConfig(
-        device="cpu",
         push_to_hub=False,
         input_features={
             "observation.images.image": PolicyFeature(FeatureType.VISUAL, (3, IMG, IMG)),
@@ -102,8 +102,8 @@ def lerobot_policy(**overrides):
     from lerobot.policies.tdmpc.configuration_tdmpc import TDMPCConfig
     from lerobot.policies.tdmpc.modeling_tdmpc import TDMPCPolicy
 
+    overrides = {"device": "cpu", **overrides}
     cfg = TDMPCConfig(
-        device="cpu",
         push_to_hub=False,
         input_features={
             "observation.image": PolicyFeature(FeatureType.VISUAL, (3, IMG, IMG)),  # no frame stack in LeRobot
