@@ -60,8 +60,8 @@ class TDMPCAlgorithm(RLAlgorithm):
         start_frames = batch.get("index")
         if self.preprocessor is not None:
             batch = self.preprocessor(batch)
-        if weight is not None:
-            batch[PER_WEIGHT_KEY] = weight
+        if weight is not None:  # the preprocessor moved everything else to the policy's device
+            batch[PER_WEIGHT_KEY] = weight.to(next(self.policy.parameters()).device)
         self.policy.train()
         loss, info = self.policy.forward(batch)
         bad = {k: float(v) for k, v in info.items() if not math.isfinite(float(v))}
