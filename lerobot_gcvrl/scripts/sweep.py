@@ -104,13 +104,14 @@ def cmd_status(args) -> int:
     root = _root(args)
     cells, states = _states(args, root)
     print(f"sweep root: {root}")
-    print(f"{'cell':<28} {'state':<10} {'checkpoint':>12} {'last eval':>18}")
+    print(f"{'cell':<28} {'state':<10} {'checkpoint':>12} {'last eval':>18} {'now at':>8}")
     for c in cells:
         s = states[c]
         ck = f"{s.step or 0}/{s.target}"
         ev = "–" if s.last_eval_step is None else f"{s.last_success:.0%} @ {s.last_eval_step}"
         where = f"  (finished earlier: {s.source})" if s.source else ""
-        print(f"{c.name:<28} {s.status:<10} {ck:>12} {ev:>18}{where}")
+        now = "" if s.live_step is None else str(s.live_step)
+        print(f"{c.name:<28} {s.status:<10} {ck:>12} {ev:>18} {now:>8}{where}")
     counts = {k: sum(s.status == k for s in states.values()) for k in ("done", "running", "resumable", "new")}
     print("  ".join(f"{k}: {v}" for k, v in counts.items()))
     return 0

@@ -179,6 +179,7 @@ class CellState:
     last_eval_step: int | None = None
     last_success: float | None = None
     source: str | None = None  # a gathered results folder, when the cell finished on another machine
+    live_step: int | None = None  # a running job's latest logged agent step (ahead of its checkpoint)
 
 
 def target_steps(cell: Cell, scale: str, agent_steps: int | None, config_dir: Path = CONFIG_DIR) -> int:
@@ -216,12 +217,25 @@ def cell_state(cell: Cell, root: Path, scale: str, agent_steps: int | None = Non
             return finished
     extra = _eval_fields(last_eval(run_dir))
     if running_marker(run_dir) is not None:
-        return CellState("running", step, target, **extra)
+        return CellState("running", step, target, live_step=logged_step(run_dir), **extra)
     if step is not None and step >= target:
         return CellState("done", step, target, **extra)
     if step is not None:
         return CellState("resumable", step, target, **extra)
     return CellState("new", None, target, **extra)
+
+
+def logged_step(run_dir: Path) -> int | None:
+    """The agent step of the last episode in the run's train_log.csv (None before the first episode ends)."""
+    path = Path(run_dir) / "train_log.csv"
+    try:
+        with open(path, newline="") as f:
+            last = None
+            for last in csv.DictReader(f):
+                pass
+        return int(last["step"]) if last else None
+    except (OSError, KeyError, ValueError, TypeError):
+        return None
 
 
 # ---------------------------------------------------------------------------------------------- time to finish

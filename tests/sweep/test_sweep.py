@@ -18,7 +18,7 @@ import pytest
 from lerobot_gcvrl.machine import cpu_model
 from lerobot_gcvrl.scripts.sweep import main as sweep_main
 from lerobot_gcvrl.sweep.gather import Curve, auc, cell_stats, findings, load_results, mean_ci, plot_fig3, write_table
-from lerobot_gcvrl.sweep.grid import Cell, cell_state, checkpoint_step, make_grid, train_command
+from lerobot_gcvrl.sweep.grid import Cell, cell_state, checkpoint_step, make_grid, train_command, write_marker
 from lerobot_gcvrl.sweep.jobs import SlurmOptions, TrainJob, VIPJob, make_executor, submit_slurm
 from tests.online.conftest import EPISODE_LENGTH, IMAGE_SIZE
 from tests.online.test_train_loop import TINY_POLICY
@@ -355,3 +355,22 @@ def test_gather_marks_unfinished_runs_of_a_lost_machine(tmp_path, capsys):
     assert status == {1: "done", 2: "lost", 3: "resumable"}
     assert (out / "hammer" / "a_sparse" / "seed_2.csv").is_file()
     assert "| hammer | (a) sparse TD-MPC | 1 (2) |" in (out / "README.md").read_text()  # 1 finished, 2 unfinished
+
+
+def test_status_shows_where_a_running_job_is_now(tmp_path, capsys):
+    """A running cell's checkpoint lags by up to save_freq steps: status also shows its latest logged step."""
+    root, cell = tmp_path / "sweep", Cell("door", "c_vip", 1)
+    run_dir = cell.run_dir(root)
+    ckpt = run_dir / "checkpoints" / "last"
+    (ckpt / "pretrained_model").mkdir(parents=True)
+    (ckpt / "pretrained_model" / "train_config.json").write_text("{}")
+    (ckpt / "training_state").mkdir()
+    (ckpt / "training_state" / "training_step.json").write_text(json.dumps({"step": 6000}))
+    (run_dir / "train_log.csv").write_text("step,episode,wall_s,phase\n7600,76,10.0,tdmpc\n7700,77,50.0,tdmpc\n")
+    write_marker(run_dir)  # this process stands in for the job
+    state = cell_state(cell, root, "cpu")
+    assert (state.status, state.step, state.live_step) == ("running", 6000, 7700)
+    assert sweep_main(["status", "--root", str(root), "--tasks", "door", "--configs", "c_vip", "--seeds", "1",
+                       "--results", "none"]) == 0
+    line = next(ln for ln in capsys.readouterr().out.splitlines() if ln.startswith("door/c_vip/seed_1"))
+    assert line.split()[1:4] == ["running", "6000/20000", "–"] and line.split()[-1] == "7700"
