@@ -239,7 +239,8 @@ def test_5_damaged_last_checkpoint_resumes_from_the_previous_complete_one(run_co
     model = run_copy / "checkpoints" / "000012" / "pretrained_model" / "model.safetensors"
     model.write_bytes(model.read_bytes()[:1000])  # truncated, e.g. the disk filled up
     good = snapshot(run_copy / "checkpoints" / "000006")
-    res = gcvrl_train(resume_args(run_copy, **{"online.agent_steps": 3 * EPISODE_LENGTH}))
+    # keep_buffers=3: with the default 2, checkpoint 18 would rightly prune 6's buffer (test below)
+    res = gcvrl_train(resume_args(run_copy, **{"online.agent_steps": 3 * EPISODE_LENGTH, "online.keep_buffers": 3}))
     assert res.returncode == 0, res.stderr[-4000:]
     assert "model.safetensors: not a readable safetensors file" in res.stderr
     assert "Resuming from the previous complete checkpoint" in res.stderr and "000006 (step 6)" in res.stderr
@@ -254,6 +255,28 @@ def test_5_damaged_buffer_without_an_earlier_checkpoint_names_the_file(run_copy)
     before = snapshot(run_copy)
     res = gcvrl_train(resume_args(run_copy, "000006", **{"online.agent_steps": 3 * EPISODE_LENGTH}))
     one_clear_error(res, f"{buffer}: not a readable .npz", "No earlier complete checkpoint")
+    assert snapshot(run_copy) == before
+
+
+def test_5_old_checkpoints_lose_their_buffer_and_say_so(run_copy):
+    """online.keep_buffers (default 2): a third checkpoint deletes the oldest one's buffer (15 GB each at paper
+    scale); that checkpoint still loads for evaluation, and resuming from it is one clear error, not a silent restart
+    with an empty buffer."""
+    ckpts = run_copy / "checkpoints"
+    res = gcvrl_train(resume_args(run_copy, **{"online.agent_steps": 3 * EPISODE_LENGTH}))
+    assert res.returncode == 0, res.stderr[-4000:]
+    state = {p.name: sorted(f.name for f in (p / "training_state").iterdir() if f.name.startswith("online_buffer"))
+             for p in sorted(ckpts.glob("0*"))}
+    assert state == {"000006": ["online_buffer.pruned"], "000012": ["online_buffer.npz"],
+                     "000018": ["online_buffer.npz"]}
+    assert "online.keep_buffers" in (ckpts / "000006" / "training_state" / "online_buffer.pruned").read_text()
+    from lerobot_gcvrl.policies.gcvrl_tdmpc.modeling_gcvrl_tdmpc import GCVRLTDMPCPolicy
+
+    GCVRLTDMPCPolicy.from_pretrained(ckpts / "000006" / "pretrained_model")  # still an evaluable policy
+    before = snapshot(run_copy)
+    res = gcvrl_train(resume_args(run_copy, "000006", **{"online.agent_steps": 4 * EPISODE_LENGTH}))
+    one_clear_error(res, "online_buffer.pruned: its online buffer was deleted to save disk",
+                    f"resume from a newer checkpoint, e.g. {ckpts / 'last'}")
     assert snapshot(run_copy) == before
 
 

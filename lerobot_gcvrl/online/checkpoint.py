@@ -6,6 +6,10 @@
                                             + online_buffer.npz (the interaction data) + online_state.json
     checkpoints/last -> <step>
 
+Only the newest `keep_buffers` checkpoints keep online_buffer.npz (it holds every frame so far: 15 GB at paper
+scale); in older ones it is replaced by online_buffer.pruned, which says why. They stay loadable for evaluation but
+are not resumable: a resume that falls back to one of them would silently restart with an empty buffer.
+
 Each checkpoint is written into a hidden temp folder and renamed into place, and `last` moves only after that,
 so a kill at any moment leaves the previous checkpoint intact. Non-finite weights are never written
 (`NonFiniteCheckpointError`). On resume, `resumable_checkpoint` reads every file of the checkpoint first; a damaged
@@ -30,6 +34,7 @@ from lerobot_gcvrl.validation import DamagedCheckpointError
 
 log = logging.getLogger(__name__)
 BUFFER_FILE = "online_buffer.npz"
+PRUNED_FILE = "online_buffer.pruned"
 STATE_FILE = "online_state.json"
 REQUIRED_FILES = ("pretrained_model/config.json", "pretrained_model/model.safetensors",
                   "pretrained_model/train_config.json", "training_state/training_step.json",
@@ -56,7 +61,8 @@ def _check_finite(policy, optimizer, step: int) -> None:
 
 
 def save_online_checkpoint(output_dir: Path, step: int, total_steps: int, cfg, policy, optimizer, scheduler,
-                           preprocessor, postprocessor, buffer: SequenceBuffer | None, loop_state: dict) -> Path:
+                           preprocessor, postprocessor, buffer: SequenceBuffer | None, loop_state: dict,
+                           keep_buffers: int | None = None) -> Path:
     _check_finite(policy, optimizer, step)
     final = get_step_checkpoint_dir(Path(output_dir), total_steps, step)
     tmp = final.parent / f".tmp_{final.name}"
@@ -71,7 +77,27 @@ def save_online_checkpoint(output_dir: Path, step: int, total_steps: int, cfg, p
         shutil.rmtree(final)
     os.replace(tmp, final)
     update_last_checkpoint(final)
+    if keep_buffers is not None:
+        prune_old_buffers(final.parent, keep_buffers)
     return final
+
+
+def prune_old_buffers(checkpoints_dir: Path, keep: int) -> list[Path]:
+    """Delete the online buffer of every step checkpoint but the newest `keep` (only once a newer complete one
+    exists: called after `last` moved), leaving PRUNED_FILE in its place. Returns the checkpoints pruned."""
+    steps = sorted((p for p in Path(checkpoints_dir).iterdir() if p.is_dir() and not p.is_symlink()
+                    and p.name.isdigit()), key=lambda p: int(p.name), reverse=True)
+    pruned = []
+    for ckpt in steps[keep:]:
+        buffer = ckpt / "training_state" / BUFFER_FILE
+        if buffer.is_file():
+            (ckpt / "training_state" / PRUNED_FILE).write_text(
+                f"The online buffer of this checkpoint was deleted to save disk once {keep} newer checkpoints "
+                "held theirs (online.keep_buffers). The weights, optimizer and loop state are intact: evaluate "
+                "it with lerobot-eval / lerobot-gcvrl-eval; resume from a newer checkpoint.\n")
+            buffer.unlink()
+            pruned.append(ckpt)
+    return pruned
 
 
 def load_online_state(checkpoint_dir: Path, capacity: int | None = None) -> tuple[dict, SequenceBuffer | None]:
@@ -122,6 +148,10 @@ def verify_checkpoint(checkpoint_dir: Path) -> None:
     """Read every file of a checkpoint (JSON, safetensors, the buffer's zip directory) and raise
     DamagedCheckpointError naming the first missing or damaged one."""
     checkpoint_dir = Path(checkpoint_dir)
+    if (pruned := checkpoint_dir / "training_state" / PRUNED_FILE).is_file():
+        raise DamagedCheckpointError(pruned, "its online buffer was deleted to save disk (online.keep_buffers): "
+                                     "resuming here would restart with an empty buffer; resume from a newer "
+                                     f"checkpoint, e.g. {checkpoint_dir.parent / 'last'}.")
     for rel in REQUIRED_FILES:
         if not (checkpoint_dir / rel).is_file():
             raise DamagedCheckpointError(checkpoint_dir / rel, "missing; the checkpoint is incomplete.")
@@ -144,6 +174,8 @@ def resumable_checkpoint(checkpoint_dir: Path) -> Path:
         return checkpoint_dir
     except DamagedCheckpointError as exc:
         damaged = exc
+    if damaged.path.name == PRUNED_FILE:  # not damaged: an older checkpoint, asked for by name
+        raise damaged
     step = _step_of(checkpoint_dir)
     resolved = checkpoint_dir.resolve()
     earlier = sorted((p for p in checkpoint_dir.parent.iterdir()

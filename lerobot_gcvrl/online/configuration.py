@@ -83,6 +83,11 @@ class OnlineConfig:
     eval_seed: int = 100_000  # eval episodes use seeds eval_seed + i, never seen in training
     save_freq: int = 10_000  # checkpoint every save_freq agent steps (and at the end); checkpoints/last = newest
     save_buffer: bool = True  # keep the online buffer in checkpoints, so --resume continues with it
+    # Only the newest keep_buffers checkpoints keep their online buffer (the newest to resume, the one before it in
+    # case the newest is damaged); older ones keep weights, optimizer and loop state (lerobot-eval loads them) but
+    # cannot be resumed. Each buffer holds every frame so far: at paper scale (224 px, 100K steps) up to 15 GB, so
+    # keeping all ten would take ~80 GB per run. None keeps every buffer.
+    keep_buffers: int | None = 2
 
     def __post_init__(self):
         if self.demo_schedule not in SCHEDULES:
@@ -108,6 +113,9 @@ class OnlineConfig:
         if self.oracle_dense_reward and self.use_vip_reward:
             raise ValueError("online.oracle_dense_reward=true (a diagnostic) replaces the VIP reward: set "
                              "online.use_vip_reward=false (use_sparse_reward may stay on, as in (d)).")
+        if self.keep_buffers is not None and self.keep_buffers < 1:
+            raise ValueError(f"online.keep_buffers must be >= 1 (or null to keep every checkpoint's buffer), got "
+                             f"{self.keep_buffers}: the newest checkpoint needs its buffer to resume.")
         for name in ("per_alpha", "per_beta"):
             if not 0.0 <= getattr(self, name) <= 1.0:
                 raise ValueError(f"online.{name} must be in [0, 1], got {getattr(self, name)}.")

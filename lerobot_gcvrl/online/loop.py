@@ -407,7 +407,8 @@ def checkpoint(run: Run) -> None:
     if run.oc.prioritized_replay and run.demo_buffer is not None:
         state.demo_priorities = run.demo_buffer.priorities[: len(run.demo_buffer)].tolist()
     save_online_checkpoint(run.out, state.step, run.oc.agent_steps, run.cfg, run.policy, run.optimizer, run.scheduler,
-                           run.pre, run.post, run.online if run.oc.save_buffer else None, state.to_dict())
+                           run.pre, run.post, run.online if run.oc.save_buffer else None, state.to_dict(),
+                           keep_buffers=run.oc.keep_buffers)
 
 
 def _due(step: int, next_at: int, every: int) -> int:

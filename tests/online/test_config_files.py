@@ -71,6 +71,14 @@ def test_oracle_dense_reward_is_a_diagnostic_that_replaces_the_vip_reward():
         OnlineConfig(oracle_dense_reward=True)  # defaults = (d): VIP on
 
 
+def test_keep_buffers_keeps_at_least_the_newest_checkpoints_buffer():
+    from lerobot_gcvrl.online.configuration import OnlineConfig
+
+    assert OnlineConfig().keep_buffers == 2 and OnlineConfig(keep_buffers=None).keep_buffers is None
+    with pytest.raises(ValueError, match="the newest checkpoint needs its buffer to resume"):
+        OnlineConfig(keep_buffers=0)
+
+
 @pytest.mark.parametrize("task", ["door", "hammer"])
 def test_oracle_ceiling_configs_are_d_with_the_oracle_in_place_of_vip(task):
     """configs/<task>/oracle_d_cpu.json (issue 11's ceiling run) = d_balanced_cpu.json but for the reward."""
