@@ -28,19 +28,17 @@ JOB_ENV = {"OMP_NUM_THREADS": "1", "MKL_NUM_THREADS": "1", "MUJOCO_GL": os.envir
 
 
 def prune_buffers(run_dir: Path) -> int:
-    """Delete the online buffer of every checkpoint but the last (a 20K-step CPU run would otherwise keep ~1.3 GB of
-    buffers in its 10 checkpoints); their weights stay. Returns the bytes freed."""
+    """Once a job has stopped: delete the online buffer of every checkpoint but the newest (the loop keeps
+    online.keep_buffers = 2 while it runs, one spare in case the newest is damaged); their weights stay, and each
+    pruned checkpoint says so (online/checkpoint.py). Returns the bytes freed."""
+    from lerobot_gcvrl.online.checkpoint import BUFFER_FILE, prune_old_buffers  # torch: only when a job ends
+
     ckpts = Path(run_dir) / "checkpoints"
-    last = ckpts / "last"
-    if not last.exists():
+    if not (ckpts / "last").exists():
         return 0
-    keep = last.resolve()
-    freed = 0
-    for buf in ckpts.glob("*/training_state/online_buffer.npz"):
-        if buf.parent.parent.resolve() != keep and buf.parent.parent.name != "last":
-            freed += buf.stat().st_size
-            buf.unlink()
-    return freed
+    sizes = {p: p.stat().st_size for p in ckpts.glob(f"[0-9]*/training_state/{BUFFER_FILE}")}
+    pruned = prune_old_buffers(ckpts, keep=1)
+    return sum(size for p, size in sizes.items() if p.parent.parent in pruned)
 
 
 def lower_session_priority(nice: int, autogroup: Path = Path("/proc/self/autogroup")) -> bool:
