@@ -175,8 +175,8 @@ def _gather(args, root: Path, out: Path | None = None) -> list[Path]:
     known.update({t: Cell(t, config, 1) for t, config in results if t not in known})
     budgets = {t: target_steps(cell, args.scale, args.agent_steps, args.config_dir) for t, cell in known.items()}
     if results:
-        plot_fig3(results, out / "fig3.png", title=f"Fig. 3 at {args.scale} scale: mean eval success over seeds, "
-                  "95 % CI (dashed: unfinished runs)", budgets=budgets)
+        plot_fig3(results, out / "fig3.png", title=f"Fig. 3 at {args.scale} scale: mean eval success (top) and dense return "
+                  "(bottom, measured only) over seeds, 95 % CI (dashed: unfinished runs)", budgets=budgets)
         write_table(results, budgets, out / "README.md", header=TABLE_HEADER.format(scale=args.scale))
     return written
 

@@ -2,7 +2,9 @@
 
     results/fig3/<task>/<config>/seed_<n>.csv    the run's eval_log.csv (rows of the online phase)
     results/fig3/<task>/<config>/seed_<n>.json   state (finished or in progress), budget, throughput
-    results/fig3/fig3.png                         one panel per task, mean success and Student-t 95 % CI over seeds
+    results/fig3/fig3.png                         one panel per task, mean success and Student-t 95 % CI over seeds;
+                                                  below it the eval's dense return (the simulator's shaped reward,
+                                                  logged for measurement: progress where success is still 0)
     results/fig3/README.md                        the table and the paper's five findings beside ours
 """
 
@@ -76,6 +78,7 @@ class Curve:
     finished: bool
     n_episodes: int = 10  # per eval
     seed: int | None = None
+    dense: list[float] | None = None  # mean dense return per eval (None: not logged)
 
 
 def load_results(out: Path) -> dict[tuple[str, str], list[Curve]]:
@@ -88,8 +91,10 @@ def load_results(out: Path) -> dict[tuple[str, str], list[Curve]]:
         info_path = csv_path.with_suffix(".json")
         info = json.loads(info_path.read_text()) if info_path.is_file() else {}
         n_eps = int(float(rows[0].get("n_episodes") or 10)) if rows else 10
+        has_dense = bool(rows) and all(r.get("avg_dense_return") not in (None, "") for r in rows)
         curve = Curve([int(r["step"]) for r in rows], [100 * float(r["success_rate"]) for r in rows],
-                      info.get("status") == "done", n_eps, int(csv_path.stem.removeprefix("seed_")))
+                      info.get("status") == "done", n_eps, int(csv_path.stem.removeprefix("seed_")),
+                      [float(r["avg_dense_return"]) for r in rows] if has_dense else None)
         res.setdefault((task, config), []).append(curve)
     return res
 
@@ -102,17 +107,21 @@ def mean_ci(values: list[float]) -> tuple[float, float]:
     return float(v.mean()), float(t95(len(v) - 1) * v.std(ddof=1) / np.sqrt(len(v)))
 
 
-def value_at(curve: Curve, step: int) -> float:
-    """Success at the last eval at or before `step` (evals land on episode ends, a few steps past the mark)."""
-    pts = [s for s, _ in zip(curve.steps, curve.success) if s <= step + 200]
-    return curve.success[len(pts) - 1] if pts else float("nan")
+def value_at(curve: Curve, step: int, values: list[float] | None = None) -> float:
+    """Success (or `values`, one per eval) at the last eval at or before `step` (evals land on episode ends, a few
+    steps past the mark)."""
+    values = curve.success if values is None else values
+    pts = [s for s in curve.steps if s <= step + 200]
+    return values[len(pts) - 1] if pts else float("nan")
 
 
-def window_mean(curve: Curve, step: int, width: int) -> float:
-    """Mean success of the evals in [step - width, step]: at 10 episodes per eval one eval is too noisy to read
-    (results/fig3/stability.md: one checkpoint reads 0-30 % from repeat to repeat), the last few pooled are not."""
-    vals = [v for s, v in zip(curve.steps, curve.success) if step - width <= s <= step + 200]
-    return float(np.mean(vals)) if vals else value_at(curve, step)
+def window_mean(curve: Curve, step: int, width: int, values: list[float] | None = None) -> float:
+    """Mean success (or `values`) of the evals in [step - width, step]: at 10 episodes per eval one eval is too noisy
+    to read (results/fig3/stability.md: one checkpoint reads 0-30 % from repeat to repeat), the last few pooled are
+    not."""
+    values = curve.success if values is None else values
+    vals = [v for s, v in zip(curve.steps, values) if step - width <= s <= step + 200]
+    return float(np.mean(vals)) if vals else value_at(curve, step, values)
 
 
 def auc(curve: Curve, budget: int) -> float:
@@ -129,6 +138,7 @@ class CellStats:
     half: tuple[float, float]
     auc: tuple[float, float]
     finals: list[float]  # per seed
+    dense_final: tuple[float, float] | None = None  # dense return at the end (None: not logged by every seed)
 
 
 def cell_stats(curves: list[Curve], budget: int) -> CellStats | None:
@@ -137,8 +147,10 @@ def cell_stats(curves: list[Curve], budget: int) -> CellStats | None:
         return None
     width = budget // WINDOW_FRACTION
     finals = [window_mean(c, budget, width) for c in done]
+    dense = (mean_ci([window_mean(c, budget, width, c.dense) for c in done])
+             if all(c.dense is not None for c in done) else None)
     return CellStats(len(done), mean_ci(finals), mean_ci([window_mean(c, budget // 2, width) for c in done]),
-                     mean_ci([auc(c, budget) for c in done]), finals)
+                     mean_ci([auc(c, budget) for c in done]), finals, dense)
 
 
 def chi2_sf(x: float, dof: int) -> float:
@@ -195,39 +207,58 @@ def stability(curve: Curve, start: int) -> Stability | None:
     return Stability(k, 100 * p, min(pct), max(pct), 1.0 if p in (0.0, 1.0) else chi2_sf(stat, k - 1))
 
 
+def _draw_cells(ax, task: str, results: dict[tuple[str, str], list[Curve]], metric: str) -> None:
+    """One curve per configuration of `task` on `ax`: the mean of `metric` ("success" or "dense") over finished seeds
+    with a shaded 95 % CI; cells with only runs in progress dashed (mean over the steps all of them reached)."""
+    colors = dict(zip(ALL_CONFIGS, ["tab:gray", "tab:blue", "tab:orange", "tab:green", "tab:red", "black"]))
+    for config in ALL_CONFIGS:  # the diagnostics only where they were run
+        curves = [c for c in results.get((task, config), []) if getattr(c, metric) is not None]
+        done = [c for c in curves if c.finished]
+        use, ls = (done, "-") if done else (curves, "--")
+        if not use:
+            continue
+        steps = sorted(set.intersection(*(set(c.steps) for c in use)))
+        if not steps:
+            continue
+        vals = np.array([[dict(zip(c.steps, getattr(c, metric)))[s] for s in steps] for c in use])
+        mean = vals.mean(0)
+        label = f"{LABELS[config]} (n={len(use)}{'' if done else ', unfinished'})"
+        ax.plot(steps, mean, ls=ls, color=colors[config], label=label)
+        if len(use) > 1:
+            half = t95(len(use) - 1) * vals.std(0, ddof=1) / np.sqrt(len(use))
+            ax.fill_between(steps, mean - half, mean + half, color=colors[config], alpha=0.15)
+
+
 def plot_fig3(results: dict[tuple[str, str], list[Curve]], out_png: Path, title: str = "",
               budgets: dict[str, int] | None = None) -> Path:
-    """One panel per task, one curve per configuration: mean over finished seeds with a shaded 95 % CI; cells with
-    only runs in progress are drawn dashed (mean over the steps all of them reached)."""
+    """One panel per task, one curve per configuration: mean success over finished seeds with a shaded 95 % CI;
+    cells with only runs in progress are drawn dashed. Where the eval logs have it, a second row draws the eval's
+    dense return the same way: the simulator's shaped reward, logged for measurement only ((a)-(e) never train on
+    it; the ceiling cell does), which shows progress while success is still 0."""
     tasks = list(TASKS)  # every panel, as the paper draws it, even before its runs exist
-    fig, axes = pyplot().subplots(1, max(len(tasks), 1), figsize=(5 * max(len(tasks), 1), 3.8), squeeze=False)
-    colors = dict(zip(ALL_CONFIGS, ["tab:gray", "tab:blue", "tab:orange", "tab:green", "tab:red", "black"]))
-    for ax, task in zip(axes[0], tasks):
-        for config in ALL_CONFIGS:  # the diagnostics only where they were run
-            curves = results.get((task, config), [])
-            done = [c for c in curves if c.finished]
-            use, ls = (done, "-") if done else (curves, "--")
-            if not use:
-                continue
-            steps = sorted(set.intersection(*(set(c.steps) for c in use)))
-            if not steps:
-                continue
-            vals = np.array([[dict(zip(c.steps, c.success))[s] for s in steps] for c in use])
-            mean = vals.mean(0)
-            label = f"{LABELS[config]} (n={len(use)}{'' if done else ', unfinished'})"
-            ax.plot(steps, mean, ls=ls, color=colors[config], label=label)
-            if len(use) > 1:
-                half = t95(len(use) - 1) * vals.std(0, ddof=1) / np.sqrt(len(use))
-                ax.fill_between(steps, mean - half, mean + half, color=colors[config], alpha=0.15)
-        ax.set_title(task)
-        ax.set_xlabel("agent steps")
-        if budgets and task in budgets:
-            ax.set_xlim(0, budgets[task])
-        style_success_axis(ax)
-        if ax.get_lines():
-            ax.legend(fontsize=7, loc="upper left")
-        else:
-            ax.text(0.5, 0.5, "no runs yet", ha="center", va="center", transform=ax.transAxes, color="gray")
+    dense = any(c.dense is not None for curves in results.values() for c in curves)
+    rows = 2 if dense else 1
+    fig, axes = pyplot().subplots(rows, len(tasks), figsize=(5 * len(tasks), 3.8 * rows), squeeze=False)
+    for col, task in enumerate(tasks):
+        for row, metric in enumerate(["success", "dense"][:rows]):
+            ax = axes[row, col]
+            _draw_cells(ax, task, results, metric)
+            ax.set_title(task if row == 0 else f"{task}: dense return (measured, not trained on)")
+            ax.set_xlabel("agent steps")
+            if budgets and task in budgets:
+                ax.set_xlim(0, budgets[task])
+            if metric == "success":
+                style_success_axis(ax)
+            else:  # symlog: one success's bonus (hammer: ~+2000 on a 10-episode mean) would flatten the rest
+                if ax.get_lines():
+                    ax.set_yscale("symlog", linthresh=100)
+                ax.set_ylabel("eval dense return (simulator, symlog)")
+                ax.grid(alpha=0.3)
+            if ax.get_lines():
+                if row == 0:  # the same colours below
+                    ax.legend(fontsize=7, loc="upper left")
+            else:
+                ax.text(0.5, 0.5, "no runs yet", ha="center", va="center", transform=ax.transAxes, color="gray")
     fig.suptitle(title)
     return save_figure(fig, out_png)
 
@@ -286,7 +317,7 @@ def write_table(results: dict[tuple[str, str], list[Curve]], budgets: dict[str, 
     stats = {k: s for k, v in results.items() if (s := cell_stats(v, budgets[k[0]])) is not None}
     lines = [header, "",
              "| task | configuration | finished seeds (unfinished: running or lost) | success at end (%) "
-             "| at half budget (%) | AUC (mean success, %) |", "|---|---|---|---|---|---|"]
+             "| at half budget (%) | AUC (mean success, %) | dense return at end |", "|---|---|---|---|---|---|---|"]
     for task in TASKS:
         for config in ALL_CONFIGS:
             curves = results.get((task, config), [])
@@ -295,14 +326,17 @@ def write_table(results: dict[tuple[str, str], list[Curve]], budgets: dict[str, 
             s = stats.get((task, config))
             running = sum(not c.finished for c in curves)
             if s is None:
-                lines.append(f"| {task} | {LABELS[config]} | 0 ({running}) | – | – | – |")
+                lines.append(f"| {task} | {LABELS[config]} | 0 ({running}) | – | – | – | – |")
             else:
+                dense = "–" if s.dense_final is None else _fmt(s.dense_final)
                 lines.append(f"| {task} | {LABELS[config]} | {s.n} ({running}) | {_fmt(s.final)} | {_fmt(s.half)} "
-                             f"| {_fmt(s.auc)} |")
+                             f"| {_fmt(s.auc)} | {dense} |")
     lines += ["", "Mean ± Student-t 95 % half-width over finished seeds; budget per task: "
               + ", ".join(f"{t} {b // 1000}K" for t, b in budgets.items()) + " agent steps. 'At end' and 'at half "
               f"budget' are each seed's mean over the evals in the last {100 // WINDOW_FRACTION} % of the budget "
-              "before the mark (at 20K: the evals at 18K, 19K and 20K), not one 10-episode eval.", "",
+              "before the mark (at 20K: the evals at 18K, 19K and 20K), not one 10-episode eval. 'Dense return' is the "
+              "simulator's shaped reward summed over an eval episode, logged for measurement only: (a)-(e) never "
+              "train on it (the ceiling row does); it shows progress where success is still 0.", "",
               "| paper's finding | ours | evidence (final success) |", "|---|---|---|"]
     lines += [f"| {f} | {v} | {e} |" for f, v, e in findings(stats)]
     rows = []

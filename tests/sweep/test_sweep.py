@@ -224,6 +224,36 @@ def test_statistics_of_the_figure_and_table(tmp_path):
     assert "[stability.md](stability.md)" in write_table(results, {"door": 4000}, tmp_path / "README.md").read_text()
 
 
+def test_dense_return_is_drawn_and_tabled_where_the_eval_logs_have_it(tmp_path):
+    """The eval log's avg_dense_return (the simulator's shaped reward, measured only) gets the figure's second row and
+    the table's last column, pooled over the evals at the end like success; logs without it keep a '–'."""
+    for cfg, dense in {"a_sparse": [-40, -38, -36], "e_vip_only": [-40, -10, -5]}.items():
+        d = tmp_path / "door" / cfg
+        d.mkdir(parents=True)
+        rows = [(1000 * (i + 1), 0.0, v) for i, v in enumerate(dense)]
+        (d / "seed_1.csv").write_text("step,success_rate,avg_dense_return\n"
+                                      + "".join(f"{s},{r},{v}\n" for s, r, v in rows))
+        (d / "seed_1.json").write_text(json.dumps({"status": "done"}))
+    (tmp_path / "door" / "b_bc").mkdir()
+    (tmp_path / "door" / "b_bc" / "seed_1.csv").write_text("step,success_rate\n1000,0.0\n2000,0.1\n3000,0.0\n")
+    (tmp_path / "door" / "b_bc" / "seed_1.json").write_text(json.dumps({"status": "done"}))
+    results = load_results(tmp_path)
+    assert results[("door", "e_vip_only")][0].dense == [-40, -10, -5]
+    assert results[("door", "b_bc")][0].dense is None
+    s = cell_stats(results[("door", "e_vip_only")], budget=3000)  # 'at the end' of 3K pools 2.7K-3K: the 3K eval
+    assert s.dense_final[0] == pytest.approx(-5)
+    s = cell_stats(results[("door", "e_vip_only")] + results[("door", "a_sparse")], budget=3000)
+    assert s.dense_final[0] == pytest.approx(-20.5)  # mean of the two seeds' -5 and -36
+    table = write_table(results, {"door": 3000}, tmp_path / "README.md").read_text()
+    assert "| door | (e) (d) without sparse reward | 1 (0) | 0 | 0 | 0 | -5 |" in table
+    assert "| door | (b) + BC pre-training | 1 (0) | 0 | 0 | 3 | – |" in table
+    from PIL import Image
+
+    two_rows = plot_fig3(results, tmp_path / "fig3.png")
+    w, h = Image.open(two_rows).size
+    assert h > 0.45 * w  # 3 panels wide, 2 rows high (one row: ~0.25)
+
+
 def test_stability_tells_eval_noise_from_a_swinging_policy():
     from lerobot_gcvrl.sweep.gather import chi2_sf, stability
 
