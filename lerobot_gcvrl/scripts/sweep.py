@@ -6,7 +6,7 @@
     lerobot-gcvrl-sweep run --scale paper --seeds 1 2 3 4 --cluster slurm --partition gpu --gpus 1 --time-min 1440
     lerobot-gcvrl-sweep run ... --dry-run         # print the jobs, their commands and time to finish, start nothing
     lerobot-gcvrl-sweep run ... --deadline-min 150  # start only cells estimated to finish within 150 min
-    lerobot-gcvrl-sweep status                     # every cell: state, checkpoint step, last eval
+    lerobot-gcvrl-sweep status                     # every cell: state, checkpoint step, last eval; work left
     lerobot-gcvrl-sweep gather --out results/fig3  # eval logs -> results/fig3/<task>/<config>/seed_<n>.csv, figure, table
 
 Rerunning the same `run` command is safe: finished cells are skipped, running ones left alone, interrupted ones
@@ -75,8 +75,9 @@ def build_parser() -> argparse.ArgumentParser:
     run.add_argument("--mem-gb", type=int, default=64)
     run.add_argument("--time-min", type=int, default=24 * 60, help="SLURM time limit per job (requeued after)")
     run.add_argument("--account", default=None)
-    status = sub.add_parser("status", help="list every cell with its state, step and last eval")
+    status = sub.add_parser("status", help="list every cell with its state, step and last eval, and the work left")
     _grid_args(status)
+    status.add_argument("--max-parallel", type=int, default=2, help="jobs at once, for the time-left estimate")
     g = sub.add_parser("gather", help="copy eval logs into --out, draw Fig. 3 and write its table")
     _grid_args(g)
     g.add_argument("--out", type=Path, default=Path("results/fig3"))
@@ -114,6 +115,14 @@ def cmd_status(args) -> int:
         print(f"{c.name:<28} {s.status:<10} {ck:>12} {ev:>18} {now:>8}{where}")
     counts = {k: sum(s.status == k for s in states.values()) for k in ("done", "running", "resumable", "new")}
     print("  ".join(f"{k}: {v}" for k, v in counts.items()))
+    left = [c for c in cells if states[c].status != "done"]
+    if left:
+        etas = [seconds_to_finish(c, states[c], root, _results_dir(args)) for c in left]
+        known = [e for e in etas if e is not None]
+        hours = sum(known) / 3600
+        unknown = f" ({len(etas) - len(known)} without a measured rate not counted)" if len(known) < len(etas) else ""
+        print(f"left: {len(left)} cells, ~{hours:.1f} core-hours at the rates measured on this CPU{unknown}; "
+              f"~{hours / max(args.max_parallel, 1):.1f} h with {args.max_parallel} at once (--max-parallel)")
     return 0
 
 
@@ -175,8 +184,9 @@ def _gather(args, root: Path, out: Path | None = None) -> list[Path]:
     known.update({t: Cell(t, config, 1) for t, config in results if t not in known})
     budgets = {t: target_steps(cell, args.scale, args.agent_steps, args.config_dir) for t, cell in known.items()}
     if results:
-        plot_fig3(results, out / "fig3.png", title=f"Fig. 3 at {args.scale} scale: mean eval success (top) and dense return "
-                  "(bottom, measured only) over seeds, 95 % CI (dashed: unfinished runs)", budgets=budgets)
+        plot_fig3(results, out / "fig3.png", budgets=budgets,
+                  title=f"Fig. 3 at {args.scale} scale: mean eval success (top) and dense return (bottom, measured "
+                  "only) over seeds, 95 % CI (dashed: unfinished runs)")
         write_table(results, budgets, out / "README.md", header=TABLE_HEADER.format(scale=args.scale))
     return written
 

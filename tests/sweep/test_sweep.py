@@ -358,6 +358,9 @@ def test_deadline_starts_only_cells_that_can_finish(tmp_path, capsys):
     out = capsys.readouterr().out
     assert "[hammer/a_sparse/seed_7 resumable (~53 min to finish)]" in out  # 16000 steps at 5 /s
     assert "[hammer/a_sparse/seed_8 new (~167 min to finish)]" in out  # 20000 steps at the sibling's 2 /s
+    assert sweep_main(["status", *args[:-2]]) == 0  # the work left: (53 + 167) min of one core, 2 at once
+    left = "left: 2 cells, ~3.7 core-hours at the rates measured on this CPU; ~1.8 h with 2 at once"
+    assert left in capsys.readouterr().out
     assert sweep_main(["run", *args, "--deadline-min", "30"]) == 0
     out = capsys.readouterr().out
     assert "hammer/a_sparse/seed_7: skipped, needs ~53 min, 30 min left before the deadline" in out
