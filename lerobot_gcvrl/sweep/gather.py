@@ -268,6 +268,23 @@ def _fmt(ms: tuple[float, float]) -> str:
     return f"{m:.0f}" if np.isnan(h) else f"{m:.0f} ± {h:.0f}"
 
 
+# The cells each finding compares, in the order of `findings` (for the dense-return column beside it).
+FINDING_CELLS = [
+    [(t, "a_sparse") for t in TASKS],
+    [(t, c) for t in TASKS for c in ("b_bc", "a_sparse")],
+    [("hammer", "c_vip"), ("hammer", "b_bc")],
+    [(t, c) for t in TASKS for c in ("d_balanced", "c_vip")],
+    [("door", "e_vip_only")],
+]
+
+
+def dense_evidence(stats: dict[tuple[str, str], CellStats], cells: list[tuple[str, str]]) -> str:
+    """The dense return at the end of each finished cell in `cells` (measured only; not what the verdicts use)."""
+    parts = [f"{t} {c[0]} {_fmt(s.dense_final)} (n={s.n})" for t, c in cells
+             if (s := stats.get((t, c))) is not None and s.dense_final is not None]
+    return "; ".join(parts) or "–"
+
+
 def findings(stats: dict[tuple[str, str], CellStats]) -> list[tuple[str, str, str]]:
     """The paper's five findings with our verdict: (finding, verdict, evidence). Verdicts use final success (mean
     over >= 2 finished seeds). With 2-4 seeds a t-interval is too wide to separate anything (t = 12.7 for 2), so a
@@ -337,8 +354,10 @@ def write_table(results: dict[tuple[str, str], list[Curve]], budgets: dict[str, 
               "before the mark (at 20K: the evals at 18K, 19K and 20K), not one 10-episode eval. 'Dense return' is the "
               "simulator's shaped reward summed over an eval episode, logged for measurement only: (a)-(e) never "
               "train on it (the ceiling row does); it shows progress where success is still 0.", "",
-              "| paper's finding | ours | evidence (final success) |", "|---|---|---|"]
-    lines += [f"| {f} | {v} | {e} |" for f, v, e in findings(stats)]
+              "| paper's finding | ours | evidence (final success) | dense return at end (measured only) |",
+              "|---|---|---|---|"]
+    lines += [f"| {f} | {v} | {e} | {dense_evidence(stats, cells)} |"
+              for (f, v, e), cells in zip(findings(stats), FINDING_CELLS, strict=True)]
     rows = []
     for (task, config), curves in sorted(results.items()):
         for c in curves:

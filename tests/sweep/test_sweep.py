@@ -247,6 +247,10 @@ def test_dense_return_is_drawn_and_tabled_where_the_eval_logs_have_it(tmp_path):
     table = write_table(results, {"door": 3000}, tmp_path / "README.md").read_text()
     assert "| door | (e) (d) without sparse reward | 1 (0) | 0 | 0 | 0 | -5 |" in table
     assert "| door | (b) + BC pre-training | 1 (0) | 0 | 0 | 3 | – |" in table
+    e_row = next(ln for ln in table.splitlines() if ln.startswith("| VIP-only (e)"))
+    assert e_row.endswith("| door e 0 % (n=1) | door e -5 (n=1) |")  # beside the success evidence, not its verdict
+    a_row = next(ln for ln in table.splitlines() if ln.startswith("| sparse TD-MPC (a) fails"))
+    assert a_row.endswith("| door a -36 (n=1) |")
     from PIL import Image
 
     two_rows = plot_fig3(results, tmp_path / "fig3.png")
