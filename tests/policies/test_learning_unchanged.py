@@ -27,3 +27,19 @@ def test_first_100_update_losses_match_the_reference():
     # and learning happens in both (a frozen model would match a frozen reference too)
     for losses in (ref, ours):
         assert losses[-1]["consistency"] < 0.5 * losses[0]["consistency"]
+
+
+def test_optimizer_fused_switches_between_the_fused_and_the_plain_adam():
+    """--policy.optimizer_fused=false gives LeRobot's plain Adam, whose numbers runs before fused Adam have bit for bit
+    (benchmarks/same_learning.py), with the same lr and gradient clip."""
+    import torch
+
+    from lerobot_gcvrl.policies.gcvrl_tdmpc.configuration_gcvrl_tdmpc import GCVRLTDMPCConfig
+
+    params = [torch.nn.Parameter(torch.zeros(3))]
+    for fused in (True, False):
+        cfg = GCVRLTDMPCConfig(optimizer_fused=fused)
+        preset = cfg.get_optimizer_preset()
+        opt = preset.build(params)
+        assert bool(opt.defaults["fused"]) is fused and opt.defaults["lr"] == cfg.optimizer_lr
+        assert preset.grad_clip_norm == cfg.optimizer_grad_clip_norm

@@ -77,6 +77,9 @@ class GCVRLTDMPCConfig(PreTrainedConfig):
     # --- Optimiser (one Adam over the online model; the policy loss cannot move Q or the encoder) ------------
     optimizer_lr: float = 3e-4
     optimizer_grad_clip_norm: float = 10.0
+    # torch's fused Adam (the same update in one pass, ~4x faster on CPU); false = the per-parameter loop, whose numbers
+    # runs before commit 53c40d7 have bit for bit (benchmarks/same_learning.py compares whole runs with a checkout)
+    optimizer_fused: bool = True
 
     # --- Planning (MPPI in latent space) ---------------------------------------------------------------------
     use_mpc: bool = True  # False: act with the policy prior pi(z) only (MoDem's seeding phase)
@@ -124,7 +127,8 @@ class GCVRLTDMPCConfig(PreTrainedConfig):
         from lerobot_gcvrl.validation import hook_train_pipeline_checks
 
         hook_train_pipeline_checks(self)
-        return FusedAdamConfig(lr=self.optimizer_lr, grad_clip_norm=self.optimizer_grad_clip_norm)
+        return FusedAdamConfig(lr=self.optimizer_lr, grad_clip_norm=self.optimizer_grad_clip_norm,
+                               fused=self.optimizer_fused)
 
     def get_scheduler_preset(self) -> None:
         return None
