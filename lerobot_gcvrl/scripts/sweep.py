@@ -10,7 +10,8 @@
     lerobot-gcvrl-sweep gather --out results/fig3  # eval logs -> results/fig3/<task>/<config>/seed_<n>.csv, figure, table
 
 Rerunning the same `run` command is safe: finished cells are skipped, running ones left alone, interrupted ones
-resume from their last checkpoint (buffer included). Runs live under --root (default ~/lerobot_gcvrl_sweeps/<name>,
+resume from their last checkpoint (buffer included), before any new cell starts; new cells start in the order of
+--tasks x --configs x --seeds. Runs live under --root (default ~/lerobot_gcvrl_sweeps/<name>,
 or $LEROBOT_GCVRL_SWEEP_ROOT), outside the checkout.
 """
 
@@ -129,7 +130,9 @@ def cmd_status(args) -> int:
 def cmd_run(args) -> int:
     root = _root(args)
     cells, states = _states(args, root)
-    todo = [c for c in cells if states[c].status in ("new", "resumable")]
+    # Interrupted cells first (their progress and buffers are on disk), then new ones, each in the grid's order: the
+    # order of --tasks, --configs and --seeds is the order cells start in.
+    todo = [c for c in cells if states[c].status == "resumable"] + [c for c in cells if states[c].status == "new"]
     overrides = tuple(o.removeprefix("--") for o in args.override)
     jobs = [VIPJob(t, root, args.nice) for t in dict.fromkeys(c.task for c in todo)
             if not vip_ready(root, t) and any(uses_vip(c, args.scale, args.config_dir) and states[c].status == "new"

@@ -334,6 +334,21 @@ def test_cells_finished_in_committed_results_are_not_rerun_on_a_fresh_machine(tm
     assert "done 0, running 0, resumable 0, new 3" in capsys.readouterr().out
 
 
+def test_interrupted_cells_start_first_then_new_ones_in_the_order_asked(tmp_path, capsys):
+    """`run` resumes interrupted cells before it starts new ones (their buffers are on disk); new cells follow the
+    order of --configs and --seeds as given, so a sweep can put the cells it needs first."""
+    root = tmp_path / "sweep"
+    ckpt = Cell("hammer", "a_sparse", 2).run_dir(root) / "checkpoints" / "last"
+    (ckpt / "pretrained_model").mkdir(parents=True)
+    (ckpt / "pretrained_model" / "train_config.json").write_text("{}")
+    (ckpt / "training_state").mkdir()
+    (ckpt / "training_state" / "training_step.json").write_text('{"step": 4000}')
+    assert sweep_main(["run", "--root", str(root), "--tasks", "hammer", "--configs", "b_bc", "a_sparse", "--seeds",
+                       "2", "1", "--results", "none", "--dry-run"]) == 0
+    jobs = [ln.split()[0] for ln in capsys.readouterr().out.splitlines() if ln.startswith("  [hammer")]
+    assert jobs == ["[hammer/a_sparse/seed_2", "[hammer/b_bc/seed_2", "[hammer/b_bc/seed_1", "[hammer/a_sparse/seed_1"]
+
+
 def test_deadline_starts_only_cells_that_can_finish(tmp_path, capsys):
     """--deadline-min: a cell starts only if its remaining steps at its measured rate (its own recent train log, else
     its finished siblings' on this CPU, else this root's runs') fit before the deadline; the dry run shows each
