@@ -83,6 +83,9 @@ class OnlineConfig:
     eval_seed: int = 100_000  # eval episodes use seeds eval_seed + i, never seen in training
     save_freq: int = 10_000  # checkpoint every save_freq agent steps (and at the end); checkpoints/last = newest
     save_buffer: bool = True  # keep the online buffer in checkpoints, so --resume continues with it
+    # Also checkpoint when this many minutes of wall clock have passed since the last checkpoint (null: steps only), so
+    # a killed run loses at most about that much on a slow machine; checkpoints do not change what is learned.
+    save_every_min: float | None = None
     # Only the newest keep_buffers checkpoints keep their online buffer (the newest to resume, the one before it in
     # case the newest is damaged); older ones keep weights, optimizer and loop state (lerobot-eval loads them) but
     # cannot be resumed. Each buffer holds every frame so far: at paper scale (224 px, 100K steps) up to 15 GB, so
@@ -97,6 +100,9 @@ class OnlineConfig:
         for name in ("agent_steps", "eval_freq", "save_freq", "eval_episodes", "vip_batch_size", "eval_video_size"):
             if getattr(self, name) < 1:
                 raise ValueError(f"online.{name} must be >= 1, got {getattr(self, name)}.")
+        if self.save_every_min is not None and not self.save_every_min > 0:
+            raise ValueError(f"online.save_every_min must be > 0 (or null for step-based checkpoints only), got "
+                             f"{self.save_every_min}.")
         if self.eval_batch < 0:
             raise ValueError(f"online.eval_batch must be >= 0 (0 = all eval episodes at once), got {self.eval_batch}.")
         if self.seed_steps < 0 or self.utd < 0:

@@ -171,6 +171,7 @@ class Run:
     actor: PolicyActor | None = None
     wandb_logger: object = None
     t_run: float = 0.0
+    t_saved: float = 0.0  # perf_counter of the last checkpoint (or of the start)
     last_losses: dict = field(default_factory=dict)
     eval_envs: list = field(default_factory=list)  # made at the first eval
 
@@ -284,6 +285,7 @@ def start(run: Run) -> None:
 
         run.wandb_logger = WandBLogger(cfg)
     run.t_run = time.perf_counter() - run.state.wall_s
+    run.t_saved = time.perf_counter()
 
 
 # ---------------------------------------------------------------------------------------------------- phases
@@ -409,6 +411,13 @@ def checkpoint(run: Run) -> None:
     save_online_checkpoint(run.out, state.step, run.oc.agent_steps, run.cfg, run.policy, run.optimizer, run.scheduler,
                            run.pre, run.post, run.online if run.oc.save_buffer else None, state.to_dict(),
                            keep_buffers=run.oc.keep_buffers)
+    run.t_saved = time.perf_counter()
+
+
+def checkpoint_overdue(run: Run) -> bool:
+    """online.save_every_min minutes of wall clock since the last checkpoint (or the start) have passed."""
+    every = run.oc.save_every_min
+    return every is not None and time.perf_counter() - run.t_saved >= 60.0 * every
 
 
 def _due(step: int, next_at: int, every: int) -> int:
@@ -460,7 +469,7 @@ def train(cfg: GCVRLTrainConfig) -> dict:
             eval_success = evaluate(run, f"step_{state.step:06d}")["success_rate"]
             state.next_eval = _due(state.step, state.next_eval, oc.eval_freq)
         pbar.set_postfix(ep_success=int(ep.success), eval=None if eval_success is None else f"{eval_success:.0%}")
-        if state.step >= state.next_save or last:
+        if state.step >= state.next_save or last or checkpoint_overdue(run):
             checkpoint(run)
             state.next_save = _due(state.step, state.next_save, oc.save_freq)
     pbar.close()

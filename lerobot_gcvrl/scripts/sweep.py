@@ -64,6 +64,9 @@ def build_parser() -> argparse.ArgumentParser:
     run.add_argument("--override", action="append", default=[], metavar="KEY=VALUE",
                      help="extra lerobot-gcvrl-train setting for fresh starts, e.g. online.eval_episodes=5")
     run.add_argument("--dry-run", action="store_true", help="print the jobs and their commands, start nothing")
+    run.add_argument("--save-every-min", type=float, default=10.0,
+                     help="jobs also checkpoint this often (wall-clock minutes; 0 = the config's step cadence only), "
+                          "so a killed job loses at most about this much on any machine (default 10)")
     run.add_argument("--gather-to", type=Path, default=None,
                      help="local: gather results into this folder each time a job ends (e.g. results/fig3)")
     run.add_argument("--deadline-min", type=float, default=None,
@@ -137,7 +140,8 @@ def cmd_run(args) -> int:
     jobs = [VIPJob(t, root, args.nice) for t in dict.fromkeys(c.task for c in todo)
             if not vip_ready(root, t) and any(uses_vip(c, args.scale, args.config_dir) and states[c].status == "new"
                                               for c in todo if c.task == t)]
-    jobs += [TrainJob(c, root, args.scale, args.agent_steps, overrides, args.nice, args.config_dir) for c in todo]
+    jobs += [TrainJob(c, root, args.scale, args.agent_steps, overrides, args.nice, args.config_dir,
+                      args.save_every_min or None) for c in todo]
     print(f"sweep root: {root}; {len(cells)} cells: " + ", ".join(
         f"{k} {sum(s.status == k for s in states.values())}" for k in ("done", "running", "resumable", "new")))
     deadline = None if args.deadline_min is None else time.time() + 60 * args.deadline_min

@@ -287,10 +287,11 @@ def seconds_to_finish(cell: Cell, state: CellState, root: Path, results: Path | 
 
 # ---------------------------------------------------------------------------------------------- commands
 def train_command(cell: Cell, root: Path, scale: str, agent_steps: int | None = None,
-                  overrides: tuple[str, ...] = (), config_dir: Path = CONFIG_DIR) -> list[str]:
+                  overrides: tuple[str, ...] = (), config_dir: Path = CONFIG_DIR,
+                  save_every_min: float | None = None) -> list[str]:
     """The lerobot-gcvrl-train command for this cell now: resume from the last checkpoint (with its buffer) if there
     is one, else a fresh start from configs/. `overrides` ("online.eval_episodes=5") apply to fresh starts only; a
-    resumed run keeps its stored config except the budget."""
+    resumed run keeps its stored config except the budget and the wall-clock checkpoint cadence."""
     run_dir = cell.run_dir(root)
     cmd = [sys.executable, "-m", "lerobot_gcvrl.scripts.train"]
     ckpt = last_checkpoint(run_dir)
@@ -304,6 +305,8 @@ def train_command(cell: Cell, root: Path, scale: str, agent_steps: int | None = 
         cmd += [f"--{o}" for o in overrides]
     if agent_steps is not None:
         cmd.append(f"--online.agent_steps={agent_steps}")
+    if save_every_min is not None:  # fresh and resumed runs alike: how often to checkpoint is not a method setting
+        cmd.append(f"--online.save_every_min={save_every_min:g}")
     return cmd
 
 

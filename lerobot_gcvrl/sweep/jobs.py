@@ -81,6 +81,7 @@ class TrainJob(submitit.helpers.Checkpointable):
     overrides: tuple[str, ...] = ()
     nice: int = 0
     config_dir: Path = CONFIG_DIR
+    save_every_min: float | None = None  # wall-clock checkpoints on top of the config's step ones
 
     def cell_needs_vip_wait(self) -> bool:
         """A fresh VIP cell cannot start before its task's VIP weights exist (a resumed one has them already)."""
@@ -88,7 +89,8 @@ class TrainJob(submitit.helpers.Checkpointable):
                 and not vip_ready(self.root, self.cell.task))
 
     def command(self) -> list[str]:
-        return train_command(self.cell, self.root, self.scale, self.agent_steps, self.overrides, self.config_dir)
+        return train_command(self.cell, self.root, self.scale, self.agent_steps, self.overrides, self.config_dir,
+                             self.save_every_min)
 
     def __call__(self) -> str:
         run_dir = self.cell.run_dir(self.root)

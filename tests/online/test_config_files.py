@@ -79,6 +79,14 @@ def test_keep_buffers_keeps_at_least_the_newest_checkpoints_buffer():
         OnlineConfig(keep_buffers=0)
 
 
+def test_save_every_min_is_off_by_default_and_positive_when_set():
+    from lerobot_gcvrl.online.configuration import OnlineConfig
+
+    assert OnlineConfig().save_every_min is None and OnlineConfig(save_every_min=10).save_every_min == 10
+    with pytest.raises(ValueError, match="online.save_every_min must be > 0"):
+        OnlineConfig(save_every_min=0)
+
+
 @pytest.mark.parametrize("task", ["door", "hammer"])
 def test_oracle_ceiling_configs_are_d_with_the_oracle_in_place_of_vip(task):
     """configs/<task>/oracle_d_cpu.json (issue 11's ceiling run) = d_balanced_cpu.json but for the reward."""

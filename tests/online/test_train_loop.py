@@ -175,6 +175,22 @@ def test_resume_after_kill_continues_with_the_buffer(tiny_door_dataset, tiny_vip
     assert steps[-2:] == [killed_at + EPISODE_LENGTH, resume_total]
 
 
+def test_wall_clock_checkpoints_come_on_time_and_change_nothing_learned(tiny_door_dataset, tiny_vip, tmp_path):
+    """--online.save_every_min: a checkpoint at the first episode end after that many minutes (here: every episode)
+    on top of the step cadence (here: only the last), and the logs of the run are those of a run without them."""
+    logs, ckpts = {}, {}
+    for name, extra in (("steps_only", {}), ("wall_clock", {"save_every_min": 1e-6})):
+        out = tmp_path / name
+        res = run_cli(cli_args(tiny_door_dataset, out, tiny_vip, save_freq=10_000, eval_freq=10_000, **extra))
+        assert res.returncode == 0, res.stderr[-4000:]
+        ckpts[name] = sorted(int(p.name) for p in (out / "checkpoints").glob("[0-9]*"))
+        logs[name] = [{k: v for k, v in r.items() if k != "wall_s" and not k.startswith("s_")}
+                      for r in csv.DictReader(open(out / "train_log.csv"))]
+    assert ckpts["steps_only"] == [4 * EPISODE_LENGTH]
+    assert ckpts["wall_clock"] == [EPISODE_LENGTH * i for i in (1, 2, 3, 4)]
+    assert logs["wall_clock"] == logs["steps_only"]
+
+
 def test_gcvrl_eval_cli_writes_success_json_and_videos(tiny_door_dataset, tiny_vip, tmp_path):
     out = tmp_path / "run"
     res = run_cli(cli_args(tiny_door_dataset, out, tiny_vip, agent_steps=EPISODE_LENGTH, seed_steps=0,

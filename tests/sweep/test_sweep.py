@@ -334,6 +334,25 @@ def test_cells_finished_in_committed_results_are_not_rerun_on_a_fresh_machine(tm
     assert "done 0, running 0, resumable 0, new 3" in capsys.readouterr().out
 
 
+def test_jobs_checkpoint_every_10_minutes_of_wall_clock_unless_told_otherwise(tmp_path, capsys):
+    """Every train command, fresh or resumed, carries --online.save_every_min (default 10, so a killed job loses at
+    most ~10 min however slow the machine); --save-every-min 0 leaves the config's step cadence alone."""
+    root = tmp_path / "sweep"
+    ckpt = Cell("hammer", "a_sparse", 2).run_dir(root) / "checkpoints" / "last"
+    (ckpt / "pretrained_model").mkdir(parents=True)
+    (ckpt / "pretrained_model" / "train_config.json").write_text("{}")
+    (ckpt / "training_state").mkdir()
+    (ckpt / "training_state" / "training_step.json").write_text('{"step": 4000}')
+    grid = ["--root", str(root), "--tasks", "hammer", "--configs", "a_sparse", "--seeds", "1", "2", "--results",
+            "none", "--dry-run"]
+    assert sweep_main(["run", *grid]) == 0
+    jobs = [ln for ln in capsys.readouterr().out.splitlines() if ln.startswith("  [hammer")]
+    assert len(jobs) == 2 and all(ln.endswith(" --online.save_every_min=10") for ln in jobs)
+    assert "--resume=true" in jobs[0] and "--seed=1" in jobs[1]
+    assert sweep_main(["run", *grid, "--save-every-min", "0"]) == 0
+    assert "save_every_min" not in capsys.readouterr().out
+
+
 def test_interrupted_cells_start_first_then_new_ones_in_the_order_asked(tmp_path, capsys):
     """`run` resumes interrupted cells before it starts new ones (their buffers are on disk); new cells follow the
     order of --configs and --seeds as given, so a sweep can put the cells it needs first."""
