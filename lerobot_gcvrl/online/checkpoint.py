@@ -36,6 +36,7 @@ log = logging.getLogger(__name__)
 BUFFER_FILE = "online_buffer.npz"
 PRUNED_FILE = "online_buffer.pruned"
 STATE_FILE = "online_state.json"
+INTERIM_FILE = "interim"  # in a checkpoint written by the wall-clock cadence: deleted once a newer one is complete
 REQUIRED_FILES = ("pretrained_model/config.json", "pretrained_model/model.safetensors",
                   "pretrained_model/train_config.json", "training_state/training_step.json",
                   "training_state/optimizer_state.safetensors", f"training_state/{STATE_FILE}")
@@ -62,7 +63,10 @@ def _check_finite(policy, optimizer, step: int) -> None:
 
 def save_online_checkpoint(output_dir: Path, step: int, total_steps: int, cfg, policy, optimizer, scheduler,
                            preprocessor, postprocessor, buffer: SequenceBuffer | None, loop_state: dict,
-                           keep_buffers: int | None = None) -> Path:
+                           keep_buffers: int | None = None, interim: bool = False) -> Path:
+    """Write the step checkpoint atomically and point `last` at it. `interim`: a wall-clock checkpoint between two
+    step milestones (online.save_every_min), only there to resume from; every earlier interim one is deleted once
+    this one is complete, so they do not pile up (the milestones stay). Then prune old buffers (keep_buffers)."""
     _check_finite(policy, optimizer, step)
     final = get_step_checkpoint_dir(Path(output_dir), total_steps, step)
     tmp = final.parent / f".tmp_{final.name}"
@@ -73,10 +77,16 @@ def save_online_checkpoint(output_dir: Path, step: int, total_steps: int, cfg, p
     if buffer is not None:
         buffer.save(state_dir / BUFFER_FILE)
     (state_dir / STATE_FILE).write_text(json.dumps(loop_state, indent=2))
+    if interim:
+        (tmp / INTERIM_FILE).write_text("Written by online.save_every_min to resume from; deleted once a newer "
+                                        "checkpoint is complete.\n")
     if final.exists():
         shutil.rmtree(final)
     os.replace(tmp, final)
     update_last_checkpoint(final)
+    for old in final.parent.iterdir():
+        if old != final and old.is_dir() and not old.is_symlink() and (old / INTERIM_FILE).is_file():
+            shutil.rmtree(old)
     if keep_buffers is not None:
         prune_old_buffers(final.parent, keep_buffers)
     return final

@@ -401,8 +401,9 @@ def evaluate(run: Run, tag: str, **select_kwargs) -> dict:
     return res
 
 
-def checkpoint(run: Run) -> None:
-    """LeRobot's checkpoint layout + D_online + online_state.json (the LoopState)."""
+def checkpoint(run: Run, interim: bool = False) -> None:
+    """LeRobot's checkpoint layout + D_online + online_state.json (the LoopState). interim: a wall-clock checkpoint
+    (online.save_every_min) between step milestones, replaced by the next checkpoint."""
     state = run.state
     state.wall_s = run.wall()
     state.mixer_rng = run.mixer.rng.bit_generator.state
@@ -410,8 +411,11 @@ def checkpoint(run: Run) -> None:
         state.demo_priorities = run.demo_buffer.priorities[: len(run.demo_buffer)].tolist()
     save_online_checkpoint(run.out, state.step, run.oc.agent_steps, run.cfg, run.policy, run.optimizer, run.scheduler,
                            run.pre, run.post, run.online if run.oc.save_buffer else None, state.to_dict(),
-                           keep_buffers=run.oc.keep_buffers)
+                           keep_buffers=run.oc.keep_buffers, interim=interim)
     run.t_saved = time.perf_counter()
+    if interim:
+        log.info("checkpoint at agent step %d (%g min since the last one; replaced by the next)", state.step,
+                 run.oc.save_every_min)
 
 
 def checkpoint_overdue(run: Run) -> bool:
@@ -469,8 +473,9 @@ def train(cfg: GCVRLTrainConfig) -> dict:
             eval_success = evaluate(run, f"step_{state.step:06d}")["success_rate"]
             state.next_eval = _due(state.step, state.next_eval, oc.eval_freq)
         pbar.set_postfix(ep_success=int(ep.success), eval=None if eval_success is None else f"{eval_success:.0%}")
-        if state.step >= state.next_save or last or checkpoint_overdue(run):
-            checkpoint(run)
+        milestone = state.step >= state.next_save or last
+        if milestone or checkpoint_overdue(run):
+            checkpoint(run, interim=not milestone)
             state.next_save = _due(state.step, state.next_save, oc.save_freq)
     pbar.close()
     return finish(run, eval_success)

@@ -177,17 +177,22 @@ def test_resume_after_kill_continues_with_the_buffer(tiny_door_dataset, tiny_vip
 
 def test_wall_clock_checkpoints_come_on_time_and_change_nothing_learned(tiny_door_dataset, tiny_vip, tmp_path):
     """--online.save_every_min: a checkpoint at the first episode end after that many minutes (here: every episode)
-    on top of the step cadence (here: only the last), and the logs of the run are those of a run without them."""
-    logs, ckpts = {}, {}
+    between the step milestones (here: every 2 episodes), each deleted once a newer one is complete so they do not
+    pile up; the run logs what a run without them logs."""
+    logs, ckpts, err = {}, {}, {}
     for name, extra in (("steps_only", {}), ("wall_clock", {"save_every_min": 1e-6})):
         out = tmp_path / name
-        res = run_cli(cli_args(tiny_door_dataset, out, tiny_vip, save_freq=10_000, eval_freq=10_000, **extra))
+        res = run_cli(cli_args(tiny_door_dataset, out, tiny_vip, save_freq=2 * EPISODE_LENGTH, eval_freq=10_000,
+                               **extra))
         assert res.returncode == 0, res.stderr[-4000:]
         ckpts[name] = sorted(int(p.name) for p in (out / "checkpoints").glob("[0-9]*"))
         logs[name] = [{k: v for k, v in r.items() if k != "wall_s" and not k.startswith("s_")}
                       for r in csv.DictReader(open(out / "train_log.csv"))]
-    assert ckpts["steps_only"] == [4 * EPISODE_LENGTH]
-    assert ckpts["wall_clock"] == [EPISODE_LENGTH * i for i in (1, 2, 3, 4)]
+        err[name] = res.stdout + res.stderr
+    for step in (EPISODE_LENGTH, 3 * EPISODE_LENGTH):  # the interim ones between the milestones
+        assert f"checkpoint at agent step {step} (" in err["wall_clock"]
+    assert "checkpoint at agent step" not in err["steps_only"]
+    assert ckpts["wall_clock"] == ckpts["steps_only"] == [2 * EPISODE_LENGTH, 4 * EPISODE_LENGTH]
     assert logs["wall_clock"] == logs["steps_only"]
 
 
