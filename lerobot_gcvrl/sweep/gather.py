@@ -66,9 +66,22 @@ def gather(cells: list[Cell], states: dict[Cell, CellState], root: Path, out: Pa
             s = json.loads(summary.read_text())
             info.update({k: s[k] for k in ("wall_s", "agent_steps_per_s", "peak_rss_mib", "bc_success", "machine")
                          if k in s})
-        dest.with_suffix(".json").write_text(json.dumps(info, indent=2) + "\n")
+        info_path = dest.with_suffix(".json")
+        if _changed(info_path, info):  # unchanged cells keep their file, "gathered" time included (no git churn)
+            info_path.write_text(json.dumps(info, indent=2) + "\n")
         written.append(dest)
     return written
+
+
+def _changed(info_path: Path, info: dict) -> bool:
+    """Does `info` say anything but the gathering time that the state file at info_path does not?"""
+    if not info_path.is_file():
+        return True
+    try:
+        old = json.loads(info_path.read_text())
+    except json.JSONDecodeError:
+        return True
+    return {k: v for k, v in old.items() if k != "gathered"} != {k: v for k, v in info.items() if k != "gathered"}
 
 
 @dataclass

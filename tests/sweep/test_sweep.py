@@ -428,6 +428,25 @@ def test_gather_marks_unfinished_runs_of_a_lost_machine(tmp_path, capsys):
     assert "| hammer | (a) sparse TD-MPC | 1 (2) |" in (out / "README.md").read_text()  # 1 finished, 2 unfinished
 
 
+def test_gather_leaves_the_state_file_of_an_unchanged_cell_alone(tmp_path):
+    """Regathering a cell whose state has not changed keeps its seed_<n>.json byte for byte (its "gathered" time
+    too), so committing results/fig3 after each gather shows only the cells that moved."""
+    from lerobot_gcvrl.sweep.gather import gather
+    from lerobot_gcvrl.sweep.grid import CellState
+
+    root, out, cell = tmp_path / "sweep", tmp_path / "fig3", Cell("door", "a_sparse", 1)
+    cell.run_dir(root).mkdir(parents=True)
+    (cell.run_dir(root) / "eval_log.csv").write_text("step,wall_s,phase,success_rate\n1000,5.0,step,0.1\n")
+    info = out / "door" / "a_sparse" / "seed_1.json"
+    gather([cell], {cell: CellState("resumable", 1000, 20000)}, root, out)
+    info.write_text(info.read_text().replace('"gathered": "', '"gathered": "earlier '))
+    before = info.read_text()
+    gather([cell], {cell: CellState("resumable", 1000, 20000)}, root, out)
+    assert info.read_text() == before
+    gather([cell], {cell: CellState("resumable", 2000, 20000)}, root, out)  # moved on: rewritten
+    assert json.loads(info.read_text())["checkpoint_step"] == 2000 and "earlier" not in info.read_text()
+
+
 def test_status_shows_where_a_running_job_is_now(tmp_path, capsys):
     """A running cell's checkpoint lags by up to save_freq steps: status also shows its latest logged step."""
     root, cell = tmp_path / "sweep", Cell("door", "c_vip", 1)
