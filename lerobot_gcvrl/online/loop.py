@@ -245,6 +245,9 @@ def make_run(cfg: GCVRLTrainConfig, dataset_info: dict | None) -> Run:
     if resuming:
         state_dict, online = load_online_state(cfg.checkpoint_path, capacity)
         state = LoopState.from_dict(state_dict)
+        # A checkpoint stores the milestone it was written at as next_save (the loop moves it on after saving): move it
+        # on here, or a resumed run writes a second checkpoint at its first episode end.
+        state.next_save = _due(state.step, state.next_save, oc.save_freq)
         step, optimizer, scheduler = load_training_state(cfg.checkpoint_path, optimizer, scheduler)
         if step != state.step:
             raise RuntimeError(f"Checkpoint step {step} != online state step {state.step}.")

@@ -196,6 +196,21 @@ def test_wall_clock_checkpoints_come_on_time_and_change_nothing_learned(tiny_doo
     assert logs["wall_clock"] == logs["steps_only"]
 
 
+def test_a_resumed_run_keeps_the_checkpoint_cadence(tiny_door_dataset, tiny_vip, tmp_path):
+    """A checkpoint stores next_save = its own step; resuming must move it on (it wrote an extra checkpoint at the
+    first episode end after every resume): from 2 episodes to 5 with save_freq = 2 episodes, checkpoints at 4 and 5."""
+    out = tmp_path / "run"
+    res = run_cli(cli_args(tiny_door_dataset, out, tiny_vip, agent_steps=2 * EPISODE_LENGTH, seed_steps=0, bc_steps=1,
+                           eval_freq=10_000, save_freq=2 * EPISODE_LENGTH))
+    assert res.returncode == 0, res.stderr[-4000:]
+    last = (out / "checkpoints" / "last").resolve()
+    res = run_cli([f"--config_path={last}/pretrained_model/train_config.json", "--resume=true",
+                   f"--online.agent_steps={5 * EPISODE_LENGTH}"])
+    assert res.returncode == 0, res.stderr[-4000:]
+    steps = sorted(int(p.name) for p in (out / "checkpoints").glob("[0-9]*"))
+    assert steps == [2 * EPISODE_LENGTH, 4 * EPISODE_LENGTH, 5 * EPISODE_LENGTH]
+
+
 def test_gcvrl_eval_cli_writes_success_json_and_videos(tiny_door_dataset, tiny_vip, tmp_path):
     out = tmp_path / "run"
     res = run_cli(cli_args(tiny_door_dataset, out, tiny_vip, agent_steps=EPISODE_LENGTH, seed_steps=0,
