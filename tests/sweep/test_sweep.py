@@ -334,15 +334,20 @@ def test_cells_finished_in_committed_results_are_not_rerun_on_a_fresh_machine(tm
     assert "done 0, running 0, resumable 0, new 3" in capsys.readouterr().out
 
 
+def _fake_checkpoint(run_dir: Path, step: int) -> None:
+    """The files a cell's state is read from: a `last` checkpoint at `step` (nothing to resume from for real)."""
+    ckpt = run_dir / "checkpoints" / "last"
+    (ckpt / "pretrained_model").mkdir(parents=True)
+    (ckpt / "pretrained_model" / "train_config.json").write_text("{}")
+    (ckpt / "training_state").mkdir()
+    (ckpt / "training_state" / "training_step.json").write_text(json.dumps({"step": step}))
+
+
 def test_jobs_checkpoint_every_10_minutes_of_wall_clock_unless_told_otherwise(tmp_path, capsys):
     """Every train command, fresh or resumed, carries --online.save_every_min (default 10, so a killed job loses at
     most ~10 min however slow the machine); --save-every-min 0 leaves the config's step cadence alone."""
     root = tmp_path / "sweep"
-    ckpt = Cell("hammer", "a_sparse", 2).run_dir(root) / "checkpoints" / "last"
-    (ckpt / "pretrained_model").mkdir(parents=True)
-    (ckpt / "pretrained_model" / "train_config.json").write_text("{}")
-    (ckpt / "training_state").mkdir()
-    (ckpt / "training_state" / "training_step.json").write_text('{"step": 4000}')
+    _fake_checkpoint(Cell("hammer", "a_sparse", 2).run_dir(root), 4000)
     grid = ["--root", str(root), "--tasks", "hammer", "--configs", "a_sparse", "--seeds", "1", "2", "--results",
             "none", "--dry-run"]
     assert sweep_main(["run", *grid]) == 0
@@ -357,11 +362,7 @@ def test_interrupted_cells_start_first_then_new_ones_in_the_order_asked(tmp_path
     """`run` resumes interrupted cells before it starts new ones (their buffers are on disk); new cells follow the
     order of --configs and --seeds as given, so a sweep can put the cells it needs first."""
     root = tmp_path / "sweep"
-    ckpt = Cell("hammer", "a_sparse", 2).run_dir(root) / "checkpoints" / "last"
-    (ckpt / "pretrained_model").mkdir(parents=True)
-    (ckpt / "pretrained_model" / "train_config.json").write_text("{}")
-    (ckpt / "training_state").mkdir()
-    (ckpt / "training_state" / "training_step.json").write_text('{"step": 4000}')
+    _fake_checkpoint(Cell("hammer", "a_sparse", 2).run_dir(root), 4000)
     assert sweep_main(["run", "--root", str(root), "--tasks", "hammer", "--configs", "b_bc", "a_sparse", "--seeds",
                        "2", "1", "--results", "none", "--dry-run"]) == 0
     jobs = [ln.split()[0] for ln in capsys.readouterr().out.splitlines() if ln.startswith("  [hammer")]
@@ -375,10 +376,7 @@ def test_deadline_starts_only_cells_that_can_finish(tmp_path, capsys):
     root, results = tmp_path / "sweep", tmp_path / "fig3"
     resumable = Cell("hammer", "a_sparse", 7)
     run_dir = resumable.run_dir(root)
-    (run_dir / "checkpoints" / "last" / "pretrained_model").mkdir(parents=True)
-    (run_dir / "checkpoints" / "last" / "pretrained_model" / "train_config.json").write_text("{}")
-    (run_dir / "checkpoints" / "last" / "training_state").mkdir()
-    (run_dir / "checkpoints" / "last" / "training_state" / "training_step.json").write_text('{"step": 4000}')
+    _fake_checkpoint(run_dir, 4000)
     rows = ["step,wall_s,phase"] + [f"{s},{s / 5:.1f},tdmpc" for s in range(3000, 4600, 125)]  # 5 agent steps/s
     (run_dir / "train_log.csv").write_text("\n".join(rows) + "\n")
     (results / "hammer" / "a_sparse").mkdir(parents=True)
