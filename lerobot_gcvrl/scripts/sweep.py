@@ -121,7 +121,8 @@ def cmd_status(args) -> int:
     print("  ".join(f"{k}: {v}" for k, v in counts.items()))
     left = [c for c in cells if states[c].status != "done"]
     if left:
-        etas = [seconds_to_finish(c, states[c], root, _results_dir(args)) for c in left]
+        results = _results_dir(args)
+        etas = [seconds_to_finish(c, states[c], root, results) for c in left]
         known = [e for e in etas if e is not None]
         hours = sum(known) / 3600
         unknown = f" ({len(etas) - len(known)} without a measured rate not counted)" if len(known) < len(etas) else ""

@@ -281,16 +281,6 @@ def _fmt(ms: tuple[float, float]) -> str:
     return f"{m:.0f}" if np.isnan(h) else f"{m:.0f} ± {h:.0f}"
 
 
-# The cells each finding compares, in the order of `findings` (for the dense-return column beside it).
-FINDING_CELLS = [
-    [(t, "a_sparse") for t in TASKS],
-    [(t, c) for t in TASKS for c in ("b_bc", "a_sparse")],
-    [("hammer", "c_vip"), ("hammer", "b_bc")],
-    [(t, c) for t in TASKS for c in ("d_balanced", "c_vip")],
-    [("door", "e_vip_only")],
-]
-
-
 def dense_evidence(stats: dict[tuple[str, str], CellStats], cells: list[tuple[str, str]]) -> str:
     """The dense return at the end of each finished cell in `cells` (measured only; not what the verdicts use)."""
     parts = [f"{t} {c[0]} {_fmt(s.dense_final)} (n={s.n})" for t, c in cells
@@ -298,8 +288,9 @@ def dense_evidence(stats: dict[tuple[str, str], CellStats], cells: list[tuple[st
     return "; ".join(parts) or "–"
 
 
-def findings(stats: dict[tuple[str, str], CellStats]) -> list[tuple[str, str, str]]:
-    """The paper's five findings with our verdict: (finding, verdict, evidence). Verdicts use final success (mean
+def findings(stats: dict[tuple[str, str], CellStats]) -> list[tuple[str, str, str, list[tuple[str, str]]]]:
+    """The paper's five findings with our verdict: (finding, verdict, evidence, the (task, config) cells compared).
+    Verdicts use final success (mean
     over >= 2 finished seeds). With 2-4 seeds a t-interval is too wide to separate anything (t = 12.7 for 2), so a
     difference counts when the means differ by >= 20 points and every seed of one is above every seed of the
     other."""
@@ -319,26 +310,31 @@ def findings(stats: dict[tuple[str, str], CellStats]) -> list[tuple[str, str, st
     present = [s for s in a if s is not None]
     verdict = ("not yet measurable" if not present else
                "reproduced" if all(s.final[0] < 10 for s in present) else "not reproduced")
-    out.append(("sparse TD-MPC (a) fails", verdict, "; ".join(ev(t, "a_sparse") for t in TASKS)))
+    out.append(("sparse TD-MPC (a) fails", verdict, "; ".join(ev(t, "a_sparse") for t in TASKS),
+                [(t, "a_sparse") for t in TASKS]))
     pairs = [(get(t, "b_bc"), get(t, "a_sparse")) for t in TASKS]
     pairs = [(b, a_) for b, a_ in pairs if b and a_]
     verdict = ("not yet measurable" if not pairs else
                "reproduced" if all(abs(b.final[0] - a_.final[0]) < 15 for b, a_ in pairs) else "not reproduced")
     out.append(("BC pre-training (b) is marginal", verdict,
-                "; ".join(f"{ev(t, 'b_bc')} vs {ev(t, 'a_sparse')}" for t in TASKS)))
+                "; ".join(f"{ev(t, 'b_bc')} vs {ev(t, 'a_sparse')}" for t in TASKS),
+                [(t, c) for t in TASKS for c in ("b_bc", "a_sparse")]))
     c, b = get("hammer", "c_vip"), get("hammer", "b_bc")
     verdict = "not yet measurable" if not (c and b) else "reproduced" if apart(c, b) else "not reproduced"
-    out.append(("VIP (c) strongly helps hammer", verdict, f"{ev('hammer', 'c_vip')} vs {ev('hammer', 'b_bc')}"))
+    out.append(("VIP (c) strongly helps hammer", verdict, f"{ev('hammer', 'c_vip')} vs {ev('hammer', 'b_bc')}",
+                [("hammer", "c_vip"), ("hammer", "b_bc")]))
     pairs = [(get(t, "d_balanced"), get(t, "c_vip")) for t in TASKS]
     pairs = [(d, c_) for d, c_ in pairs if d and c_]
     verdict = ("not yet measurable" if not pairs else
                "reproduced" if all(apart(d, c_) for d, c_ in pairs) else
                "partly reproduced" if any(apart(d, c_) for d, c_ in pairs) else "not reproduced")
     out.append(("balanced sampling (d) is critical", verdict,
-                "; ".join(f"{ev(t, 'd_balanced')} vs {ev(t, 'c_vip')}" for t in TASKS)))
+                "; ".join(f"{ev(t, 'd_balanced')} vs {ev(t, 'c_vip')}" for t in TASKS),
+                [(t, c) for t in TASKS for c in ("d_balanced", "c_vip")]))
     e = get("door", "e_vip_only")
     verdict = "not yet measurable" if not e else "reproduced" if e.final[0] >= 50 else "not reproduced"
-    out.append(("VIP-only (e) reaches satisfactory success on door (>= 50 %)", verdict, ev("door", "e_vip_only")))
+    out.append(("VIP-only (e) reaches satisfactory success on door (>= 50 %)", verdict, ev("door", "e_vip_only"),
+                [("door", "e_vip_only")]))
     return out
 
 
@@ -369,8 +365,7 @@ def write_table(results: dict[tuple[str, str], list[Curve]], budgets: dict[str, 
               "train on it (the ceiling row does); it shows progress where success is still 0.", "",
               "| paper's finding | ours | evidence (final success) | dense return at end (measured only) |",
               "|---|---|---|---|"]
-    lines += [f"| {f} | {v} | {e} | {dense_evidence(stats, cells)} |"
-              for (f, v, e), cells in zip(findings(stats), FINDING_CELLS, strict=True)]
+    lines += [f"| {f} | {v} | {e} | {dense_evidence(stats, cells)} |" for f, v, e, cells in findings(stats)]
     rows = []
     for (task, config), curves in sorted(results.items()):
         for c in curves:

@@ -200,7 +200,7 @@ def test_statistics_of_the_figure_and_table(tmp_path):
              ("door", "b_bc"): cell_stats([_curve([0, 10]), _curve([0, 0])], 2000),
              ("door", "c_vip"): cell_stats([_curve([0, 10]), _curve([0, 0])], 2000),
              ("door", "d_balanced"): cell_stats([_curve([30, 60]), _curve([40, 70])], 2000)}
-    verdicts = dict((f, v) for f, v, _ in findings(stats))
+    verdicts = dict((f, v) for f, v, *_ in findings(stats))
     assert verdicts["sparse TD-MPC (a) fails"] == "reproduced"
     assert verdicts["BC pre-training (b) is marginal"] == "reproduced"
     assert verdicts["balanced sampling (d) is critical"] == "reproduced"
