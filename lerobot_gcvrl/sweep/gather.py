@@ -290,10 +290,9 @@ def dense_evidence(stats: dict[tuple[str, str], CellStats], cells: list[tuple[st
 
 def findings(stats: dict[tuple[str, str], CellStats]) -> list[tuple[str, str, str, list[tuple[str, str]]]]:
     """The paper's five findings with our verdict: (finding, verdict, evidence, the (task, config) cells compared).
-    Verdicts use final success (mean
-    over >= 2 finished seeds). With 2-4 seeds a t-interval is too wide to separate anything (t = 12.7 for 2), so a
-    difference counts when the means differ by >= 20 points and every seed of one is above every seed of the
-    other."""
+    Verdicts use final success (mean over >= 2 finished seeds). With 2-4 seeds a t-interval is too wide to separate
+    anything (t = 12.7 for 2), so a difference counts when the means differ by >= 20 points and every seed of one is
+    above every seed of the other."""
     def get(task, config):
         s = stats.get((task, config))
         return s if s is not None and s.n >= 2 else None
