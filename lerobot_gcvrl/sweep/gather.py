@@ -315,6 +315,8 @@ def findings(stats: dict[tuple[str, str], CellStats]) -> list[tuple[str, str, st
     pairs = [(b, a_) for b, a_ in pairs if b and a_]
     verdict = ("not yet measurable" if not pairs else
                "reproduced" if all(abs(b.final[0] - a_.final[0]) < 15 for b, a_ in pairs) else "not reproduced")
+    if verdict == "reproduced" and all(max(b.finals + a_.finals) == 0 for b, a_ in pairs):
+        verdict += " at the floor (every seed of both at 0 %)"
     out.append(("BC pre-training (b) is marginal", verdict,
                 "; ".join(f"{ev(t, 'b_bc')} vs {ev(t, 'a_sparse')}" for t in TASKS),
                 [(t, c) for t in TASKS for c in ("b_bc", "a_sparse")]))
