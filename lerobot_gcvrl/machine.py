@@ -1,4 +1,5 @@
-"""The machine a run is on: CPU model, for run summaries and for time estimates that only hold on the same CPU."""
+"""The machine a run is on: CPU model and vector ISA, for run summaries and for time estimates that only hold on the
+same kind of CPU."""
 
 from __future__ import annotations
 
@@ -16,3 +17,13 @@ def cpu_model() -> str:
     except OSError:
         pass
     return platform.processor() or platform.machine()
+
+
+def same_cpu(machine: dict | None) -> bool:
+    """Whether a run summary's "machine" was this kind of CPU. The model name alone does not tell: VMs report
+    "AMD EPYC" both for AVX2 parts and for AVX-512 ones that run the same config about 1.8x faster."""
+    import torch  # here: the sweep CLI needs torch for this only, and only when it estimates
+
+    machine = machine or {}
+    return (machine.get("cpu") == cpu_model()
+            and machine.get("torch_cpu_capability") == torch.backends.cpu.get_cpu_capability())

@@ -19,7 +19,7 @@ from dataclasses import dataclass
 from pathlib import Path
 
 from lerobot_gcvrl.envs.task_table import TASK_TABLE
-from lerobot_gcvrl.machine import cpu_model
+from lerobot_gcvrl.machine import same_cpu
 
 TASKS = tuple(TASK_TABLE)  # door, hammer, pen
 CONFIGS = ("a_sparse", "b_bc", "c_vip", "d_balanced", "e_vip_only")
@@ -255,15 +255,16 @@ def recent_rate(run_dir: Path, rows: int = 20) -> float | None:
 
 def finished_rate(cell: Cell, root: Path, results: Path | None = None) -> float | None:
     """Mean agent steps/s of finished runs of the same task and configuration (this root's summaries, then the
-    gathered results' state files of runs on this CPU model): the estimate for a cell that has not run yet. Rates
-    measured on another CPU do not count (the same config ran 2.8x slower on an AVX2 EPYC than on an AMX Xeon)."""
+    gathered results' state files of runs on this kind of CPU): the estimate for a cell that has not run yet. Rates
+    measured on another CPU do not count (the same config ran 2.8x slower on an AVX2 EPYC than on an AMX Xeon, and
+    about 1.8x slower than on an AVX-512 EPYC of the same model name)."""
     rates = []
     for summary in (Path(root) / "runs" / cell.task / cell.config).glob("seed_*/summary.json"):
         rates.append(json.loads(summary.read_text()).get("agent_steps_per_s"))
     if results is not None:
         for info in (Path(results) / cell.task / cell.config).glob("seed_*.json"):
             info = json.loads(info.read_text())
-            if (info.get("machine") or {}).get("cpu") == cpu_model():
+            if same_cpu(info.get("machine")):
                 rates.append(info.get("agent_steps_per_s"))
     rates = [float(r) for r in rates if r]
     return sum(rates) / len(rates) if rates else None

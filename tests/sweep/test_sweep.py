@@ -14,6 +14,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+import torch
 
 from lerobot_gcvrl.machine import cpu_model
 from lerobot_gcvrl.scripts.sweep import main as sweep_main
@@ -386,12 +387,16 @@ def test_deadline_starts_only_cells_that_can_finish(tmp_path, capsys):
     (results / "hammer" / "a_sparse").mkdir(parents=True)
     (results / "hammer" / "a_sparse" / "seed_1.json").write_text(json.dumps(
         {"status": "done", "checkpoint_step": 20000, "target_steps": 20000, "agent_steps_per_s": 2.0,
-         "machine": {"cpu": cpu_model()}}))
+         "machine": {"cpu": cpu_model(), "torch_cpu_capability": torch.backends.cpu.get_cpu_capability()}}))
     (results / "hammer" / "a_sparse" / "seed_1.csv").write_text("step,success_rate\n20000,0.0\n")
     (results / "hammer" / "a_sparse" / "seed_2.json").write_text(json.dumps(  # another CPU's rate: not counted
         {"status": "done", "checkpoint_step": 20000, "target_steps": 20000, "agent_steps_per_s": 20.0,
          "machine": {"cpu": "some other CPU"}}))
     (results / "hammer" / "a_sparse" / "seed_2.csv").write_text("step,success_rate\n20000,0.0\n")
+    (results / "hammer" / "a_sparse" / "seed_3.json").write_text(json.dumps(  # same model name, other ISA: neither
+        {"status": "done", "checkpoint_step": 20000, "target_steps": 20000, "agent_steps_per_s": 20.0,
+         "machine": {"cpu": cpu_model(), "torch_cpu_capability": "some other ISA"}}))
+    (results / "hammer" / "a_sparse" / "seed_3.csv").write_text("step,success_rate\n20000,0.0\n")
     args = ["--root", str(root), "--tasks", "hammer", "--configs", "a_sparse", "--seeds", "7", "8",
             "--results", str(results), "--nice", "0"]
     assert sweep_main(["run", *args, "--dry-run"]) == 0
