@@ -27,3 +27,16 @@ def same_cpu(machine: dict | None) -> bool:
     machine = machine or {}
     return (machine.get("cpu") == cpu_model()
             and machine.get("torch_cpu_capability") == torch.backends.cpu.get_cpu_capability())
+
+
+@functools.cache
+def has_amx() -> bool:
+    """Whether the CPU has AMX tiles. torch's CPU capability reads "AVX512" both on AMX Xeons and on AVX-512 EPYCs,
+    whose bf16 kernels (oneDNN's AMX vs AVX512-BF16 paths) round differently."""
+    try:
+        for line in Path("/proc/cpuinfo").read_text().splitlines():
+            if line.startswith("flags"):
+                return "amx_tile" in line.split(":", 1)[1].split()
+    except OSError:
+        pass
+    return False

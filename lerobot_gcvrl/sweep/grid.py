@@ -271,9 +271,15 @@ def finished_rate(cell: Cell, root: Path, results: Path | None = None) -> float 
 
 
 def machine_rate(root: Path) -> float | None:
-    """Mean recent agent steps/s of every run under this root: what this machine does now, for a cell none of whose
-    siblings has run here."""
-    rates = [r for d in sorted((Path(root) / "runs").glob("*/*/seed_*")) if (r := recent_rate(d))]
+    """Mean agent steps/s of every run under this root: what this machine does now, for a cell none of whose
+    siblings has run here. A finished run counts with its whole-run rate (BC, evals and start-up included: a new cell
+    pays them too; its last episodes alone ran ~1.4x faster than that on door), a running one with its recent rate."""
+    rates = []
+    for d in sorted((Path(root) / "runs").glob("*/*/seed_*")):
+        summary = d / "summary.json"
+        rate = json.loads(summary.read_text()).get("agent_steps_per_s") if summary.is_file() else recent_rate(d)
+        if rate:
+            rates.append(float(rate))
     return sum(rates) / len(rates) if rates else None
 
 

@@ -43,7 +43,9 @@ def _state(out: Path) -> dict:
 def _machine() -> dict:
     import torch
 
-    return {"cpu_capability": torch.backends.cpu.get_cpu_capability()}
+    from lerobot_gcvrl.machine import has_amx
+
+    return {"cpu_capability": torch.backends.cpu.get_cpu_capability(), "amx": has_amx()}
 
 
 def _assert_same(got, want, where: str, rel: float = 1e-5, abs_: float = 1e-6) -> None:

@@ -7,6 +7,7 @@ from pathlib import Path
 
 import numpy as np
 
+from lerobot_gcvrl.machine import has_amx
 from lerobot_gcvrl.policies.gcvrl_tdmpc.precision import bf16_runs_natively
 from tests.policies.reference_losses import first_losses
 
@@ -19,10 +20,11 @@ def test_first_100_update_losses_match_the_reference():
     for key in ("total", "consistency", "reward", "value"):
         a = np.array([r[key] for r in ref])
         b = np.array([r[key] for r in ours])
-        # bf16 matmuls: ~3 significant digits per op; 100 Adam steps on the same batches stay within 2 % (measured 0.2 %).
-        # Without native bf16 the policy runs fp32 (precision.py) against this bf16 reference: bf16's own rounding
-        # then shows in full (max 2.7 % measured on an AVX2-only AMD EPYC, 2026-12-17).
-        rtol = 0.02 if bf16_runs_natively("cpu") else 0.05
+        # bf16 matmuls: ~3 significant digits per op; 100 Adam steps on the same batches stay within 2 % on the
+        # reference's kind of CPU (AMX; measured 0.2 %). Other bf16 kernels round differently (max 3.2 % on an
+        # AVX512-BF16 AMD EPYC, 2026-12-20), and without native bf16 the policy runs fp32 (precision.py) against this
+        # bf16 reference, so bf16's own rounding shows in full (max 2.7 % on an AVX2-only AMD EPYC, 2026-12-17).
+        rtol = 0.02 if bf16_runs_natively("cpu") and has_amx() else 0.05
         np.testing.assert_allclose(b, a, rtol=rtol, atol=1e-3, err_msg=key)
     # and learning happens in both (a frozen model would match a frozen reference too)
     for losses in (ref, ours):

@@ -415,6 +415,13 @@ def test_deadline_starts_only_cells_that_can_finish(tmp_path, capsys):
     (results / "hammer" / "a_sparse" / "seed_1.json").unlink()
     assert sweep_main(["run", *args, "--dry-run"]) == 0
     assert "[hammer/a_sparse/seed_8 new (~67 min to finish)]" in capsys.readouterr().out
+    # A finished run of another configuration counts with its whole-run rate (2.5 /s), not its last episodes' (5 /s).
+    finished = Cell("hammer", "b_bc", 1).run_dir(root)
+    finished.mkdir(parents=True)
+    (finished / "train_log.csv").write_text("\n".join(rows) + "\n")
+    (finished / "summary.json").write_text(json.dumps({"agent_steps": 20000, "agent_steps_per_s": 2.5}))
+    assert sweep_main(["run", *args, "--dry-run"]) == 0
+    assert "[hammer/a_sparse/seed_8 new (~89 min to finish)]" in capsys.readouterr().out  # 20000 steps at 3.75 /s
 
 
 def test_gather_marks_unfinished_runs_of_a_lost_machine(tmp_path, capsys):
