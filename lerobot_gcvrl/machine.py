@@ -21,7 +21,7 @@ def cpu_model() -> str:
 
 def same_cpu(machine: dict | None) -> bool:
     """Whether a run summary's "machine" was this kind of CPU. The model name alone does not tell: VMs report
-    "AMD EPYC" both for AVX2 parts and for AVX-512 ones that run the same config about 1.8x faster."""
+    "AMD EPYC" both for AVX2 parts and for AVX-512 ones that run the same config about 1.5x faster."""
     import torch  # here: the sweep CLI needs torch for this only, and only when it estimates
 
     machine = machine or {}

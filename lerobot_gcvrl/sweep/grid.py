@@ -257,7 +257,7 @@ def finished_rate(cell: Cell, root: Path, results: Path | None = None) -> float 
     """Mean agent steps/s of finished runs of the same task and configuration (this root's summaries, then the
     gathered results' state files of runs on this kind of CPU): the estimate for a cell that has not run yet. Rates
     measured on another CPU do not count (the same config ran 2.8x slower on an AVX2 EPYC than on an AMX Xeon, and
-    about 1.8x slower than on an AVX-512 EPYC of the same model name)."""
+    about 1.5x slower than on an AVX-512 EPYC of the same model name)."""
     rates = []
     for summary in (Path(root) / "runs" / cell.task / cell.config).glob("seed_*/summary.json"):
         rates.append(json.loads(summary.read_text()).get("agent_steps_per_s"))
