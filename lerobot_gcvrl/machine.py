@@ -8,16 +8,20 @@ import platform
 from pathlib import Path
 
 
-@functools.cache
-def cpu_model() -> str:
+def _cpuinfo(field: str) -> str | None:
+    """The first /proc/cpuinfo line of this field, after its colon (None where there is no such file or line)."""
     try:
         for line in Path("/proc/cpuinfo").read_text().splitlines():
-            if line.startswith("model name"):
+            if line.startswith(field):
                 return line.split(":", 1)[1].strip()
     except OSError:
         pass
-    return platform.processor() or platform.machine()
+    return None
 
+
+@functools.cache
+def cpu_model() -> str:
+    return _cpuinfo("model name") or platform.processor() or platform.machine()
 
 def same_cpu(machine: dict | None) -> bool:
     """Whether a run summary's "machine" was this kind of CPU. The model name alone does not tell: VMs report
@@ -33,10 +37,4 @@ def same_cpu(machine: dict | None) -> bool:
 def has_amx() -> bool:
     """Whether the CPU has AMX tiles. torch's CPU capability reads "AVX512" both on AMX Xeons and on AVX-512 EPYCs,
     whose bf16 kernels (oneDNN's AMX vs AVX512-BF16 paths) round differently."""
-    try:
-        for line in Path("/proc/cpuinfo").read_text().splitlines():
-            if line.startswith("flags"):
-                return "amx_tile" in line.split(":", 1)[1].split()
-    except OSError:
-        pass
-    return False
+    return "amx_tile" in (_cpuinfo("flags") or "").split()

@@ -20,6 +20,7 @@ from pathlib import Path
 
 import pytest
 
+from lerobot_gcvrl.machine import has_amx
 from tests.online.conftest import EPISODE_LENGTH
 from tests.online.test_train_loop import cli_args, run_cli
 
@@ -42,8 +43,6 @@ def _state(out: Path) -> dict:
 
 def _machine() -> dict:
     import torch
-
-    from lerobot_gcvrl.machine import has_amx
 
     return {"cpu_capability": torch.backends.cpu.get_cpu_capability(), "amx": has_amx()}
 
