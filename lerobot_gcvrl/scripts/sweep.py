@@ -11,7 +11,8 @@
 
 Rerunning the same `run` command is safe: finished cells are skipped, running ones left alone, interrupted ones
 resume from their last checkpoint (buffer included), before any new cell starts; new cells start in the order of
---tasks x --configs x --seeds. Runs live under --root (default ~/lerobot_gcvrl_sweeps/<name>,
+--tasks x --configs x --seeds; --max-parallel also counts cells that another `run` on the same root runs on this
+host. Runs live under --root (default ~/lerobot_gcvrl_sweeps/<name>,
 or $LEROBOT_GCVRL_SWEEP_ROOT), outside the checkout.
 """
 
@@ -177,7 +178,7 @@ def cmd_run(args) -> int:
             return f"needs ~{eta / 60:.0f} min, {max(left, 0) / 60:.0f} min left before the deadline"
         return None
 
-    results = run_local(jobs, executor, args.max_parallel, on_finish=on_finish, skip_reason=skip_reason)
+    results = run_local(jobs, executor, args.max_parallel, on_finish=on_finish, skip_reason=skip_reason, root=root)
     print("\n".join(results))
     return int(any(r.startswith("FAILED") for r in results))
 

@@ -140,6 +140,18 @@ def running_marker(run_dir: Path) -> dict | None:
     return marker
 
 
+def cells_running_here(root: Path) -> set[Path]:
+    """Run folders under `root` that a live job on this host runs now, whichever sweep command started it: what a
+    second `run` on the same root must count against --max-parallel, since those jobs hold this machine's cores."""
+    running = set()
+    for path in (Path(root) / "runs").glob(f"*/*/.seed_*{MARKER}"):
+        run_dir = path.with_name(path.name.removeprefix(".").removesuffix(MARKER))
+        marker = running_marker(run_dir)
+        if marker is not None and marker.get("host") == socket.gethostname():
+            running.add(run_dir)
+    return running
+
+
 def write_marker(run_dir: Path, **extra) -> Path:
     path = marker_path(run_dir)
     path.parent.mkdir(parents=True, exist_ok=True)

@@ -17,9 +17,9 @@ from pathlib import Path
 
 import submitit
 
-from lerobot_gcvrl.sweep.grid import (CONFIG_DIR, REPO_ROOT, Cell, cell_state, clear_marker, last_checkpoint, running_marker,
-                                      train_command, uses_vip, vip_command, vip_dir, vip_ready,
-                                      write_marker)
+from lerobot_gcvrl.sweep.grid import (CONFIG_DIR, REPO_ROOT, Cell, cell_state, cells_running_here, clear_marker,
+                                      last_checkpoint, running_marker, train_command, uses_vip, vip_command, vip_dir,
+                                      vip_ready, write_marker)
 
 log = logging.getLogger(__name__)
 # One intra-op thread per job: jobs run one per core (MoDem's CPU setting, and measured fastest on 2 cores).
@@ -166,15 +166,23 @@ def make_executor(cluster: str, folder: Path, slurm: SlurmOptions | None = None,
 
 
 def run_local(jobs: list, executor, max_parallel: int, poll_s: float = 5.0, on_finish=None,
-              skip_reason=None) -> list[str]:
+              skip_reason=None, root: Path | None = None) -> list[str]:
     """Submit `jobs` through submitit's local executor keeping at most max_parallel alive; VIP jobs come first and
-    a TrainJob waits until its task's VIP weights exist. `skip_reason(job)` (optional), asked when a TrainJob is about
-    to start, returns why it should not start (e.g. it cannot finish before a deadline) or None. Returns one line
-    per job."""
+    a TrainJob waits until its task's VIP weights exist. With `root`, cells that another sweep command runs on this
+    host under that root count against max_parallel too (jobs wait for them to end rather than share the cores).
+    `skip_reason(job)` (optional), asked when a TrainJob is about to start, returns why it should not start (e.g. it
+    cannot finish before a deadline) or None. Returns one line per job."""
     pending, active, results = list(jobs), [], []
+    told_waiting = False
     while pending or active:
+        ours = {item.cell.run_dir(item.root) for item, _ in active if isinstance(item, TrainJob)}
+        elsewhere = len(cells_running_here(root) - ours) if root is not None else 0
+        if elsewhere and pending and len(active) + elsewhere >= max_parallel and not told_waiting:
+            print(f"{elsewhere} cell(s) already running under {root} from another sweep command: waiting for them "
+                  f"(--max-parallel {max_parallel} counts them)", flush=True)
+            told_waiting = True
         for item in list(pending):
-            if len(active) >= max_parallel:
+            if len(active) + elsewhere >= max_parallel:
                 break
             reason = skip_reason(item) if skip_reason is not None and isinstance(item, TrainJob) else None
             if reason:
@@ -189,7 +197,7 @@ def run_local(jobs: list, executor, max_parallel: int, poll_s: float = 5.0, on_f
                 continue
             pending.remove(item)
             active.append((item, executor.submit(item)))
-        time.sleep(poll_s if active else 0)
+        time.sleep(poll_s if active or pending else 0)
         for pair in list(active):
             item, job = pair
             if job.done():

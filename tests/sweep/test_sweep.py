@@ -478,3 +478,52 @@ def test_status_shows_where_a_running_job_is_now(tmp_path, capsys):
                        "--results", "none"]) == 0
     line = next(ln for ln in capsys.readouterr().out.splitlines() if ln.startswith("door/c_vip/seed_1"))
     assert line.split()[1:4] == ["running", "6000/20000", "–"] and line.split()[-1] == "7700"
+
+
+def test_cells_run_by_another_sweep_command_count_against_max_parallel(tmp_path, capsys):
+    """A second `run` on the same root while the first one's cells run (e.g. a follow-up queued behind it) waits for
+    them instead of starting more jobs than --max-parallel cores; it starts as soon as they end."""
+    import threading
+
+    from lerobot_gcvrl.sweep.grid import cells_running_here, clear_marker
+    from lerobot_gcvrl.sweep.jobs import run_local
+
+    root = tmp_path / "sweep"
+    other = Cell("door", "a_sparse", 1).run_dir(root)
+    write_marker(other)  # this process stands in for the other command's job
+    assert cells_running_here(root) == {other}
+
+    class Done:
+        def done(self):
+            return True
+
+        def result(self):
+            return "ok"
+
+    class Executor:  # stands in for submitit's local executor: records when each job was submitted
+        submitted: list[float] = []
+
+        def submit(self, item):
+            self.submitted.append(time.monotonic())
+            return Done()
+
+    ex = Executor()
+    job = TrainJob(Cell("door", "b_bc", 1), root)
+    freed_at = []
+
+    def other_job_ends():
+        time.sleep(1.0)
+        freed_at.append(time.monotonic())
+        clear_marker(other)
+
+    threading.Thread(target=other_job_ends).start()
+    assert run_local([job], ex, max_parallel=1, poll_s=0.1, root=root) == ["ok"]
+    assert len(ex.submitted) == 1 and ex.submitted[0] >= freed_at[0]
+    assert "1 cell(s) already running under" in capsys.readouterr().out
+    # With a free core beside the other job, it starts at once; without `root`, nothing else is counted.
+    write_marker(other)
+    ex.submitted.clear()
+    start = time.monotonic()
+    assert run_local([job], ex, max_parallel=2, poll_s=0.1, root=root) == ["ok"]
+    assert ex.submitted[0] - start < 0.5
+    assert run_local([job], ex, max_parallel=1, poll_s=0.1) == ["ok"]
