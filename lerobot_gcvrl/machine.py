@@ -23,6 +23,7 @@ def _cpuinfo(field: str) -> str | None:
 def cpu_model() -> str:
     return _cpuinfo("model name") or platform.processor() or platform.machine()
 
+
 def same_cpu(machine: dict | None) -> bool:
     """Whether a run summary's "machine" was this kind of CPU. The model name alone does not tell: VMs report
     "AMD EPYC" both for AVX2 parts and for AVX-512 ones that run the same config about 1.5x faster."""
