@@ -92,6 +92,7 @@ class Curve:
     n_episodes: int = 10  # per eval
     seed: int | None = None
     dense: list[float] | None = None  # mean dense return per eval (None: not logged)
+    bc_success: float | None = None  # %, the eval of the BC-pre-trained policy before the online phase (None: no BC)
 
 
 def load_results(out: Path) -> dict[tuple[str, str], list[Curve]]:
@@ -105,9 +106,11 @@ def load_results(out: Path) -> dict[tuple[str, str], list[Curve]]:
         info = json.loads(info_path.read_text()) if info_path.is_file() else {}
         n_eps = int(float(rows[0].get("n_episodes") or 10)) if rows else 10
         has_dense = bool(rows) and all(r.get("avg_dense_return") not in (None, "") for r in rows)
+        bc = info.get("bc_success")
         curve = Curve([int(r["step"]) for r in rows], [100 * float(r["success_rate"]) for r in rows],
                       info.get("status") == "done", n_eps, int(csv_path.stem.removeprefix("seed_")),
-                      [float(r["avg_dense_return"]) for r in rows] if has_dense else None)
+                      [float(r["avg_dense_return"]) for r in rows] if has_dense else None,
+                      None if bc is None else 100 * float(bc))
         res.setdefault((task, config), []).append(curve)
     return res
 
@@ -152,6 +155,7 @@ class CellStats:
     auc: tuple[float, float]
     finals: list[float]  # per seed
     dense_final: tuple[float, float] | None = None  # dense return at the end (None: not logged by every seed)
+    bc: tuple[float, float] | None = None  # success after BC, before the online phase (None: not every seed has BC)
 
 
 def cell_stats(curves: list[Curve], budget: int) -> CellStats | None:
@@ -162,8 +166,9 @@ def cell_stats(curves: list[Curve], budget: int) -> CellStats | None:
     finals = [window_mean(c, budget, width) for c in done]
     dense = (mean_ci([window_mean(c, budget, width, c.dense) for c in done])
              if all(c.dense is not None for c in done) else None)
+    bc = mean_ci([c.bc_success for c in done]) if all(c.bc_success is not None for c in done) else None
     return CellStats(len(done), mean_ci(finals), mean_ci([window_mean(c, budget // 2, width) for c in done]),
-                     mean_ci([auc(c, budget) for c in done]), finals, dense)
+                     mean_ci([auc(c, budget) for c in done]), finals, dense, bc)
 
 
 def chi2_sf(x: float, dof: int) -> float:
@@ -343,8 +348,9 @@ def write_table(results: dict[tuple[str, str], list[Curve]], budgets: dict[str, 
                 header: str = "") -> Path:
     stats = {k: s for k, v in results.items() if (s := cell_stats(v, budgets[k[0]])) is not None}
     lines = [header, "",
-             "| task | configuration | finished seeds (unfinished: running or lost) | success at end (%) "
-             "| at half budget (%) | AUC (mean success, %) | dense return at end |", "|---|---|---|---|---|---|---|"]
+             "| task | configuration | finished seeds (unfinished: running or lost) | after BC, step 0 (%) "
+             "| success at end (%) | at half budget (%) | AUC (mean success, %) | dense return at end |",
+             "|---|---|---|---|---|---|---|---|"]
     for task in TASKS:
         for config in ALL_CONFIGS:
             curves = results.get((task, config), [])
@@ -353,17 +359,20 @@ def write_table(results: dict[tuple[str, str], list[Curve]], budgets: dict[str, 
             s = stats.get((task, config))
             running = sum(not c.finished for c in curves)
             if s is None:
-                lines.append(f"| {task} | {LABELS[config]} | 0 ({running}) | – | – | – | – |")
+                lines.append(f"| {task} | {LABELS[config]} | 0 ({running}) | – | – | – | – | – |")
             else:
                 dense = "–" if s.dense_final is None else _fmt(s.dense_final)
-                lines.append(f"| {task} | {LABELS[config]} | {s.n} ({running}) | {_fmt(s.final)} | {_fmt(s.half)} "
-                             f"| {_fmt(s.auc)} | {dense} |")
+                bc = "–" if s.bc is None else _fmt(s.bc)
+                lines.append(f"| {task} | {LABELS[config]} | {s.n} ({running}) | {bc} | {_fmt(s.final)} "
+                             f"| {_fmt(s.half)} | {_fmt(s.auc)} | {dense} |")
     lines += ["", "Mean ± Student-t 95 % half-width over finished seeds; budget per task: "
               + ", ".join(f"{t} {b // 1000}K" for t, b in budgets.items()) + " agent steps. 'At end' and 'at half "
               f"budget' are each seed's mean over the evals in the last {100 // WINDOW_FRACTION} % of the budget "
               "before the mark (at 20K: the evals at 18K, 19K and 20K), not one 10-episode eval. 'Dense return' is the "
               "simulator's shaped reward summed over an eval episode, logged for measurement only: (a)-(e) never "
-              "train on it (the ceiling row does); it shows progress where success is still 0.", "",
+              "train on it (the ceiling row does); it shows progress where success is still 0. 'After BC' is the "
+              "eval of the BC-pre-trained policy before the online phase starts (– for (a), which starts from "
+              "scratch): online training helps where 'at end' is above it.", "",
               "| paper's finding | ours | evidence (final success) | dense return at end (measured only) |",
               "|---|---|---|---|"]
     lines += [f"| {f} | {v} | {e} | {dense_evidence(stats, cells)} |" for f, v, e, cells in findings(stats)]

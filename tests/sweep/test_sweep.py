@@ -82,7 +82,7 @@ def test_ceiling_diagnostic_cells_run_without_vip(tmp_path, capsys):
     (d / "seed_1.csv").write_text("step,success_rate\n1000,0.2\n2000,0.4\n")
     (d / "seed_1.json").write_text(json.dumps({"status": "done"}))
     table = write_table(load_results(tmp_path / "gathered"), {"door": 2000}, tmp_path / "README.md").read_text()
-    assert "| door | ceiling: (d) with the simulator's dense reward for VIP | 1 (0) | 40 " in table
+    assert "| door | ceiling: (d) with the simulator's dense reward for VIP | 1 (0) | – | 40 " in table
 
 
 def test_grid_rejects_unknown_names():
@@ -222,16 +222,17 @@ def test_statistics_of_the_figure_and_table(tmp_path):
     results = load_results(tmp_path)
     assert plot_fig3(results, tmp_path / "fig3.png").stat().st_size > 5000
     table = write_table(results, {"door": 4000}, tmp_path / "README.md").read_text()
-    assert "| door | (a) sparse TD-MPC | 2 (0) | 50 ± " in table
+    assert "| door | (a) sparse TD-MPC | 2 (0) | – | 50 ± " in table  # no BC eval: (a) starts from scratch
     assert "| door | (d) + balanced sampling | 0 (1) | – |" in table
     assert "stability.md" not in table  # linked only where the checkpoint re-evals exist
     (tmp_path / "stability.md").write_text("# re-evals\n")
     assert "[stability.md](stability.md)" in write_table(results, {"door": 4000}, tmp_path / "README.md").read_text()
 
 
-def test_dense_return_is_drawn_and_tabled_where_the_eval_logs_have_it(tmp_path):
+def test_dense_return_and_bc_start_are_tabled_where_the_logs_have_them(tmp_path):
     """The eval log's avg_dense_return (the simulator's shaped reward, measured only) gets the figure's second row and
-    the table's last column, pooled over the evals at the end like success; logs without it keep a '–'."""
+    the table's last column, pooled over the evals at the end like success; logs without it keep a '–'. So does the
+    'after BC' column for runs whose state file has no BC eval."""
     for cfg, dense in {"a_sparse": [-40, -38, -36], "e_vip_only": [-40, -10, -5]}.items():
         d = tmp_path / "door" / cfg
         d.mkdir(parents=True)
@@ -241,7 +242,7 @@ def test_dense_return_is_drawn_and_tabled_where_the_eval_logs_have_it(tmp_path):
         (d / "seed_1.json").write_text(json.dumps({"status": "done"}))
     (tmp_path / "door" / "b_bc").mkdir()
     (tmp_path / "door" / "b_bc" / "seed_1.csv").write_text("step,success_rate\n1000,0.0\n2000,0.1\n3000,0.0\n")
-    (tmp_path / "door" / "b_bc" / "seed_1.json").write_text(json.dumps({"status": "done"}))
+    (tmp_path / "door" / "b_bc" / "seed_1.json").write_text(json.dumps({"status": "done", "bc_success": 0.2}))
     results = load_results(tmp_path)
     assert results[("door", "e_vip_only")][0].dense == [-40, -10, -5]
     assert results[("door", "b_bc")][0].dense is None
@@ -250,8 +251,9 @@ def test_dense_return_is_drawn_and_tabled_where_the_eval_logs_have_it(tmp_path):
     s = cell_stats(results[("door", "e_vip_only")] + results[("door", "a_sparse")], budget=3000)
     assert s.dense_final[0] == pytest.approx(-20.5)  # mean of the two seeds' -5 and -36
     table = write_table(results, {"door": 3000}, tmp_path / "README.md").read_text()
-    assert "| door | (e) (d) without sparse reward | 1 (0) | 0 | 0 | 0 | -5 |" in table
-    assert "| door | (b) + BC pre-training | 1 (0) | 0 | 0 | 3 | – |" in table
+    assert "| door | (e) (d) without sparse reward | 1 (0) | – | 0 | 0 | 0 | -5 |" in table
+    # The BC policy's eval before the online phase (20 %) beside where online training took it (0 % at the end).
+    assert "| door | (b) + BC pre-training | 1 (0) | 20 | 0 | 0 | 3 | – |" in table
     e_row = next(ln for ln in table.splitlines() if ln.startswith("| VIP-only (e)"))
     assert e_row.endswith("| door e 0 % (n=1) | door e -5 (n=1) |")  # beside the success evidence, not its verdict
     a_row = next(ln for ln in table.splitlines() if ln.startswith("| sparse TD-MPC (a) fails"))
