@@ -11,10 +11,12 @@ what is finished, what can resume and what must start.
 from __future__ import annotations
 
 import csv
+import fcntl
 import json
 import os
 import socket
 import sys
+from contextlib import contextmanager
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -150,6 +152,21 @@ def cells_running_here(root: Path) -> set[Path]:
         if marker is not None and marker.get("host") == socket.gethostname():
             running.add(run_dir)
     return running
+
+
+@contextmanager
+def launch_lock(root: Path):
+    """Held by a sweep command while it counts the cells running on this host and starts its next ones, until they
+    have written their markers: two commands on one root would otherwise both see the same free core in the seconds
+    between a job's submission and its marker."""
+    path = Path(root) / ".launch.lock"
+    path.parent.mkdir(parents=True, exist_ok=True)
+    with open(path, "a") as f:
+        fcntl.flock(f, fcntl.LOCK_EX)
+        try:
+            yield
+        finally:
+            fcntl.flock(f, fcntl.LOCK_UN)
 
 
 def write_marker(run_dir: Path, **extra) -> Path:

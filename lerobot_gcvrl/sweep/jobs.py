@@ -12,14 +12,15 @@ import os
 import shutil
 import subprocess
 import time
+from contextlib import nullcontext
 from dataclasses import dataclass, field
 from pathlib import Path
 
 import submitit
 
 from lerobot_gcvrl.sweep.grid import (CONFIG_DIR, REPO_ROOT, Cell, cell_state, cells_running_here, clear_marker,
-                                      last_checkpoint, running_marker, train_command, uses_vip, vip_command, vip_dir,
-                                      vip_ready, write_marker)
+                                      last_checkpoint, launch_lock, running_marker, train_command, uses_vip,
+                                      vip_command, vip_dir, vip_ready, write_marker)
 
 log = logging.getLogger(__name__)
 # One intra-op thread per job: jobs run one per core (MoDem's CPU setting, and measured fastest on 2 cores).
@@ -175,28 +176,33 @@ def run_local(jobs: list, executor, max_parallel: int, poll_s: float = 5.0, on_f
     pending, active, results = list(jobs), [], []
     told_waiting = False
     while pending or active:
-        ours = {item.cell.run_dir(item.root) for item, _ in active if isinstance(item, TrainJob)}
-        elsewhere = len(cells_running_here(root) - ours) if root is not None else 0
-        if elsewhere and pending and len(active) + elsewhere >= max_parallel and not told_waiting:
-            print(f"{elsewhere} cell(s) already running under {root} from another sweep command: waiting for them "
-                  f"(--max-parallel {max_parallel} counts them)", flush=True)
-            told_waiting = True
-        for item in list(pending):
-            if len(active) + elsewhere >= max_parallel:
-                break
-            reason = skip_reason(item) if skip_reason is not None and isinstance(item, TrainJob) else None
-            if reason:
-                pending.remove(item)
-                results.append(f"{item.cell.name}: skipped, {reason}")
-                continue
-            vip_busy = any(isinstance(j, VIPJob) for j, _ in active)
-            if isinstance(item, TrainJob) and item.cell_needs_vip_wait():
-                if not vip_busy and not any(isinstance(p, VIPJob) for p in pending):
+        with launch_lock(root) if root is not None and pending else nullcontext():
+            ours = {item.cell.run_dir(item.root) for item, _ in active if isinstance(item, TrainJob)}
+            elsewhere = len(cells_running_here(root) - ours) if root is not None else 0
+            if elsewhere and pending and len(active) + elsewhere >= max_parallel and not told_waiting:
+                print(f"{elsewhere} cell(s) already running under {root} from another sweep command: waiting for "
+                      f"them (--max-parallel {max_parallel} counts them)", flush=True)
+                told_waiting = True
+            started = []
+            for item in list(pending):
+                if len(active) + elsewhere >= max_parallel:
+                    break
+                reason = skip_reason(item) if skip_reason is not None and isinstance(item, TrainJob) else None
+                if reason:
                     pending.remove(item)
-                    results.append(f"{item.cell.name}: skipped, no VIP weights for {item.cell.task}")
-                continue
-            pending.remove(item)
-            active.append((item, executor.submit(item)))
+                    results.append(f"{item.cell.name}: skipped, {reason}")
+                    continue
+                vip_busy = any(isinstance(j, VIPJob) for j, _ in active)
+                if isinstance(item, TrainJob) and item.cell_needs_vip_wait():
+                    if not vip_busy and not any(isinstance(p, VIPJob) for p in pending):
+                        pending.remove(item)
+                        results.append(f"{item.cell.name}: skipped, no VIP weights for {item.cell.task}")
+                    continue
+                pending.remove(item)
+                active.append((item, executor.submit(item)))
+                started.append(active[-1])
+            if root is not None:
+                _wait_for_markers(started)
         time.sleep(poll_s if active or pending else 0)
         for pair in list(active):
             item, job = pair
@@ -211,6 +217,17 @@ def run_local(jobs: list, executor, max_parallel: int, poll_s: float = 5.0, on_f
                 if on_finish is not None:
                     on_finish(item)
     return results
+
+
+def _wait_for_markers(started: list, timeout_s: float = 120.0) -> None:
+    """Until each just-submitted cell's job has written its running marker (or ended, e.g. skipped as done), so that
+    another sweep command counting the cells running here sees it."""
+    deadline = time.monotonic() + timeout_s
+    for item, job in started:
+        if not isinstance(item, TrainJob):
+            continue
+        while running_marker(item.cell.run_dir(item.root)) is None and not job.done() and time.monotonic() < deadline:
+            time.sleep(0.1)
 
 
 def submit_slurm(jobs: list, executor) -> list:

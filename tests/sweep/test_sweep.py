@@ -529,3 +529,57 @@ def test_cells_run_by_another_sweep_command_count_against_max_parallel(tmp_path,
     assert run_local([job], ex, max_parallel=2, poll_s=0.1, root=root) == ["ok"]
     assert ex.submitted[0] - start < 0.5
     assert run_local([job], ex, max_parallel=1, poll_s=0.1) == ["ok"]
+
+
+def test_two_sweep_commands_starting_at_once_never_exceed_max_parallel(tmp_path):
+    """Two `run` commands on one root (e.g. seeds 1-2 and seeds 3-4, each with a cell to start): a new job writes its
+    marker only seconds after it is submitted (process start, imports), and in that gap the other command would
+    see a free core too. The launch lock holds each command's count-and-start until its jobs have written theirs."""
+    import threading
+
+    from lerobot_gcvrl.sweep.grid import clear_marker
+    from lerobot_gcvrl.sweep.jobs import run_local
+
+    root = tmp_path / "sweep"
+    live, peak, lock = [0], [0], threading.Lock()
+
+    class Job:  # a job process: starts up, writes its marker, runs, clears it
+        def __init__(self, item):
+            self.finished = False
+            threading.Thread(target=self.run, args=(item.cell.run_dir(item.root),)).start()
+
+        def run(self, run_dir):
+            with lock:
+                live[0] += 1
+                peak[0] = max(peak[0], live[0])
+            time.sleep(0.3)  # start-up before the marker exists
+            write_marker(run_dir)
+            time.sleep(0.5)
+            with lock:
+                live[0] -= 1
+            clear_marker(run_dir)
+            self.finished = True
+
+        def done(self):
+            return self.finished
+
+        def result(self):
+            return "ok"
+
+    class Executor:
+        def submit(self, item):
+            return Job(item)
+
+    out = {}
+
+    def command(name, seeds):
+        jobs = [TrainJob(Cell("door", "a_sparse", s), root) for s in seeds]
+        out[name] = run_local(jobs, Executor(), max_parallel=1, poll_s=0.05, root=root)
+
+    threads = [threading.Thread(target=command, args=(n, s)) for n, s in (("first", [1, 2]), ("second", [3, 4]))]
+    for t in threads:
+        t.start()
+    for t in threads:
+        t.join(timeout=30)
+    assert out == {"first": ["ok", "ok"], "second": ["ok", "ok"]}
+    assert peak[0] == 1
