@@ -227,7 +227,8 @@ def stability(curve: Curve, start: int) -> Stability | None:
 
 def _draw_cells(ax, task: str, results: dict[tuple[str, str], list[Curve]], metric: str) -> None:
     """One curve per configuration of `task` on `ax`: the mean of `metric` ("success" or "dense") over finished seeds
-    with a shaded 95 % CI; cells with only runs in progress dashed (mean over the steps all of them reached)."""
+    with a shaded 95 % CI; cells with only runs in progress dashed (mean over the steps all of them reached). Success
+    curves of BC-pre-trained cells start at step 0 with the BC policy's eval."""
     colors = dict(zip(ALL_CONFIGS, ["tab:gray", "tab:blue", "tab:orange", "tab:green", "tab:red", "black"]))
     for config in ALL_CONFIGS:  # the diagnostics only where they were run
         curves = [c for c in results.get((task, config), []) if getattr(c, metric) is not None]
@@ -235,10 +236,13 @@ def _draw_cells(ax, task: str, results: dict[tuple[str, str], list[Curve]], metr
         use, ls = (done, "-") if done else (curves, "--")
         if not use:
             continue
-        steps = sorted(set.intersection(*(set(c.steps) for c in use)))
+        points = [dict(zip(c.steps, getattr(c, metric))) for c in use]
+        if metric == "success" and all(c.bc_success is not None for c in use):
+            points = [{0: c.bc_success, **p} for c, p in zip(use, points)]  # where phase 1 (BC) left the policy
+        steps = sorted(set.intersection(*(set(p) for p in points)))
         if not steps:
             continue
-        vals = np.array([[dict(zip(c.steps, getattr(c, metric)))[s] for s in steps] for c in use])
+        vals = np.array([[p[s] for s in steps] for p in points])
         mean = vals.mean(0)
         label = f"{LABELS[config]} (n={len(use)}{'' if done else ', unfinished'})"
         ax.plot(steps, mean, ls=ls, color=colors[config], label=label)

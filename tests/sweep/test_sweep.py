@@ -229,7 +229,7 @@ def test_statistics_of_the_figure_and_table(tmp_path):
     assert "[stability.md](stability.md)" in write_table(results, {"door": 4000}, tmp_path / "README.md").read_text()
 
 
-def test_dense_return_and_bc_start_are_tabled_where_the_logs_have_them(tmp_path):
+def test_dense_return_and_bc_start_are_drawn_and_tabled_where_the_logs_have_them(tmp_path):
     """The eval log's avg_dense_return (the simulator's shaped reward, measured only) gets the figure's second row and
     the table's last column, pooled over the evals at the end like success; logs without it keep a '–'. So does the
     'after BC' column for runs whose state file has no BC eval."""
@@ -263,6 +263,15 @@ def test_dense_return_and_bc_start_are_tabled_where_the_logs_have_them(tmp_path)
     two_rows = plot_fig3(results, tmp_path / "fig3.png")
     w, h = Image.open(two_rows).size
     assert h > 0.45 * w  # 3 panels wide, 2 rows high (one row: ~0.25)
+    from lerobot_gcvrl.online.plots import pyplot
+    from lerobot_gcvrl.sweep.gather import _draw_cells
+
+    ax = pyplot().subplots()[1]
+    _draw_cells(ax, "door", results, "success")
+    lines = {ln.get_label().split(" (n=")[0]: ln for ln in ax.get_lines()}
+    assert list(lines["(b) + BC pre-training"].get_xdata()[:2]) == [0, 1000]  # from the BC eval on
+    assert lines["(b) + BC pre-training"].get_ydata()[0] == pytest.approx(20)
+    assert lines["(a) sparse TD-MPC"].get_xdata()[0] == 1000  # no BC phase: nothing at step 0
 
 
 def test_stability_tells_eval_noise_from_a_swinging_policy():
