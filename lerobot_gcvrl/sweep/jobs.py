@@ -176,47 +176,67 @@ def run_local(jobs: list, executor, max_parallel: int, poll_s: float = 5.0, on_f
     pending, active, results = list(jobs), [], []
     told_waiting = False
     while pending or active:
+        # The lock spans count-and-start so that two sweep commands on one root never both take the last core.
         with launch_lock(root) if root is not None and pending else nullcontext():
-            ours = {item.cell.run_dir(item.root) for item, _ in active if isinstance(item, TrainJob)}
-            elsewhere = len(cells_running_here(root) - ours) if root is not None else 0
-            if elsewhere and pending and len(active) + elsewhere >= max_parallel and not told_waiting:
+            free, elsewhere = _free_slots(active, max_parallel, root)
+            if elsewhere and pending and free <= 0 and not told_waiting:
                 print(f"{elsewhere} cell(s) already running under {root} from another sweep command: waiting for "
                       f"them (--max-parallel {max_parallel} counts them)", flush=True)
                 told_waiting = True
-            started = []
-            for item in list(pending):
-                if len(active) + elsewhere >= max_parallel:
-                    break
-                reason = skip_reason(item) if skip_reason is not None and isinstance(item, TrainJob) else None
-                if reason:
-                    pending.remove(item)
-                    results.append(f"{item.cell.name}: skipped, {reason}")
-                    continue
-                vip_busy = any(isinstance(j, VIPJob) for j, _ in active)
-                if isinstance(item, TrainJob) and item.cell_needs_vip_wait():
-                    if not vip_busy and not any(isinstance(p, VIPJob) for p in pending):
-                        pending.remove(item)
-                        results.append(f"{item.cell.name}: skipped, no VIP weights for {item.cell.task}")
-                    continue
-                pending.remove(item)
-                active.append((item, executor.submit(item)))
-                started.append(active[-1])
+            started = _start_what_fits(pending, active, results, executor, free, skip_reason)
             if root is not None:
                 _wait_for_markers(started)
         time.sleep(poll_s if active or pending else 0)
-        for pair in list(active):
-            item, job = pair
-            if job.done():
-                active.remove(pair)
-                try:
-                    results.append(job.result())
-                except Exception as e:  # one failed cell must not stop the others; it is reported
-                    lines = [ln for ln in str(e).splitlines() if "exited with" in ln] or str(e).splitlines()[-1:]
-                    name = item.cell.name if isinstance(item, TrainJob) else f"vip/{item.task}"
-                    results.append(f"FAILED {name}: {lines[0].strip()[:400]}")
-                if on_finish is not None:
-                    on_finish(item)
+        _collect_finished(active, results, on_finish)
     return results
+
+
+def _free_slots(active: list, max_parallel: int, root: Path | None) -> tuple[int, int]:
+    """(jobs that may start now, cells another sweep command runs under `root` on this host)."""
+    ours = {item.cell.run_dir(item.root) for item, _ in active if isinstance(item, TrainJob)}
+    elsewhere = len(cells_running_here(root) - ours) if root is not None else 0
+    return max_parallel - len(active) - elsewhere, elsewhere
+
+
+def _start_what_fits(pending: list, active: list, results: list, executor, free: int, skip_reason) -> list:
+    """Submit pending jobs in order into at most `free` slots; a TrainJob whose VIP weights are not there yet waits
+    while a VIP job is pending or running, and is skipped when none is. Returns the (job, handle) pairs started."""
+    started = []
+    for item in list(pending):
+        if len(started) >= free:
+            break
+        reason = skip_reason(item) if skip_reason is not None and isinstance(item, TrainJob) else None
+        if reason:
+            pending.remove(item)
+            results.append(f"{item.cell.name}: skipped, {reason}")
+            continue
+        if isinstance(item, TrainJob) and item.cell_needs_vip_wait():
+            vip_coming = any(isinstance(j, VIPJob) for j, _ in active) or any(isinstance(p, VIPJob) for p in pending)
+            if not vip_coming:
+                pending.remove(item)
+                results.append(f"{item.cell.name}: skipped, no VIP weights for {item.cell.task}")
+            continue
+        pending.remove(item)
+        active.append((item, executor.submit(item)))
+        started.append(active[-1])
+    return started
+
+
+def _collect_finished(active: list, results: list, on_finish) -> None:
+    """Move ended jobs out of `active`, one result line each; a failed cell is reported, never raised."""
+    for pair in list(active):
+        item, job = pair
+        if not job.done():
+            continue
+        active.remove(pair)
+        try:
+            results.append(job.result())
+        except Exception as e:  # one failed cell must not stop the others
+            lines = [ln for ln in str(e).splitlines() if "exited with" in ln] or str(e).splitlines()[-1:]
+            name = item.cell.name if isinstance(item, TrainJob) else f"vip/{item.task}"
+            results.append(f"FAILED {name}: {lines[0].strip()[:400]}")
+        if on_finish is not None:
+            on_finish(item)
 
 
 def _wait_for_markers(started: list, timeout_s: float = 120.0) -> None:
