@@ -8,6 +8,7 @@
     lerobot-gcvrl-sweep run ... --deadline-min 150  # start only cells estimated to finish within 150 min
     lerobot-gcvrl-sweep status                     # every cell: state, checkpoint step, last eval; work left
     lerobot-gcvrl-sweep gather --out results/fig3  # eval logs -> results/fig3/<task>/<config>/seed_<n>.csv, figure, table
+    lerobot-gcvrl-sweep floor --episodes 100       # what the zero action scores on the eval seeds: floor.json
 
 Rerunning the same `run` command is safe: finished cells are skipped, running ones left alone, interrupted ones
 resume from their last checkpoint (buffer included), before any new cell starts; new cells start in the order of
@@ -24,6 +25,7 @@ import sys
 import time
 from pathlib import Path
 
+from lerobot_gcvrl.sweep.floor import floor_on_eval_seeds, floor_overall, load_floor, measure_floor, write_floor
 from lerobot_gcvrl.sweep.gather import gather, load_results, plot_fig3, write_table
 from lerobot_gcvrl.sweep.grid import (ALL_CONFIGS, CONFIG_DIR, CONFIGS, DEFAULT_ROOT, REPO_ROOT, TASKS, Cell,
                                       cell_state, make_grid, seconds_to_finish, target_steps, uses_vip, vip_command,
@@ -86,6 +88,15 @@ def build_parser() -> argparse.ArgumentParser:
     g = sub.add_parser("gather", help="copy eval logs into --out, draw Fig. 3 and write its table")
     _grid_args(g)
     g.add_argument("--out", type=Path, default=Path("results/fig3"))
+    fl = sub.add_parser("floor", help="measure what the zero action scores on the runs' eval seeds (floor.json); "
+                                      "gather draws and tables it")
+    fl.add_argument("--tasks", nargs="+", default=list(TASKS), choices=TASKS)
+    fl.add_argument("--scale", choices=("cpu", "paper"), default="cpu")
+    fl.add_argument("--config-dir", type=Path, default=CONFIG_DIR)
+    fl.add_argument("--episodes", type=int, default=None,
+                    help="seeds from the runs' first eval seed (default: their eval_episodes, i.e. the very episodes "
+                         "every eval runs; more give the rate over more seeds)")
+    fl.add_argument("--out", type=Path, default=Path("results/fig3"))
     return p
 
 
@@ -193,10 +204,11 @@ def _gather(args, root: Path, out: Path | None = None) -> list[Path]:
     known.update({t: Cell(t, config, 1) for t, config in results if t not in known})
     budgets = {t: target_steps(cell, args.scale, args.agent_steps, args.config_dir) for t, cell in known.items()}
     if results:
-        plot_fig3(results, out / "fig3.png", budgets=budgets,
+        floors = load_floor(out)
+        plot_fig3(results, out / "fig3.png", budgets=budgets, floors=floors,
                   title=f"Fig. 3 at {args.scale} scale: mean eval success (top) and dense return (bottom, measured "
                   "only) over seeds, 95 % CI (dashed: unfinished runs)")
-        write_table(results, budgets, out / "README.md", header=TABLE_HEADER.format(scale=args.scale))
+        write_table(results, budgets, out / "README.md", header=TABLE_HEADER.format(scale=args.scale), floors=floors)
     return written
 
 
@@ -209,9 +221,21 @@ def cmd_gather(args) -> int:
     return 0
 
 
+def cmd_floor(args) -> int:
+    if args.episodes is not None and args.episodes < 1:
+        raise SystemExit(f"--episodes must be >= 1, got {args.episodes}.")
+    floors = measure_floor(args.tasks, args.episodes, args.scale, args.config_dir)
+    path = write_floor(args.out, floors)
+    for task, rec in floors.items():
+        print(f"{task}: zero action {floor_on_eval_seeds(rec):.0f} % on the {rec['eval_episodes']} eval seeds, "
+              f"{floor_overall(rec):.0f} % over {len(rec['successes'])} seeds from {rec['seed']}")
+    print(f"wrote {path}; `lerobot-gcvrl-sweep gather --out {args.out}` draws and tables it")
+    return 0
+
+
 def main(argv: list[str] | None = None) -> int:
     args = build_parser().parse_args(argv)
-    return {"run": cmd_run, "status": cmd_status, "gather": cmd_gather}[args.command](args)
+    return {"run": cmd_run, "status": cmd_status, "gather": cmd_gather, "floor": cmd_floor}[args.command](args)
 
 
 if __name__ == "__main__":

@@ -6,6 +6,8 @@
                                                   below it the eval's dense return (the simulator's shaped reward,
                                                   logged for measurement: progress where success is still 0)
     results/fig3/README.md                        the table and the paper's five findings beside ours
+    results/fig3/floor.json                       (`lerobot-gcvrl-sweep floor`) what the zero action scores on the
+                                                  same eval seeds: drawn and tabled where measured
 """
 
 from __future__ import annotations
@@ -20,7 +22,8 @@ from pathlib import Path
 import numpy as np
 
 from lerobot_gcvrl.online.plots import pyplot, save_figure, style_success_axis, t95, write_csv
-from lerobot_gcvrl.sweep.grid import ALL_CONFIGS, LABELS, TASKS, Cell, CellState
+from lerobot_gcvrl.sweep.floor import floor_on_eval_seeds, floor_overall
+from lerobot_gcvrl.sweep.grid import ALL_CONFIGS, CONFIGS, LABELS, TASKS, Cell, CellState
 
 # "At the end" and "at half budget" pool the evals of the last 1/WINDOW_FRACTION of the steps before the mark
 # (at 20K with an eval every 1K: 18K, 19K and 20K, 30 episodes).
@@ -252,11 +255,13 @@ def _draw_cells(ax, task: str, results: dict[tuple[str, str], list[Curve]], metr
 
 
 def plot_fig3(results: dict[tuple[str, str], list[Curve]], out_png: Path, title: str = "",
-              budgets: dict[str, int] | None = None) -> Path:
+              budgets: dict[str, int] | None = None, floors: dict[str, dict] | None = None) -> Path:
     """One panel per task, one curve per configuration: mean success over finished seeds with a shaded 95 % CI;
     cells with only runs in progress are drawn dashed. Where the eval logs have it, a second row draws the eval's
     dense return the same way: the simulator's shaped reward, logged for measurement only ((a)-(e) never train on
-    it; the ceiling cell does), which shows progress while success is still 0."""
+    it; the ceiling cell does), which shows progress while success is still 0. `floors` (floor.json) adds a dotted
+    line at what the zero action scores on the same eval seeds."""
+    floors = floors or {}
     tasks = list(TASKS)  # every panel, as the paper draws it, even before its runs exist
     dense = any(c.dense is not None for curves in results.values() for c in curves)
     rows = 2 if dense else 1
@@ -265,6 +270,9 @@ def plot_fig3(results: dict[tuple[str, str], list[Curve]], out_png: Path, title:
         for row, metric in enumerate(["success", "dense"][:rows]):
             ax = axes[row, col]
             _draw_cells(ax, task, results, metric)
+            if metric == "success" and task in floors:
+                ax.axhline(floor_on_eval_seeds(floors[task]), color="gray", ls=":", lw=1.2,
+                           label="zero action (floor, same eval seeds)")
             ax.set_title(task if row == 0 else f"{task}: dense return (measured, not trained on)")
             ax.set_xlabel("agent steps")
             if budgets and task in budgets:
@@ -297,11 +305,14 @@ def dense_evidence(stats: dict[tuple[str, str], CellStats], cells: list[tuple[st
     return "; ".join(parts) or "–"
 
 
-def findings(stats: dict[tuple[str, str], CellStats]) -> list[tuple[str, str, str, list[tuple[str, str]]]]:
+def findings(stats: dict[tuple[str, str], CellStats],
+             floors: dict[str, float] | None = None) -> list[tuple[str, str, str, list[tuple[str, str]]]]:
     """The paper's five findings with our verdict: (finding, verdict, evidence, the (task, config) cells compared).
     Verdicts use final success (mean over >= 2 finished seeds). With 2-4 seeds a t-interval is too wide to separate
     anything (t = 12.7 for 2), so a difference counts when the means differ by >= 20 points and every seed of one is
-    above every seed of the other."""
+    above every seed of the other. `floors` (task -> % the zero action scores on the same eval seeds, 0 where not
+    measured): a configuration "fails" when it ends less than 10 points above its task's floor."""
+    floors = floors or {}
     def get(task, config):
         s = stats.get((task, config))
         return s if s is not None and s.n >= 2 else None
@@ -317,15 +328,18 @@ def findings(stats: dict[tuple[str, str], CellStats]) -> list[tuple[str, str, st
     a = [get(t, "a_sparse") for t in TASKS]
     present = [s for s in a if s is not None]
     verdict = ("not yet measurable" if not present else
-               "reproduced" if all(s.final[0] < 10 for s in present) else "not reproduced")
-    out.append(("sparse TD-MPC (a) fails", verdict, "; ".join(ev(t, "a_sparse") for t in TASKS),
+               "reproduced" if all(s.final[0] < floors.get(t, 0.0) + 10 for t, s in zip(TASKS, a) if s is not None)
+               else "not reproduced")
+    evidence = "; ".join(ev(t, "a_sparse") + (f" (zero-action floor {floors[t]:.0f} %)" if floors.get(t) else "")
+                         for t in TASKS)
+    out.append(("sparse TD-MPC (a) fails", verdict, evidence,
                 [(t, "a_sparse") for t in TASKS]))
     pairs = [(get(t, "b_bc"), get(t, "a_sparse")) for t in TASKS]
     pairs = [(b, a_) for b, a_ in pairs if b and a_]
     verdict = ("not yet measurable" if not pairs else
                "reproduced" if all(abs(b.final[0] - a_.final[0]) < 15 for b, a_ in pairs) else "not reproduced")
     if verdict == "reproduced" and all(max(b.finals + a_.finals) == 0 for b, a_ in pairs):
-        verdict += " at the floor (every seed of both at 0 %)"
+        verdict += ", both at 0 % (every seed of both)"
     out.append(("BC pre-training (b) is marginal", verdict,
                 "; ".join(f"{ev(t, 'b_bc')} vs {ev(t, 'a_sparse')}" for t in TASKS),
                 [(t, c) for t in TASKS for c in ("b_bc", "a_sparse")]))
@@ -348,9 +362,30 @@ def findings(stats: dict[tuple[str, str], CellStats]) -> list[tuple[str, str, st
     return out
 
 
+def _floor_note(floors: dict[str, dict], stats: dict[tuple[str, str], CellStats]) -> str:
+    """What the floor rows are, and which finished cells end less than 10 points above their task's floor."""
+    if not floors:
+        return ""
+    rates = ", ".join(f"{t} {floor_overall(r):.0f} %" for t, r in floors.items())
+    any_rec = next(iter(floors.values()))
+    text = (f" Floor rows: what the all-zeros action scores on the runs' own eval seeds (over "
+            f"{len(any_rec['successes'])} seeds from {any_rec['seed']}: {rates}; floor.json).")
+    near = {t: [c[0] for c in CONFIGS if (st := stats.get((t, c))) is not None
+                and st.final[0] < floor_on_eval_seeds(r) + 10] for t, r in floors.items()}
+    near = {t: cs for t, cs in near.items() if cs}
+    if near:
+        text += (" Ending less than 10 points above the floor, so nothing learnt is measurable yet: "
+                 + "; ".join(f"{t} ({'), ('.join(cs)})" for t, cs in near.items()) + ".")
+    return text
+
+
 def write_table(results: dict[tuple[str, str], list[Curve]], budgets: dict[str, int], out_md: Path,
-                header: str = "") -> Path:
+                header: str = "", floors: dict[str, dict] | None = None) -> Path:
+    """results/fig3/README.md: one row per cell (and per task's zero-action floor where `floors` has it), the
+    paper's findings beside ours, the stability test."""
     stats = {k: s for k, v in results.items() if (s := cell_stats(v, budgets[k[0]])) is not None}
+    floors = {t: r for t, r in (floors or {}).items() if t in TASKS}
+    floor_pct = {t: floor_on_eval_seeds(r) for t, r in floors.items()}
     lines = [header, "",
              "| task | configuration | finished seeds (unfinished: running or lost) | after BC, step 0 (%) "
              "| success at end (%) | at half budget (%) | AUC (mean success, %) | dense return at end |",
@@ -369,6 +404,9 @@ def write_table(results: dict[tuple[str, str], list[Curve]], budgets: dict[str, 
                 bc = "–" if s.bc is None else _fmt(s.bc)
                 lines.append(f"| {task} | {LABELS[config]} | {s.n} ({running}) | {bc} | {_fmt(s.final)} "
                              f"| {_fmt(s.half)} | {_fmt(s.auc)} | {dense} |")
+        if task in floor_pct:  # constant over steps: the same number in every success column
+            f = f"{floor_pct[task]:.0f}"
+            lines.append(f"| {task} | floor: the zero action, nothing learnt | – | {f} | {f} | {f} | {f} | – |")
     lines += ["", "Mean ± Student-t 95 % half-width over finished seeds; budget per task: "
               + ", ".join(f"{t} {b // 1000}K" for t, b in budgets.items()) + " agent steps. 'At end' and 'at half "
               f"budget' are each seed's mean over the evals in the last {100 // WINDOW_FRACTION} % of the budget "
@@ -376,10 +414,12 @@ def write_table(results: dict[tuple[str, str], list[Curve]], budgets: dict[str, 
               "simulator's shaped reward summed over an eval episode, logged for measurement only: (a)-(e) never "
               "train on it (the ceiling row does); it shows progress where success is still 0. 'After BC' is the "
               "eval of the BC-pre-trained policy before the online phase starts (– for (a), which starts from "
-              "scratch): online training helps where 'at end' is above it.", "",
+              "scratch): online training helps where 'at end' is above it."
+              + _floor_note(floors, stats), "",
               "| paper's finding | ours | evidence (final success) | dense return at end (measured only) |",
               "|---|---|---|---|"]
-    lines += [f"| {f} | {v} | {e} | {dense_evidence(stats, cells)} |" for f, v, e, cells in findings(stats)]
+    lines += [f"| {f} | {v} | {e} | {dense_evidence(stats, cells)} |"
+              for f, v, e, cells in findings(stats, floor_pct)]
     rows = []
     for (task, config), curves in sorted(results.items()):
         for c in curves:

@@ -206,10 +206,10 @@ def test_statistics_of_the_figure_and_table(tmp_path):
     assert verdicts["BC pre-training (b) is marginal"] == "reproduced"
     assert verdicts["balanced sampling (d) is critical"] == "reproduced"
     assert verdicts["VIP (c) strongly helps hammer"] == "not yet measurable"
-    # Both at 0 % on every seed: consistent with "marginal", and the verdict says it is the floor that agrees.
-    floor = {k: cell_stats([_curve([0, 0]), _curve([0, 0])], 2000) for k in [("door", "a_sparse"), ("door", "b_bc")]}
-    assert dict((f, v) for f, v, *_ in findings(floor))["BC pre-training (b) is marginal"].startswith(
-        "reproduced at the floor")
+    # Both at 0 % on every seed: consistent with "marginal", and the verdict says that both are at 0 %.
+    zeros = {k: cell_stats([_curve([0, 0]), _curve([0, 0])], 2000) for k in [("door", "a_sparse"), ("door", "b_bc")]}
+    assert dict((f, v) for f, v, *_ in findings(zeros))["BC pre-training (b) is marginal"] == (
+        "reproduced, both at 0 % (every seed of both)")
     # Files in the gathered layout -> figure + table.
     for (cfg, seed), curve in {("a_sparse", 1): c1, ("a_sparse", 2): c2, ("d_balanced", 1): c3}.items():
         d = tmp_path / "door" / cfg
