@@ -62,8 +62,8 @@ def measure_floor(tasks, episodes: int | None = None, scale: str = "cpu", config
     out = {}
     for task in tasks:
         env_cfg, seed, eval_episodes = eval_settings(task, scale, config_dir)
-        n = episodes or eval_episodes
-        if n < 1:
+        n = eval_episodes if episodes is None else episodes
+        if n < 1:  # 0 must not quietly mean "the default"
             raise ValueError(f"episodes must be >= 1, got {n}.")
         hits = zero_action_successes(env_cfg, seed, n)
         out[task] = {"policy": "zero action", "seed": seed, "eval_episodes": eval_episodes,
