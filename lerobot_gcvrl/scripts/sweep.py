@@ -88,6 +88,9 @@ def build_parser() -> argparse.ArgumentParser:
     g = sub.add_parser("gather", help="copy eval logs into --out, draw Fig. 3 and write its table")
     _grid_args(g)
     g.add_argument("--out", type=Path, default=Path("results/fig3"))
+    g.add_argument("--smooth", type=int, default=3,
+                   help="figure: each seed's trailing mean over this many evals (default 3, the evals the table's "
+                        "'at end' pools at the CPU scale; 1 = raw)")
     fl = sub.add_parser("floor", help="measure what the zero action scores on the runs' eval seeds (floor.json); "
                                       "gather draws and tables it")
     fl.add_argument("--tasks", nargs="+", default=list(TASKS), choices=TASKS)
@@ -205,14 +208,18 @@ def _gather(args, root: Path, out: Path | None = None) -> list[Path]:
     budgets = {t: target_steps(cell, args.scale, args.agent_steps, args.config_dir) for t, cell in known.items()}
     if results:
         floors = load_floor(out)
-        plot_fig3(results, out / "fig3.png", budgets=budgets, floors=floors,
+        smooth = getattr(args, "smooth", 3)  # `run --gather-to` draws as `gather` does by default
+        per_seed = "each seed's raw evals" if smooth == 1 else f"each seed a trailing mean over {smooth} evals"
+        plot_fig3(results, out / "fig3.png", budgets=budgets, floors=floors, smooth=smooth,
                   title=f"Fig. 3 at {args.scale} scale: mean eval success (top) and dense return (bottom, measured "
-                  "only) over seeds, 95 % CI (dashed: unfinished runs)")
+                  f"only) over seeds, {per_seed}, 95 % CI (dashed: unfinished runs)")
         write_table(results, budgets, out / "README.md", header=TABLE_HEADER.format(scale=args.scale), floors=floors)
     return written
 
 
 def cmd_gather(args) -> int:
+    if args.smooth < 1:  # before anything is copied
+        raise SystemExit(f"--smooth must be at least 1 eval (1 = raw), got {args.smooth}.")
     root = _root(args)
     written = _gather(args, root)
     print(f"gathered {len(written)} eval logs from {root} into {args.out}")

@@ -228,10 +228,18 @@ def stability(curve: Curve, start: int) -> Stability | None:
     return Stability(k, 100 * p, min(pct), max(pct), 1.0 if p in (0.0, 1.0) else chi2_sf(stat, k - 1))
 
 
-def _draw_cells(ax, task: str, results: dict[tuple[str, str], list[Curve]], metric: str) -> None:
+def trailing_mean(values: list[float], width: int) -> list[float]:
+    """Each value replaced by the mean of itself and up to `width - 1` values before it (width 1: unchanged)."""
+    if width < 1:
+        raise ValueError(f"smoothing width must be >= 1 eval, got {width}.")
+    return [float(np.mean(values[max(0, i - width + 1):i + 1])) for i in range(len(values))]
+
+
+def _draw_cells(ax, task: str, results: dict[tuple[str, str], list[Curve]], metric: str, smooth: int = 1) -> None:
     """One curve per configuration of `task` on `ax`: the mean of `metric` ("success" or "dense") over finished seeds
-    with a shaded 95 % CI; cells with only runs in progress dashed (mean over the steps all of them reached). Success
-    curves of BC-pre-trained cells start at step 0 with the BC policy's eval."""
+    with a shaded 95 % CI; cells with only runs in progress dashed (mean over the steps all of them reached). Each
+    seed's evals are first a trailing mean over `smooth` evals (10 episodes each are ~+-13 points of binomial noise at
+    20 %). Success curves of BC-pre-trained cells start at step 0 with the BC policy's eval (never smoothed)."""
     colors = dict(zip(ALL_CONFIGS, ["tab:gray", "tab:blue", "tab:orange", "tab:green", "tab:red", "black"]))
     for config in ALL_CONFIGS:  # the diagnostics only where they were run
         curves = [c for c in results.get((task, config), []) if getattr(c, metric) is not None]
@@ -239,7 +247,7 @@ def _draw_cells(ax, task: str, results: dict[tuple[str, str], list[Curve]], metr
         use, ls = (done, "-") if done else (curves, "--")
         if not use:
             continue
-        points = [dict(zip(c.steps, getattr(c, metric))) for c in use]
+        points = [dict(zip(c.steps, trailing_mean(getattr(c, metric), smooth))) for c in use]
         if metric == "success" and all(c.bc_success is not None for c in use):
             points = [{0: c.bc_success, **p} for c, p in zip(use, points)]  # where phase 1 (BC) left the policy
         steps = sorted(set.intersection(*(set(p) for p in points)))
@@ -251,16 +259,17 @@ def _draw_cells(ax, task: str, results: dict[tuple[str, str], list[Curve]], metr
         ax.plot(steps, mean, ls=ls, color=colors[config], label=label)
         if len(use) > 1:
             half = t95(len(use) - 1) * vals.std(0, ddof=1) / np.sqrt(len(use))
-            ax.fill_between(steps, mean - half, mean + half, color=colors[config], alpha=0.15)
+            ax.fill_between(steps, mean - half, mean + half, color=colors[config], alpha=0.12, lw=0)
 
 
 def plot_fig3(results: dict[tuple[str, str], list[Curve]], out_png: Path, title: str = "",
-              budgets: dict[str, int] | None = None, floors: dict[str, dict] | None = None) -> Path:
+              budgets: dict[str, int] | None = None, floors: dict[str, dict] | None = None, smooth: int = 1) -> Path:
     """One panel per task, one curve per configuration: mean success over finished seeds with a shaded 95 % CI;
     cells with only runs in progress are drawn dashed. Where the eval logs have it, a second row draws the eval's
     dense return the same way: the simulator's shaped reward, logged for measurement only ((a)-(e) never train on
     it; the ceiling cell does), which shows progress while success is still 0. `floors` (floor.json) adds a dotted
-    line at what the zero action scores on the same eval seeds."""
+    line at what the zero action scores on the same eval seeds. `smooth`: each seed's trailing mean over this many
+    evals before the mean over seeds (1 = the raw evals)."""
     floors = floors or {}
     tasks = list(TASKS)  # every panel, as the paper draws it, even before its runs exist
     dense = any(c.dense is not None for curves in results.values() for c in curves)
@@ -269,7 +278,7 @@ def plot_fig3(results: dict[tuple[str, str], list[Curve]], out_png: Path, title:
     for col, task in enumerate(tasks):
         for row, metric in enumerate(["success", "dense"][:rows]):
             ax = axes[row, col]
-            _draw_cells(ax, task, results, metric)
+            _draw_cells(ax, task, results, metric, smooth)
             if metric == "success" and task in floors:
                 ax.axhline(floor_on_eval_seeds(floors[task]), color="gray", ls=":", lw=1.2,
                            label="zero action (floor, same eval seeds)")

@@ -274,6 +274,49 @@ def test_dense_return_and_bc_start_are_drawn_and_tabled_where_the_logs_have_them
     assert lines["(a) sparse TD-MPC"].get_xdata()[0] == 1000  # no BC phase: nothing at step 0
 
 
+def test_figure_smooths_each_seed_over_trailing_evals_and_keeps_the_bc_start(tmp_path, monkeypatch):
+    """10-episode evals swing +-13 points by chance, so the figure draws each seed's trailing mean over 3 evals (what
+    the table's 'at end' pools) before averaging seeds; the BC eval at step 0 stays as measured, and --smooth 1
+    draws the raw evals."""
+    from lerobot_gcvrl.online.plots import pyplot
+    from lerobot_gcvrl.sweep.gather import _draw_cells, trailing_mean
+
+    assert trailing_mean([0, 30, 0, 60], 3) == pytest.approx([0, 15, 10, 30])
+    assert trailing_mean([0, 30], 1) == [0, 30]
+    with pytest.raises(ValueError, match="at least|>= 1"):
+        trailing_mean([0.0], 0)
+    out = tmp_path / "fig3"
+    d = out / "door" / "b_bc"
+    d.mkdir(parents=True)
+    for seed, rates in {1: [0.0, 0.3, 0.0, 0.6], 2: [0.0, 0.0, 0.3, 0.0]}.items():
+        (d / f"seed_{seed}.csv").write_text("step,success_rate\n" + "".join(
+            f"{1000 * (i + 1)},{r}\n" for i, r in enumerate(rates)))
+        (d / f"seed_{seed}.json").write_text(json.dumps({"status": "done", "bc_success": 0.1 * seed}))
+    results = load_results(out)
+    ax = pyplot().subplots()[1]
+    _draw_cells(ax, "door", results, "success", smooth=3)
+    line = ax.get_lines()[0]
+    assert list(line.get_xdata()) == [0, 1000, 2000, 3000, 4000]
+    # step 0: BC evals 10 and 20; then seed 1 smoothed [0, 15, 10, 30], seed 2 [0, 0, 10, 10]
+    assert list(line.get_ydata()) == pytest.approx([15, 0, 7.5, 10, 20])
+    ax = pyplot().subplots()[1]
+    _draw_cells(ax, "door", results, "success")  # default: raw
+    assert list(ax.get_lines()[0].get_ydata()) == pytest.approx([15, 0, 15, 15, 30])
+    # The CLI: smoothed by default and says so in the title; a width below 1 is refused before anything is copied.
+    import lerobot_gcvrl.scripts.sweep as sweep_cli
+
+    drawn = []
+    monkeypatch.setattr(sweep_cli, "plot_fig3", lambda *a, **kw: drawn.append(kw) or plot_fig3(*a, **kw))
+    root = tmp_path / "sweep"
+    assert sweep_main(["gather", "--root", str(root), "--out", str(out), "--tasks", "door"]) == 0
+    assert drawn[-1]["smooth"] == 3 and "each seed a trailing mean over 3 evals" in drawn[-1]["title"]
+    assert (out / "fig3.png").stat().st_size > 5000
+    assert sweep_main(["gather", "--root", str(root), "--out", str(out), "--smooth", "1"]) == 0
+    assert drawn[-1]["smooth"] == 1 and "raw evals" in drawn[-1]["title"]
+    with pytest.raises(SystemExit, match="--smooth must be at least 1"):
+        sweep_main(["gather", "--root", str(root), "--out", str(out), "--smooth", "0"])
+
+
 def test_stability_tells_eval_noise_from_a_swinging_policy():
     from lerobot_gcvrl.sweep.gather import chi2_sf, stability
 
