@@ -28,6 +28,8 @@ from lerobot_gcvrl.sweep.grid import ALL_CONFIGS, CONFIGS, LABELS, TASKS, Cell, 
 # "At the end" and "at half budget" pool the evals of the last 1/WINDOW_FRACTION of the steps before the mark
 # (at 20K with an eval every 1K: 18K, 19K and 20K, 30 episodes).
 WINDOW_FRACTION = 10
+# Evals land on episode ends, a few agent steps past a mark: an eval up to this far past a step counts for it.
+EVAL_SLACK = 200
 EVAL_COLUMNS = ["step", "wall_s", "success_rate", "avg_return", "avg_dense_return", "n_episodes"]
 
 
@@ -46,8 +48,10 @@ def mark_lost(cell: Cell, root: Path, out: Path) -> bool:
 
 
 def gather(cells: list[Cell], states: dict[Cell, CellState], root: Path, out: Path) -> list[Path]:
-    """Copy every started cell's eval log (online phase) and a small state file into out/<task>/<config>/; cells
-    gathered earlier from a run that no longer exists and never finished are marked lost."""
+    """Copy every started cell's eval log (online phase, up to the grid's budget) and a small state file into
+    out/<task>/<config>/; cells gathered earlier from a run that no longer exists and never finished are marked lost.
+    Evals past the budget (a run resumed toward a longer one by another `run --agent-steps`) stay out, so a grid's
+    folder holds what its budget measured and the extension gathers into its own."""
     written = []
     for cell in cells:
         src = cell.run_dir(root) / "eval_log.csv"
@@ -56,12 +60,13 @@ def gather(cells: list[Cell], states: dict[Cell, CellState], root: Path, out: Pa
             continue
         with open(src, newline="") as f:
             rows = [r for r in csv.DictReader(f) if r.get("phase") == "step"]
+        st = states[cell]
+        rows = [r for r in rows if int(float(r["step"])) <= st.target + EVAL_SLACK]
         if not rows:
             continue
         dest = Path(out) / cell.task / cell.config / f"seed_{cell.seed}.csv"
         dest.parent.mkdir(parents=True, exist_ok=True)
         write_csv(dest, rows, EVAL_COLUMNS)
-        st = states[cell]
         info = {"status": st.status, "checkpoint_step": st.step, "target_steps": st.target,
                 "gathered": time.strftime("%Y-%m-%d %H:%M UTC", time.gmtime())}
         summary = cell.run_dir(root) / "summary.json"
@@ -130,7 +135,7 @@ def value_at(curve: Curve, step: int, values: list[float] | None = None) -> floa
     """Success (or `values`, one per eval) at the last eval at or before `step` (evals land on episode ends, a few
     steps past the mark)."""
     values = curve.success if values is None else values
-    pts = [s for s in curve.steps if s <= step + 200]
+    pts = [s for s in curve.steps if s <= step + EVAL_SLACK]
     return values[len(pts) - 1] if pts else float("nan")
 
 
@@ -139,7 +144,7 @@ def window_mean(curve: Curve, step: int, width: int, values: list[float] | None 
     to read (results/fig3/stability.md: one checkpoint reads 0-30 % from repeat to repeat), the last few pooled are
     not."""
     values = curve.success if values is None else values
-    vals = [v for s, v in zip(curve.steps, values) if step - width <= s <= step + 200]
+    vals = [v for s, v in zip(curve.steps, values) if step - width <= s <= step + EVAL_SLACK]
     return float(np.mean(vals)) if vals else value_at(curve, step, values)
 
 

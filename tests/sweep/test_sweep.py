@@ -515,6 +515,23 @@ def test_gather_leaves_the_state_file_of_an_unchanged_cell_alone(tmp_path):
     assert json.loads(info.read_text())["checkpoint_step"] == 2000 and "earlier" not in info.read_text()
 
 
+def test_gather_keeps_a_grid_to_its_budget_when_a_run_is_extended_past_it(tmp_path):
+    """A finished 2K cell resumed toward 4K by another `run --agent-steps 4000`: the 2K grid's folder keeps the evals
+    up to 2K (an eval landing a few steps past the mark included), the 4K extension's folder gets them all."""
+    from lerobot_gcvrl.sweep.gather import gather
+    from lerobot_gcvrl.sweep.grid import CellState
+
+    root, cell = tmp_path / "sweep", Cell("door", "d_balanced", 2)
+    cell.run_dir(root).mkdir(parents=True)
+    (cell.run_dir(root) / "eval_log.csv").write_text("step,wall_s,phase,success_rate\n" + "".join(
+        f"{s},5.0,step,0.1\n" for s in (1000, 2050, 3000, 4000)))
+    gather([cell], {cell: CellState("done", 2000, 2000)}, root, tmp_path / "fig3")
+    gather([cell], {cell: CellState("running", 3000, 4000)}, root, tmp_path / "ext")
+    grid, ext = (load_results(tmp_path / d)[("door", "d_balanced")][0] for d in ("fig3", "ext"))
+    assert grid.steps == [1000, 2050] and grid.finished
+    assert ext.steps == [1000, 2050, 3000, 4000] and not ext.finished
+
+
 def test_status_shows_where_a_running_job_is_now(tmp_path, capsys):
     """A running cell's checkpoint lags by up to save_freq steps: status also shows its latest logged step."""
     root, cell = tmp_path / "sweep", Cell("door", "c_vip", 1)
