@@ -236,7 +236,8 @@ def gathered_state(cell: Cell, results: Path | None, target: int) -> CellState |
 def cell_state(cell: Cell, root: Path, scale: str, agent_steps: int | None = None,
                config_dir: Path = CONFIG_DIR, results: Path | None = None) -> CellState:
     """done | running | resumable | new, from the cell's run folder; a cell that never started under this root but
-    finished in `results` (the gathered, committed eval logs) is done."""
+    finished in `results` (the gathered, committed eval logs) is done. A checkpoint at the budget is done even while
+    another command's job extends the run past it (the job still counts against --max-parallel: its marker)."""
     run_dir = cell.run_dir(root)
     target = target_steps(cell, scale, agent_steps, config_dir)
     step = checkpoint_step(run_dir)
@@ -245,10 +246,10 @@ def cell_state(cell: Cell, root: Path, scale: str, agent_steps: int | None = Non
         if finished is not None:
             return finished
     extra = _eval_fields(last_eval(run_dir))
+    if step is not None and step >= target:  # also while a job resumes it toward a longer budget (`--agent-steps`)
+        return CellState("done", step, target, **extra)
     if running_marker(run_dir) is not None:
         return CellState("running", step, target, live_step=logged_step(run_dir), **extra)
-    if step is not None and step >= target:
-        return CellState("done", step, target, **extra)
     if step is not None:
         return CellState("resumable", step, target, **extra)
     return CellState("new", None, target, **extra)

@@ -30,5 +30,11 @@ def test_plot_cli_writes_png(tmp_path):
     out = tmp_path / "fig3.png"
     main(["--group", f"(a)={tmp_path}/door_a_s*", "--group", f"(d)={tmp_path}/door_d_s*", "--out", str(out)])
     assert out.stat().st_size > 5000
-    with pytest.raises(SystemExit):
+    with pytest.raises(SystemExit, match="No run folder"):
         main(["--group", f"(b)={tmp_path}/none_*", "--out", str(out)])
+    # Gathered eval logs (results/fig3/<task>/<config>/seed_<n>.csv) are read as they are; other files are not.
+    out.unlink()
+    main(["--group", f"(a)={tmp_path}/door_a_s*/eval_log.csv", "--out", str(out)])
+    assert out.stat().st_size > 5000
+    with pytest.raises(SystemExit, match="No run folder"):
+        main(["--group", f"(a)={tmp_path}/fig3.png", "--out", str(tmp_path / "other.png")])

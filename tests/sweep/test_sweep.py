@@ -549,6 +549,11 @@ def test_status_shows_where_a_running_job_is_now(tmp_path, capsys):
                        "--results", "none"]) == 0
     line = next(ln for ln in capsys.readouterr().out.splitlines() if ln.startswith("door/c_vip/seed_1"))
     assert line.split()[1:4] == ["running", "6000/20000", "–"] and line.split()[-1] == "7700"
+    # The same job past the 20K budget, extending the finished run toward 40K (`run --agent-steps 40000`): done for
+    # the 20K grid, running for the 40K one.
+    (ckpt / "training_state" / "training_step.json").write_text(json.dumps({"step": 24000}))
+    assert cell_state(cell, root, "cpu").status == "done"
+    assert cell_state(cell, root, "cpu", agent_steps=40000).status == "running"
 
 
 def test_cells_run_by_another_sweep_command_count_against_max_parallel(tmp_path, capsys):
