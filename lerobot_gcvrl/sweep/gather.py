@@ -15,6 +15,7 @@ from __future__ import annotations
 import csv
 import json
 import math
+import textwrap
 import time
 from dataclasses import dataclass
 from pathlib import Path
@@ -276,7 +277,9 @@ def plot_fig3(results: dict[tuple[str, str], list[Curve]], out_png: Path, title:
     line at what the zero action scores on the same eval seeds. `smooth`: each seed's trailing mean over this many
     evals before the mean over seeds (1 = the raw evals)."""
     floors = floors or {}
-    tasks = list(TASKS)  # every panel, as the paper draws it, even before its runs exist
+    # Every panel of the gathered grid's tasks (all three for Fig. 3), as the paper draws it, even before its runs
+    # exist; a one-task folder (e.g. a run extended past its budget) gets its one panel.
+    tasks = [t for t in TASKS if budgets is None or t in budgets]
     dense = any(c.dense is not None for curves in results.values() for c in curves)
     rows = 2 if dense else 1
     fig, axes = pyplot().subplots(rows, len(tasks), figsize=(5 * len(tasks), 3.8 * rows), squeeze=False)
@@ -303,7 +306,7 @@ def plot_fig3(results: dict[tuple[str, str], list[Curve]], out_png: Path, title:
                     ax.legend(fontsize=7, loc="upper left")
             else:
                 ax.text(0.5, 0.5, "no runs yet", ha="center", va="center", transform=ax.transAxes, color="gray")
-    fig.suptitle(title)
+    fig.suptitle(textwrap.fill(title, 56 * len(tasks)))  # ~56 characters fit over one 5-inch panel
     return save_figure(fig, out_png)
 
 

@@ -530,6 +530,10 @@ def test_gather_keeps_a_grid_to_its_budget_when_a_run_is_extended_past_it(tmp_pa
     grid, ext = (load_results(tmp_path / d)[("door", "d_balanced")][0] for d in ("fig3", "ext"))
     assert grid.steps == [1000, 2050] and grid.finished
     assert ext.steps == [1000, 2050, 3000, 4000] and not ext.finished
+    from PIL import Image
+
+    w, h = Image.open(plot_fig3(load_results(tmp_path / "ext"), tmp_path / "ext.png", budgets={"door": 4000})).size
+    assert h > 0.6 * w  # the one task's panel, not three with two empty (a three-panel row: ~0.25)
 
 
 def test_status_shows_where_a_running_job_is_now(tmp_path, capsys):
