@@ -26,7 +26,7 @@ import time
 from pathlib import Path
 
 from lerobot_gcvrl.sweep.floor import floor_on_eval_seeds, floor_overall, load_floor, measure_floor, write_floor
-from lerobot_gcvrl.sweep.gather import gather, load_results, plot_fig3, write_table
+from lerobot_gcvrl.sweep.gather import FIG3_SMOOTH, gather, load_results, plot_fig3, write_table
 from lerobot_gcvrl.sweep.grid import (ALL_CONFIGS, CONFIG_DIR, CONFIGS, DEFAULT_ROOT, REPO_ROOT, TASKS, Cell,
                                       cell_state, make_grid, seconds_to_finish, target_steps, uses_vip, vip_command,
                                       vip_ready)
@@ -88,7 +88,7 @@ def build_parser() -> argparse.ArgumentParser:
     g = sub.add_parser("gather", help="copy eval logs into --out, draw Fig. 3 and write its table")
     _grid_args(g)
     g.add_argument("--out", type=Path, default=Path("results/fig3"))
-    g.add_argument("--smooth", type=int, default=3,
+    g.add_argument("--smooth", type=int, default=FIG3_SMOOTH,
                    help="figure: each seed's trailing mean over this many evals (default 3, the evals the table's "
                         "'at end' pools at the CPU scale; 1 = raw)")
     fl = sub.add_parser("floor", help="measure what the zero action scores on the runs' eval seeds (floor.json); "
@@ -208,7 +208,7 @@ def _gather(args, root: Path, out: Path | None = None) -> list[Path]:
     budgets = {t: target_steps(cell, args.scale, args.agent_steps, args.config_dir) for t, cell in known.items()}
     if results:
         floors = load_floor(out)
-        smooth = getattr(args, "smooth", 3)  # `run --gather-to` draws as `gather` does by default
+        smooth = getattr(args, "smooth", FIG3_SMOOTH)  # `run --gather-to` draws as `gather` does by default
         per_seed = "each seed's raw evals" if smooth == 1 else f"each seed a trailing mean over {smooth} evals"
         plot_fig3(results, out / "fig3.png", budgets=budgets, floors=floors, smooth=smooth,
                   title=f"Fig. 3 at {args.scale} scale: mean eval success (top) and dense return (bottom, measured "

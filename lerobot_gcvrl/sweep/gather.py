@@ -29,6 +29,8 @@ from lerobot_gcvrl.sweep.grid import ALL_CONFIGS, CONFIGS, LABELS, TASKS, Cell, 
 # "At the end" and "at half budget" pool the evals of the last 1/WINDOW_FRACTION of the steps before the mark
 # (at 20K with an eval every 1K: 18K, 19K and 20K, 30 episodes).
 WINDOW_FRACTION = 10
+# The figure draws each seed as a trailing mean over this many evals (at the CPU scale: the evals 'at end' pools).
+FIG3_SMOOTH = 3
 # Evals land on episode ends, a few agent steps past a mark: an eval up to this far past a step counts for it.
 EVAL_SLACK = 200
 EVAL_COLUMNS = ["step", "wall_s", "success_rate", "avg_return", "avg_dense_return", "n_episodes"]
