@@ -54,8 +54,41 @@ def cpu_scale(task: str, name: str) -> dict:
     return cfg
 
 
+# The learner's fidelity benchmark (results/fidelity): DMControl from state with TD-MPC's published settings
+# (nicklashansen/tdmpc cfgs/default.yaml, state modality), configuration (a) on the env's own dense reward.
+# Budget in env steps; agent steps = env steps / action repeat (cartpole 8, reacher 4).
+DMC_TASKS = {"cartpole-swingup": (8, 60_000), "reacher-easy": (4, 40_000)}
+
+
+def dmc_tdmpc(task: str) -> dict:
+    """TD-MPC's state settings: batch 512, lr 1e-3, horizon 5, MPPI 512 samples x 6 iterations with 64 elites and
+    25 policy trajectories (mixture 0.05), planner std floor 0.5 -> 0.05 and planning horizon 1 -> 5 over 25K agent
+    steps, 5000 random seed steps (agent steps, as TD-MPC counts them) then 5000 updates at once, PER (0.6, 0.4),
+    tau 0.01 every 2 updates, eval every 10K env steps on 10 episodes."""
+    repeat, env_steps = DMC_TASKS[task]
+    return {
+        "job_name": f"dmc_{task}",
+        "seed": 1,
+        "batch_size": 512,
+        "dataset": None,
+        "env": {"type": "dmc", "task": task, "action_repeat": repeat},
+        "policy": {"type": "gcvrl_tdmpc", "device": "cpu", "push_to_hub": False, "frame_stack": 1,
+                   "optimizer_lr": 1e-3, "horizon": 5, "iterations": 6, "num_samples": 512, "num_elites": 64,
+                   "num_pi_trajs": 25, "std_schedule": [0.5, 0.05, 25000], "horizon_schedule": [1, 5, 25000],
+                   "drop_n_last_frames": 5, "bf16_autocast": False},
+        "online": {"agent_steps": env_steps // repeat, "seed_steps": 5000, "utd": 1.0, "bc_pretrain": False,
+                   "use_vip_reward": False, "use_sparse_reward": True, "demo_schedule": "none",
+                   "prioritized_replay": True, "per_alpha": 0.6, "per_beta": 0.4,
+                   "eval_freq": 10_000 // repeat, "eval_episodes": 10, "eval_videos": 1, "save_freq": 10_000 // repeat,
+                   "save_every_min": 10},
+    }
+
+
 def main() -> None:
     root = Path(__file__).parent
+    (root / "dmc").mkdir(exist_ok=True)
+    for task in DMC_TASKS:
+        (root / "dmc" / f"{task}.json").write_text(json.dumps(dmc_tdmpc(task), indent=2) + "\n")
     for task in TASKS:
         (root / task).mkdir(exist_ok=True)
         for name in CONFIGS:

@@ -260,7 +260,7 @@ def check_policy_matches_env(policy_cfg, env_cfg, source: str = "The policy") ->
     if diffs:
         raise FeatureMismatchError(
             f"{source} was trained on other inputs than this env (task {env_cfg.task}, image_size "
-            f"{env_cfg.image_size}) gives: {'; '.join(diffs)}. Pass the env options it was trained with "
+            f"{getattr(env_cfg, 'image_size', None)}) gives: {'; '.join(diffs)}. Pass the env options it was trained with "
             f"({' '.join(hints)}).")
 
 

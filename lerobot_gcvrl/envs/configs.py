@@ -16,10 +16,10 @@ SUCCESS_THRESHOLD_NAMES = tuple(SUCCESS_THRESHOLDS)  # modem, gymnasium
 log = logging.getLogger(__name__)
 
 
-def _invalid(message: str) -> ValueError:
+def _invalid(message: str, env_type: str = "gcvrl_adroit") -> ValueError:
     # draccus wraps a ValueError from __post_init__ into "Couldn't instantiate class GCVRLAdroitEnvConfig" and, for
     # `env: EnvConfig | None` (lerobot-train, lerobot-gcvrl-train), drops the reason: log it so the user sees it.
-    log.error("gcvrl_adroit env: %s", message)
+    log.error("%s env: %s", env_type, message)
     return ValueError(message)
 
 
@@ -101,3 +101,73 @@ class GCVRLAdroitEnvConfig(EnvConfig):
             "render_size": self.render_size,
             "max_episode_steps": self.episode_length,
         }
+
+
+@EnvConfig.register_subclass("dmc")
+@dataclass
+class DMCEnvConfig(EnvConfig):
+    """LeRobot env type `dmc`: a DeepMind Control Suite task from state (envs/dmc.py), the learner's fidelity
+    benchmark against TD-MPC's published curves: `--env.type=dmc --env.task=cartpole-swingup`."""
+
+    task: str = "cartpole-swingup"  # any suite domain-task (TD-MPC's names: cup-catch = ball_in_cup-catch)
+    fps: int = 12  # informative only; the env's render_fps is 1 / (control timestep x action repeat)
+    action_repeat: int | None = None  # None = TD-MPC's: cartpole 8, walker and finger 2, others 4
+    episode_length: int | None = None  # agent steps; None = 1000 // action_repeat (the suite's 1000 control steps)
+    render_size: int | None = None  # eval video frames; None = 224
+    features: dict[str, PolicyFeature] = field(default_factory=dict)
+    features_map: dict[str, str] = field(default_factory=dict)
+
+    def __post_init__(self):
+        from lerobot_gcvrl.envs.dmc import CONTROL_STEPS, default_action_repeat, split_task
+
+        try:
+            split_task(self.task)
+        except ValueError as exc:
+            raise _invalid(str(exc), "dmc") from exc
+        if self.action_repeat is None:
+            self.action_repeat = default_action_repeat(self.task)
+        if self.action_repeat < 1:
+            raise _invalid(f"action_repeat must be >= 1, got {self.action_repeat}.", "dmc")
+        if self.episode_length is None:
+            self.episode_length = CONTROL_STEPS // self.action_repeat
+        self.features = {
+            ACTION: PolicyFeature(type=FeatureType.ACTION, shape=(self.action_dim,)),
+            "agent_pos": PolicyFeature(type=FeatureType.STATE, shape=(self.state_dim,)),
+        }
+        self.features_map = {ACTION: ACTION, "agent_pos": OBS_STATE}
+
+    def _spec(self) -> tuple[int, int]:
+        """(state_dim, action_dim) from the suite (loads the task once; its name is checked there)."""
+        if not hasattr(self, "_dims"):
+            from lerobot_gcvrl.envs.dmc import DMCStateEnv
+
+            try:
+                env = DMCStateEnv(self.task, action_repeat=self.action_repeat)
+            except ValueError as exc:
+                raise _invalid(str(exc), "dmc") from exc
+            self._dims = (env.state_dim, env.action_space.shape[0])
+            env.close()
+        return self._dims
+
+    @property
+    def state_dim(self) -> int:
+        return self._spec()[0]
+
+    @property
+    def action_dim(self) -> int:
+        return self._spec()[1]
+
+    @property
+    def package_name(self) -> str:
+        return "lerobot_gcvrl"
+
+    @property
+    def gym_id(self) -> str:
+        from lerobot_gcvrl.envs.dmc import GYM_ID
+
+        return GYM_ID
+
+    @property
+    def gym_kwargs(self) -> dict:
+        return {"task": self.task, "action_repeat": self.action_repeat, "episode_length": self.episode_length,
+                "render_mode": "rgb_array", "render_size": self.render_size, "max_episode_steps": self.episode_length}

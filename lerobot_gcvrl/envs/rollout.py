@@ -24,10 +24,10 @@ class Episode:
     """Observations o_0 .. o_T and the T actions between them. A rollout keeps o_T (T+1 frames, states, sim states);
     a dataset stores one frame per action, o_0 .. o_{T-1} (`one_per_action`). What was not kept is None or empty."""
 
-    frames: np.ndarray | None  # (T+1 or T, H, W, 3) uint8, the policy's view
-    goal: np.ndarray  # (H, W, 3) uint8
+    frames: np.ndarray | None  # (T+1 or T, H, W, 3) uint8, the policy's view (None: not kept, or a state-only env)
+    goal: np.ndarray | None  # (H, W, 3) uint8 (None: a state-only env)
     actions: np.ndarray  # (T, A) float32
-    sparse_rewards: np.ndarray  # (T,) float32, success - 1 after each action
+    sparse_rewards: np.ndarray  # (T,) float32, the env's reward: success - 1 after each action (DMControl: its own)
     successes: np.ndarray  # (T,) bool, success after each action
     seed: int | None = None
     states: np.ndarray | None = None  # (T+1 or T, D) float32 proprioception
@@ -92,9 +92,12 @@ class Timer:
 
 
 def video_frame(env) -> np.ndarray:
-    """Video frame: the env's render() (at its render_size) beside the goal image at the same size."""
+    """Video frame: the env's render() (at its render_size) beside the goal image at the same size (alone where the
+    env has no goal image)."""
     base = env.unwrapped
     frame = base.render()
+    if not hasattr(base, "goal_video_frame") and not hasattr(base, "goal_image"):
+        return frame
     goal = base.goal_video_frame() if hasattr(base, "goal_video_frame") else base.goal_image
     return side_by_side(frame, goal)
 
@@ -104,7 +107,9 @@ class EpisodeRecorder:
 
     def __init__(self, env, obs: dict, seed: int | None, keep: Keep):
         self.env, self.base, self.seed, self.keep = env, env.unwrapped, seed, keep
-        self.goal = obs["pixels"]["goal"]
+        # State-only envs (DMControl) have no "pixels": no frames, no goal image.
+        self.has_pixels = "pixels" in obs
+        self.goal = obs["pixels"]["goal"] if self.has_pixels else None
         self.frames, self.states, self.sim_states, self.video, self.extra = [], [], [], [], []
         self.actions, self.rewards, self.successes, self.dense, self.oracle = [], [], [], [], []
         self.progress = defaultdict(list)
@@ -114,7 +119,7 @@ class EpisodeRecorder:
 
     def _observe(self, obs: dict) -> None:
         keep = self.keep
-        if keep.frames:
+        if keep.frames and self.has_pixels:
             self.frames.append(obs["pixels"]["image"])
         if keep.states:
             self.states.append(obs["agent_pos"])
@@ -143,7 +148,7 @@ class EpisodeRecorder:
                    else np.zeros((0, *self.base.action_space.shape), np.float32))
         diag = keep.diagnostics
         return Episode(
-            frames=np.stack(self.frames) if keep.frames else None, goal=self.goal, actions=actions,
+            frames=np.stack(self.frames) if keep.frames and self.has_pixels else None, goal=self.goal, actions=actions,
             sparse_rewards=np.asarray(self.rewards, np.float32), successes=np.asarray(self.successes, bool),
             seed=self.seed, states=np.stack(self.states) if keep.states else None,
             sim_states=np.stack(self.sim_states) if keep.sim_states else None,

@@ -45,15 +45,16 @@ class SequenceBuffer:
     them on its first pass over the pixels, so no float32 copy of every frame (4x the bytes) is ever made.
     """
 
-    def __init__(self, capacity: int, image_keys: list[str], image_shape: tuple[int, int, int], state_dim: int,
+    def __init__(self, capacity: int, image_keys: list[str], image_shape: tuple[int, int, int] | None, state_dim: int,
                  action_dim: int):
         if capacity < 1:
             raise ValueError(f"capacity must be >= 1, got {capacity}")
-        if len(image_shape) != 3 or image_shape[0] != 3:
+        if image_keys and (image_shape is None or len(image_shape) != 3 or image_shape[0] != 3):
             raise ValueError(f"image_shape must be (3, H, W), got {image_shape}")
         self.capacity = int(capacity)
         self.image_keys = list(image_keys)
-        self.image_shape = tuple(image_shape)
+        # No cameras (state-only tasks, e.g. DMControl): no frames and no goal images are stored.
+        self.image_shape = tuple(image_shape) if image_keys else None
         self.state_dim, self.action_dim = state_dim, action_dim
         self.images = {k: np.zeros((capacity, *image_shape), np.uint8) for k in self.image_keys}
         self.states = np.zeros((capacity, state_dim), np.float32)
@@ -92,7 +93,8 @@ class SequenceBuffer:
 
     @staticmethod
     def bytes_needed(capacity, image_keys, image_shape, state_dim, action_dim) -> int:
-        per_frame = len(image_keys) * int(np.prod(image_shape)) + 4 * (state_dim + action_dim + 4) + 1 + 8
+        pixels = len(image_keys) * int(np.prod(image_shape)) if image_keys else 0
+        per_frame = pixels + 4 * (state_dim + action_dim + 4) + 1 + 8
         return capacity * per_frame
 
     # ----------------------------------------------------------------------------------------- writing
@@ -117,7 +119,9 @@ class SequenceBuffer:
                 raise ValueError(f"{name}: expected shape {shape}, got {np.shape(arr)}.")
             if not np.all(np.isfinite(arr)):
                 raise ValueError(f"{name} contain NaN or inf.")
-        if goal is None or goal.dtype != np.uint8 or goal.shape != self.image_shape:
+        if not self.image_keys:
+            goal = None  # state-only: nothing to condition on
+        elif goal is None or goal.dtype != np.uint8 or goal.shape != self.image_shape:
             raise ValueError(f"goal: expected uint8 {self.image_shape}, got "
                              f"{None if goal is None else (goal.dtype, goal.shape)}.")
         ep = self.num_episodes
@@ -135,7 +139,8 @@ class SequenceBuffer:
         self.priorities[slots] = self.max_priority  # new data is replayed soon (TD-MPC: the current maximum)
         self.episode_starts.append(self.total_frames)
         self.episode_lengths.append(T)
-        self.goals.append(goal)
+        if goal is not None:
+            self.goals.append(goal)
         self.total_frames += T
         return ep
 
@@ -211,7 +216,8 @@ class SequenceBuffer:
         for k in self.image_keys:
             batch[k] = torch.from_numpy(self.images[k][obs_idx])  # (B, T, 3, H, W) uint8
             batch[f"{k}_is_pad"] = obs_pad
-        batch[GOAL_KEY] = torch.from_numpy(np.stack([self.goals[e] for e in eps]))  # (B, 3, H, W) uint8, once per sample
+        if self.image_keys:  # (B, 3, H, W) uint8, once per sample
+            batch[GOAL_KEY] = torch.from_numpy(np.stack([self.goals[e] for e in eps]))
         batch[STATE_KEY] = torch.from_numpy(self.states[obs_idx])
         batch[f"{STATE_KEY}_is_pad"] = obs_pad
         act_idx, act_pad = query(spec.action or (0,))  # None (no window): frame 0's own, as a 1-step window
@@ -237,7 +243,8 @@ class SequenceBuffer:
                       episode_starts=np.asarray(self.episode_starts, np.int64),
                       episode_lengths=np.asarray(self.episode_lengths, np.int64),
                       meta=np.asarray([self.capacity, self.total_frames, self.state_dim, self.action_dim,
-                                       1, *self.image_shape], np.int64))  # 1: goals stored (always)
+                                       int(bool(self.image_keys)), *(self.image_shape or ())], np.int64))
+        # meta[4]: goals stored (1 with cameras; 0 state-only, then no image shape follows)
         if self.goals:
             arrays["goals"] = np.stack(self.goals)
         tmp = path.with_name(f".{path.name}.tmp{os.getpid()}")
@@ -256,7 +263,7 @@ class SequenceBuffer:
             capacity = capacity if capacity is not None and capacity > saved_capacity and total <= saved_capacity \
                 else saved_capacity
             keys = [k[len("img::"):] for k in z.files if k.startswith("img::")]
-            buf = cls(capacity, keys, tuple(shape), state_dim, action_dim)
+            buf = cls(capacity, keys, tuple(shape) if shape else None, state_dim, action_dim)
             buf.total_frames = total
             live = buf._slot(buf.live_frames())
             for k in keys:

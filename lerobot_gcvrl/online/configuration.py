@@ -7,7 +7,9 @@ VIP + sparse rewards, balanced sampling. The five configurations of Fig. 3 are J
 from __future__ import annotations
 
 from dataclasses import dataclass, field
+from types import SimpleNamespace
 
+from lerobot.configs.default import DatasetConfig
 from lerobot.configs.train import TrainPipelineConfig
 
 from lerobot_gcvrl.online.buffer import Prioritized
@@ -139,15 +141,39 @@ class OnlineConfig:
         return self.demo_schedule != "none"
 
 
+ENV_TYPES = ("gcvrl_adroit", "dmc")
+
+
 @dataclass(kw_only=True)
 class GCVRLTrainConfig(TrainPipelineConfig):
+    # The demos (LeRobotDataset). None: no demos, for runs without BC and without demos in the batches (e.g.
+    # configuration (a) on a DMControl task).
+    dataset: DatasetConfig | None = None
     online: OnlineConfig = field(default_factory=OnlineConfig)
     num_threads: int = 1  # torch intra-op threads (1 per process is fastest on a 2-core machine)
 
     def validate(self) -> None:
-        super().validate()
-        if self.env is None or self.env.type != "gcvrl_adroit":
-            raise ValueError("lerobot-gcvrl-train needs --env.type=gcvrl_adroit (the env it interacts with).")
+        if self.dataset is None:
+            # LeRobot's validate() reads dataset.repo_id and dataset.eval_split: an empty stand-in, removed after.
+            self.dataset = SimpleNamespace(repo_id=None, eval_split=0.0)
+            try:
+                super().validate()
+            finally:
+                self.dataset = None
+        else:
+            super().validate()
+        if self.env is None or self.env.type not in ENV_TYPES:
+            raise ValueError(f"lerobot-gcvrl-train needs --env.type= one of {list(ENV_TYPES)} (the env it interacts "
+                             "with).")
+        oc = self.online
+        needs = [name for name, on in (("online.bc_pretrain", oc.bc_pretrain),
+                                       (f"online.demo_schedule={oc.demo_schedule}", oc.uses_demos_online),
+                                       ("the VIP reward's automatic scale", oc.use_vip_reward and oc.vip_scale is None),
+                                       ("the oracle's automatic scale", oc.oracle_dense_reward and oc.oracle_scale is None))
+                 if on]
+        if self.dataset is None and needs:
+            raise ValueError(f"No --dataset.repo_id given, but {', '.join(needs)} needs the demos: give the dataset, "
+                             "or turn them off (online.bc_pretrain=false online.demo_schedule=none ...).")
         if self.policy is None or self.policy.type != "gcvrl_tdmpc":
             raise ValueError("lerobot-gcvrl-train trains --policy.type=gcvrl_tdmpc.")
         if self.online.use_vip_reward and not self.online.vip_path:

@@ -158,7 +158,7 @@ class Run:
     optimizer: torch.optim.Optimizer
     scheduler: object
     env: gym.Env
-    image_key: str
+    image_key: str | None  # the camera of D_online; None for a state-only env
     spec: WindowSpec
     timer: Timer
     rewards: TransitionRewards
@@ -200,6 +200,8 @@ def check_inputs(cfg: GCVRLTrainConfig) -> dict | None:
         if checkpoint != cfg.checkpoint_path:
             cfg.checkpoint_path, cfg.policy.pretrained_path = checkpoint, checkpoint / "pretrained_model"
         check_policy_matches_env(cfg.policy, cfg.env, f"The checkpoint {cfg.checkpoint_path}")
+    if cfg.dataset is None:  # no demos (e.g. configuration (a) on DMControl)
+        return None
     dataset_info = check_dataset_root(cfg.dataset.root, cfg.dataset.repo_id)
     if dataset_info is not None:
         check_dataset_matches_env(cfg.dataset.root, cfg.env, dataset_info)
@@ -211,14 +213,17 @@ def make_run(cfg: GCVRLTrainConfig, dataset_info: dict | None) -> Run:
     and the loop state, fresh or from the checkpoint to resume."""
     oc, resuming = cfg.online, bool(cfg.resume and cfg.checkpoint_path)
     device = cfg.policy.device or "cpu"
-    dataset = LeRobotDataset(cfg.dataset.repo_id, root=cfg.dataset.root, revision=cfg.dataset.revision)
+    dataset = (None if cfg.dataset is None else
+               LeRobotDataset(cfg.dataset.repo_id, root=cfg.dataset.root, revision=cfg.dataset.revision))
     if not cfg.policy.input_features:
         # The learner sees what the env renders online (e.g. 84 px), not the dataset's 224 px recordings: demos are
         # re-rendered in that view (online/demos.py).
         cfg.policy.input_features = {k: v for k, v in env_to_policy_features(cfg.env).items()
                                      if k.startswith("observation.")}
-    policy = make_policy(cfg.policy, ds_meta=dataset.meta)
-    proc_kwargs = {} if resuming else {"dataset_stats": dataset.meta.stats}
+    # Without a dataset the env's features make the policy (LeRobot's make_policy(env_cfg=...)).
+    policy = (make_policy(cfg.policy, env_cfg=cfg.env) if dataset is None
+              else make_policy(cfg.policy, ds_meta=dataset.meta))
+    proc_kwargs = {} if resuming or dataset is None else {"dataset_stats": dataset.meta.stats}
     pre, post = make_pre_post_processors(cfg.policy, pretrained_path=cfg.policy.pretrained_path if resuming else None,
                                          **proc_kwargs)
     optimizer, scheduler = make_optimizer_and_scheduler(cfg, policy)
@@ -237,7 +242,7 @@ def make_run(cfg: GCVRLTrainConfig, dataset_info: dict | None) -> Run:
              if need_demos or rewards.needs_calibration else [])
     if rewards.needs_calibration:
         rewards.calibrate(demos)
-    image_key = policy.config.camera_keys[0]
+    image_key = policy.config.camera_keys[0] if policy.config.camera_keys else None  # None: state-only
     demo_buffer = build_demo_buffer(demos, rewards, image_key) if demos else None
 
     capacity = oc.buffer_capacity or oc.agent_steps
@@ -256,11 +261,13 @@ def make_run(cfg: GCVRLTrainConfig, dataset_info: dict | None) -> Run:
         _migrate_csv(out / "eval_log.csv", EVAL_FIELDS, max_step=state.step)
         _migrate_csv(out / "train_log.csv", TRAIN_FIELDS, max_step=state.step)
     if online is None:
-        online = SequenceBuffer(capacity, [image_key], (3, cfg.env.image_size, cfg.env.image_size),
+        image_shape = (3, cfg.env.image_size, cfg.env.image_size) if image_key else None
+        online = SequenceBuffer(capacity, [image_key] if image_key else [], image_shape,
                                 base_env.observation_space["agent_pos"].shape[0], base_env.action_space.shape[0])
-    need = SequenceBuffer.bytes_needed(capacity, [image_key], online.image_shape, online.state_dim, online.action_dim)
+    need = SequenceBuffer.bytes_needed(capacity, online.image_keys, online.image_shape, online.state_dim,
+                                       online.action_dim)
     print(f"online buffer: capacity {capacity} agent steps, {need / 2**20:.0f} MiB when full "
-          f"(uint8 images {online.image_shape}); demo buffer: "
+          f"(uint8 images {online.image_shape or 'none: state only'}); demo buffer: "
           f"{0 if demo_buffer is None else len(demo_buffer)} frames")
     return Run(cfg, Path(cfg.output_dir), policy, pre, post, optimizer, scheduler, env, image_key, spec, Timer(),
                rewards, demos, demo_buffer, online, state)
@@ -299,7 +306,7 @@ def bc_pretrain(run: Run) -> None:
         raise ValueError("bc_pretrain needs demos in the dataset.")
     bc_steps = oc.bc_steps if oc.bc_steps is not None else 2 * len(run.demos) * run.episode_length
     policy.set_phase("bc")
-    run.trainer.set_data_mixer(BalancedMixer(SequenceBuffer(1, [run.image_key], online.image_shape, online.state_dim,
+    run.trainer.set_data_mixer(BalancedMixer(SequenceBuffer(1, online.image_keys, online.image_shape, online.state_dim,
                                                             online.action_dim), run.demo_buffer,
                                              DemoShareSchedule("fixed", 1.0), run.spec, seed=run.cfg.seed))
     t0 = time.perf_counter()
@@ -336,9 +343,10 @@ def collect_episode(run: Run, act) -> tuple[Episode, LabelledRewards]:
     t0 = time.perf_counter()
     labelled = run.rewards.label(ep.frames, ep.goal, ep.sparse_rewards, ep.oracle_rewards)
     run.timer.add("vip", t0)
-    run.online.add_episode({run.image_key: _to_chw(ep.frames[:-1])}, ep.states[:-1], ep.actions, labelled.reward,
-                           labelled.sparse, labelled.vip, ep.successes,
-                           goal=np.ascontiguousarray(ep.goal.transpose(2, 0, 1)))
+    images = {} if run.image_key is None else {run.image_key: _to_chw(ep.frames[:-1])}
+    goal = None if ep.goal is None else np.ascontiguousarray(ep.goal.transpose(2, 0, 1))
+    run.online.add_episode(images, ep.states[:-1], ep.actions, labelled.reward, labelled.sparse, labelled.vip,
+                           ep.successes, goal=goal)
     state.step += len(ep)
     state.episodes += 1
     return ep, labelled
@@ -384,7 +392,7 @@ def evaluate(run: Run, tag: str, **select_kwargs) -> dict:
     t0 = time.perf_counter()
     if not run.eval_envs:  # the first eval_videos envs render videos at eval_video_size
         for i in range(min(oc.eval_batch or oc.eval_episodes, oc.eval_episodes)):
-            size = max(oc.eval_video_size, cfg.env.image_size) if i < oc.eval_videos else None
+            size = max(oc.eval_video_size, getattr(cfg.env, "image_size", 0)) if i < oc.eval_videos else None
             run.eval_envs.append(gym.make(cfg.env.gym_id, disable_env_checker=True,
                                           **{**cfg.env.gym_kwargs, "render_size": size}))
     eval_actor = PolicyActor(run.policy, run.pre, run.post, **select_kwargs)

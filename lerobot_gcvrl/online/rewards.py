@@ -63,17 +63,23 @@ class TransitionRewards:
     def vip_rewards(self, frames: np.ndarray, goal: np.ndarray) -> np.ndarray:
         """Scaled r_vip of the T transitions of an episode observed as frames o_0 .. o_T (T+1, H, W, 3)."""
         if self.vip is None:
-            return np.zeros(len(frames) - 1, np.float32)
+            return np.zeros(max(len(frames) - 1, 0), np.float32)
         return (self.vip.episode_rewards(frames, goal) * self.scale).astype(np.float32)
 
-    def label(self, frames: np.ndarray, goal: np.ndarray, sparse: np.ndarray,
+    def label(self, frames: np.ndarray | None, goal: np.ndarray | None, sparse: np.ndarray,
               oracle: np.ndarray | None = None) -> LabelledRewards:
-        """`oracle`: the corrected dense reward of each transition (env info["oracle_reward"]), used only by the
-        oracle_dense_reward diagnostic."""
+        """`sparse`: the env's own reward of each transition (Adroit: success - 1; a DMControl task: its dense reward).
+        `oracle`: the corrected dense reward of each transition (env info["oracle_reward"]), used only by the
+        oracle_dense_reward diagnostic. frames/goal None: a state-only env (no VIP reward possible)."""
         sparse = np.asarray(sparse, np.float32)
-        if len(frames) != len(sparse) + 1:
+        if frames is None:
+            if self.vip is not None:
+                raise ValueError("The VIP reward needs camera frames; this env gives none (online.use_vip_reward).")
+            vip = np.zeros_like(sparse)
+        elif len(frames) != len(sparse) + 1:
             raise ValueError(f"{len(sparse)} transitions need {len(sparse) + 1} frames, got {len(frames)}.")
-        vip = self.vip_rewards(frames, goal)
+        else:
+            vip = self.vip_rewards(frames, goal)
         reward = np.zeros_like(sparse)
         if self.cfg.use_vip_reward:
             reward += self.cfg.vip_weight * vip

@@ -20,7 +20,9 @@ ONLINE = Keep(frames=True, states=True, diagnostics=True)
 
 def observation_batch(obs: dict) -> dict:
     """One env observation as the batched float dict LeRobot policies take (lerobot's own conversion)."""
-    batched = {"pixels": {k: v[None] for k, v in obs["pixels"].items()}, "agent_pos": obs["agent_pos"][None]}
+    batched = {"agent_pos": obs["agent_pos"][None]}
+    if "pixels" in obs:
+        batched["pixels"] = {k: v[None] for k, v in obs["pixels"].items()}
     return preprocess_observation(batched)
 
 
@@ -38,8 +40,9 @@ class PolicyActor:
 
     def act_batch(self, observations: list[dict]) -> np.ndarray:
         """(n, A) actions for n envs' observations in one policy call (MPPI plans for all of them at once)."""
-        stacked = {"pixels": {k: np.stack([o["pixels"][k] for o in observations]) for k in observations[0]["pixels"]},
-                   "agent_pos": np.stack([o["agent_pos"] for o in observations])}
+        stacked = {"agent_pos": np.stack([o["agent_pos"] for o in observations])}
+        if "pixels" in observations[0]:  # state-only envs (DMControl) have none
+            stacked["pixels"] = {k: np.stack([o["pixels"][k] for o in observations]) for k in observations[0]["pixels"]}
         batch = self.pre(preprocess_observation(stacked))
         with torch.no_grad():
             action = self.policy.select_action(batch, **self.kwargs)

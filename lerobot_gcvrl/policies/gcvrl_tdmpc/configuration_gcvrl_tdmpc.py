@@ -137,9 +137,21 @@ class GCVRLTDMPCConfig(PreTrainedConfig):
     def camera_keys(self) -> list[str]:
         return [k for k in self.image_features if k != self.goal_image_key]
 
+    @property
+    def state_only(self) -> bool:
+        """No camera: TD-MPC's state modality (e.g. DMControl), the encoder is an MLP on observation.state."""
+        return not self.camera_keys
+
     def validate_features(self) -> None:
-        if not self.camera_keys:
-            raise ValueError(f"gcvrl_tdmpc needs at least one camera besides {self.goal_image_key!r}.")
+        if self.action_feature is None:
+            raise ValueError("gcvrl_tdmpc needs an `action` output feature.")
+        if self.state_only:
+            if self.robot_state_feature is None:
+                raise ValueError(f"gcvrl_tdmpc needs a camera (besides {self.goal_image_key!r}) or observation.state.")
+            if self.frame_stack != 1 or self.use_goal_image:
+                raise ValueError("A state-only gcvrl_tdmpc (no camera) takes frame_stack=1 and use_goal_image=false, "
+                                 f"got frame_stack={self.frame_stack}, use_goal_image={self.use_goal_image}.")
+            return
         shapes = {tuple(self.image_features[k].shape) for k in self.camera_keys}
         if self.use_goal_image:
             if self.goal_image_key not in self.image_features:
@@ -147,8 +159,6 @@ class GCVRLTDMPCConfig(PreTrainedConfig):
             shapes.add(tuple(self.image_features[self.goal_image_key].shape))
         if len(shapes) != 1:
             raise ValueError(f"All encoder images must share one shape, got {shapes}.")
-        if self.action_feature is None:
-            raise ValueError("gcvrl_tdmpc needs an `action` output feature.")
         for key, ft in self.input_features.items():
             if ft.type is FeatureType.ENV:
                 raise ValueError(f"observation.environment_state ({key}) is not supported; use observation.state.")

@@ -1,7 +1,8 @@
 """Losses: Eq. 2 of TD-MPC (consistency, reward, TD value), the policy loss, and MoDem's BC loss.
 
 Inputs (stacked and augmented by the policy glue):
-  obs (B, H+1, C, h, w) randomly shifted frame stacks aug(o_0)..aug(o_H), one shift per sample and step; state (B, H+1, S) or None; actions (B, H, A); rewards (B, H);
+  obs (B, H+1, C, h, w) randomly shifted frame stacks aug(o_0)..aug(o_H), one shift per sample and step, or None
+  (state-only); state (B, H+1, S) or None; actions (B, H, A); rewards (B, H);
   mask (B, H) with 1 where step t (a_t, r_t, o_{t+1}) is real data.
 Per-sample model loss = sum_t rho^t mask_t (c_coef ||d(z_t,a_t) - h_tgt(aug o_{t+1})||^2_mean
                                             + r_coef (R(z_t,a_t) - r_t)^2 + v_coef sum_i (Q_i(z_t,a_t) - y_t)^2),
@@ -44,11 +45,11 @@ def tdmpc_loss(
     mask = mask.float()
     rho = cfg.rho ** torch.arange(horizon + 1, device=actions.device, dtype=torch.float32)  # (H+1,)
 
-    z = model.encode(obs[:, 0], None if state is None else state[:, 0])
+    z = model.encode(None if obs is None else obs[:, 0], None if state is None else state[:, 0])
     with torch.no_grad():
         # (H*B, C, h, w) step-major: a view (no copy) of the policy's step-major stacks; the same augmented o_{t+1}
-        # feed the online and the target encoder.
-        next_obs = obs[:, 1:].transpose(0, 1).flatten(0, 1)
+        # feed the online and the target encoder. obs None: state-only.
+        next_obs = None if obs is None else obs[:, 1:].transpose(0, 1).flatten(0, 1)
         next_state = None if state is None else state[:, 1:].transpose(0, 1).flatten(0, 1)
         z_next_tgt = target.encoder(next_obs, next_state).float().view(horizon, b, -1).transpose(0, 1)
         # (B, H, L) contiguous, so pi's noise is drawn in the same order as before

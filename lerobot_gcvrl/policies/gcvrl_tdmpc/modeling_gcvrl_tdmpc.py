@@ -44,16 +44,16 @@ class GCVRLTDMPCPolicy(PreTrainedPolicy):
         config.validate_features()
         self.config = config
         self.camera_keys = config.camera_keys
-        image_shape = config.image_features[self.camera_keys[0]].shape  # (3, h, w)
-        channels_per_frame = sum(config.image_features[k].shape[0] for k in self.camera_keys)
-        in_channels = channels_per_frame * config.frame_stack
-        if config.use_goal_image:
-            in_channels += config.image_features[config.goal_image_key].shape[0]
+        in_channels, self.image_size = 0, 0  # state-only (no camera): TD-MPC's state encoder
+        if self.camera_keys:
+            self.image_size = config.image_features[self.camera_keys[0]].shape[-1]  # (3, h, w)
+            in_channels = sum(config.image_features[k].shape[0] for k in self.camera_keys) * config.frame_stack
+            if config.use_goal_image:
+                in_channels += config.image_features[config.goal_image_key].shape[0]
         state_ft = config.robot_state_feature
         self.state_key = OBS_STATE if state_ft is not None else None
         state_dim = state_ft.shape[0] if state_ft is not None else 0
         action_dim = config.action_feature.shape[0]
-        self.image_size = image_shape[-1]
         self.model = WorldModel(in_channels, self.image_size, state_dim, action_dim, config)
         self.model_target = TargetModel(self.model)
         # Persisted counters: the agent step driving the schedules, and the number of update() calls (EMA cadence).
@@ -146,8 +146,12 @@ class GCVRLTDMPCPolicy(PreTrainedPolicy):
         self, batch: dict[str, Tensor], pad: int = 0, n_stacks: int | None = None
     ) -> tuple[Tensor, Tensor | None]:
         """(B, T, ...) windows -> frame stacks (B, n, C, h, w), randomly shifted by up to `pad` px (one shift per
-        sample and stack), and states (B, n, S); n = T - frame_stack + 1 unless given."""
+        sample and stack), and states (B, n, S); n = T - frame_stack + 1 unless given. State-only: (None, states)."""
         fs = self.config.frame_stack
+        if not self.camera_keys:
+            state = batch[self.state_key]
+            state = state[:, None] if state.ndim == 2 else state
+            return None, state if n_stacks is None else state[:, :n_stacks]
         frames = self._frame(batch, copy=False)
         if frames.ndim == 4:
             frames = frames[:, None]
@@ -180,6 +184,8 @@ class GCVRLTDMPCPolicy(PreTrainedPolicy):
         return stacks, state
 
     def _encode_single(self, batch: dict[str, Tensor]) -> Tensor:
+        if not self.camera_keys:
+            return self.model.encode(None, batch[self.state_key])
         frame = self._frame(batch)
         if len(self._frames) == 0 or self._frames[-1].shape != frame.shape:
             self.reset()
@@ -223,7 +229,7 @@ class GCVRLTDMPCPolicy(PreTrainedPolicy):
     # ---------------------------------------------------------------- training
     def forward(self, batch: dict[str, Tensor]) -> tuple[Tensor, dict[str, float]]:
         cfg = self.config
-        pad = shift_pad(self.image_size, cfg.random_shift_ratio)
+        pad = shift_pad(self.image_size, cfg.random_shift_ratio)  # 0 without images
         actions = batch[ACTION]
         actions = actions[:, None] if actions.ndim == 2 else actions
         with self._autocast():
@@ -231,12 +237,13 @@ class GCVRLTDMPCPolicy(PreTrainedPolicy):
                 self.td_priority = None
                 obs, state = self._stack_window(batch, pad, n_stacks=1)
                 loss = losses.bc_loss(
-                    self.model, obs[:, 0], None if state is None else state[:, 0], actions[:, 0].float()
+                    self.model, None if obs is None else obs[:, 0], None if state is None else state[:, 0],
+                    actions[:, 0].float()
                 )
                 return loss, {"bc": loss.item(), "total": loss.item()}
 
             obs, state = self._stack_window(batch, pad, n_stacks=actions.shape[1] + 1)
-            horizon = min(actions.shape[1], obs.shape[1] - 1)
+            horizon = min(actions.shape[1], (state if obs is None else obs).shape[1] - 1)
             if horizon < 1:
                 raise ValueError("The tdmpc phase needs observation windows of frame_stack + H frames, H >= 1.")
             rewards = batch[REWARD]
@@ -245,7 +252,7 @@ class GCVRLTDMPCPolicy(PreTrainedPolicy):
             loss, terms, self.td_priority = losses.tdmpc_loss(
                 self.model,
                 self.model_target,
-                obs[:, : horizon + 1],
+                None if obs is None else obs[:, : horizon + 1],
                 None if state is None else state[:, : horizon + 1],
                 actions[:, :horizon].float(),
                 rewards[:, :horizon].float(),
@@ -264,7 +271,7 @@ class GCVRLTDMPCPolicy(PreTrainedPolicy):
         for key in (f"{ACTION}_is_pad", f"{REWARD}_is_pad"):
             if key in batch:
                 valid &= ~batch[key][:, :horizon].bool()
-        obs_pad_key = f"{self.camera_keys[0]}_is_pad"
+        obs_pad_key = f"{self.camera_keys[0] if self.camera_keys else self.state_key}_is_pad"
         if obs_pad_key in batch:
             first = self.config.window.index(1)  # o_1 .. o_H
             valid &= ~batch[obs_pad_key][:, first : first + horizon].bool()

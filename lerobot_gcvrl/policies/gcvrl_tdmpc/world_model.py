@@ -63,10 +63,19 @@ def conv_layout(image_size: int, num_3x3: int = 0) -> list[tuple[int, int]]:
 
 
 class Encoder(nn.Module):
-    """h: conv stack on the stacked frames -> Linear(latent), plus a state MLP added to it, then a fuse MLP (MoDem)."""
+    """h: conv stack on the stacked frames -> Linear(latent), plus a state MLP added to it, then a fuse MLP (MoDem).
+    Without images (in_channels 0: TD-MPC's state modality, e.g. DMControl) h is the state MLP alone:
+    Linear(S, enc_dim) -> ELU -> Linear(latent)."""
 
     def __init__(self, in_channels: int, image_size: int, state_dim: int, cfg):
         super().__init__()
+        self.state_dim, self.channels_last = state_dim, cfg.channels_last
+        self.has_images = in_channels > 0
+        if not self.has_images:
+            if state_dim < 1:
+                raise ValueError("The encoder needs images or a state (both are missing).")
+            self.state_enc = mlp(state_dim, cfg.enc_dim, cfg.latent_dim, n_hidden=1)
+            return
         convs: list[nn.Module] = []
         channels, size = in_channels, image_size
         for kernel, stride in conv_layout(image_size, cfg.num_3x3_convs):
@@ -76,13 +85,13 @@ class Encoder(nn.Module):
             channels, size = cfg.num_channels, conv_out_size(size, kernel, stride)
         self.convs = nn.Sequential(*convs)
         self.image_proj = nn.Linear(channels * size * size, cfg.latent_dim)
-        self.state_dim = state_dim
         if state_dim > 0:
             self.state_enc = mlp(state_dim, cfg.enc_dim, cfg.latent_dim, n_hidden=1)
             self.fuse = mlp(cfg.latent_dim, cfg.enc_dim, cfg.latent_dim, n_hidden=1)
-        self.channels_last = cfg.channels_last
 
-    def forward(self, image: Tensor, state: Tensor | None) -> Tensor:
+    def forward(self, image: Tensor | None, state: Tensor | None) -> Tensor:
+        if not self.has_images:
+            return self.state_enc(state)
         if self.channels_last:
             image = image.contiguous(memory_format=torch.channels_last)
         z = self.image_proj(self._conv_features(image).flatten(1))
