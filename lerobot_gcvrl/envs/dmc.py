@@ -62,7 +62,8 @@ class DMCStateEnv(gym.Env):
         domain, name = check_task(task)
         from dm_control import suite
 
-        self.task_name, self.domain = task, domain
+        self.task, self.domain = task, domain
+        self.task_description = f"DeepMind Control Suite {domain} {name} from state"  # lerobot-eval reads both
         self.action_repeat = action_repeat or default_action_repeat(task)
         if self.action_repeat < 1:
             raise ValueError(f"action_repeat must be >= 1, got {self.action_repeat}.")
