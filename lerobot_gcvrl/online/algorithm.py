@@ -63,7 +63,9 @@ class TDMPCAlgorithm(RLAlgorithm):
         if weight is not None:  # the preprocessor moved everything else to the policy's device
             batch[PER_WEIGHT_KEY] = weight.to(next(self.policy.parameters()).device)
         self.policy.train()
-        loss, info = self.policy.forward(batch)
+        cfg = self.policy.config
+        defer_pi = bool(getattr(cfg, "separate_pi_update", False)) and getattr(cfg, "phase", None) == "tdmpc"
+        loss, info = self.policy.forward(batch, defer_pi=True) if defer_pi else self.policy.forward(batch)
         bad = {k: float(v) for k, v in info.items() if not math.isfinite(float(v))}
         if bad or not torch.isfinite(loss.detach()).all():
             bad = bad or {"total": float(loss.detach())}
@@ -75,6 +77,16 @@ class TDMPCAlgorithm(RLAlgorithm):
             self._diverged(f"non-finite gradient norm {float(grad_norm)} (losses finite: "
                            f"{', '.join(f'{k}={v:.4g}' for k, v in info.items())})")
         self.optimizer.step()
+        if defer_pi:  # TD-MPC's policy update: after the model's step, against the updated Q, its own clip
+            pi_loss = self.policy.deferred_pi_loss()
+            if not torch.isfinite(pi_loss.detach()):
+                self._diverged(f"non-finite policy loss {float(pi_loss.detach())}")
+            self.optimizer.zero_grad(set_to_none=True)
+            pi_loss.backward()  # only pi's parameters get gradients: the step below moves only them
+            torch.nn.utils.clip_grad_norm_(self.policy.model.pi_net.parameters(), self.config.grad_clip_norm)
+            self.optimizer.step()
+            info["pi"] = float(pi_loss.detach()) / cfg.pi_coef if cfg.pi_coef else 0.0
+            info["total"] += float(pi_loss.detach())
         if self.scheduler is not None:
             self.scheduler.step()
         priority = getattr(self.policy, "td_priority", None)

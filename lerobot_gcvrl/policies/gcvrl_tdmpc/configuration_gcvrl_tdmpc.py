@@ -18,6 +18,7 @@ from lerobot_gcvrl.policies.gcvrl_tdmpc.optim import FusedAdamConfig
 from lerobot_gcvrl.policies.gcvrl_tdmpc.windows import WindowSpec
 
 PHASES = ("bc", "tdmpc")
+EVAL_ACTIONS = ("mean", "elite")
 
 
 @PreTrainedConfig.register_subclass("gcvrl_tdmpc")
@@ -101,6 +102,23 @@ class GCVRLTDMPCConfig(PreTrainedConfig):
     # None = min_std; a number overrides it (older checkpoints store 0.05, the same value).
     prior_std: float | None = None
 
+    # --- TD-MPC / MoDem update and acting details (results/fidelity measures them; off = this project's choice,
+    # kept as the default so that every earlier run resumes and replays unchanged) ----------------------------
+    # Policy update as TD-MPC and MoDem: after the model's optimizer step, against the updated Q, with its own
+    # gradient clip (optimizer_grad_clip_norm over pi's parameters). Off: one loss (model + policy) and one clip
+    # over both, the policy loss against Q before the step. (One Adam serves both: pi's parameters get no model
+    # gradient, so Adam's per-parameter state is the same as with TD-MPC's second Adam.)
+    separate_pi_update: bool = False
+    # pi's clipped noise then the clamp to [-1, 1] with a straight-through gradient (TD-MPC's TruncatedNormal);
+    # off: the plain clamp, whose gradient is 0 where the noisy action leaves [-1, 1]. Same values either way.
+    pi_straight_through: bool = False
+    # Eval-mode action: "mean" (MPPI's mean, this project's) or "elite" (one elite drawn by its score, no noise:
+    # TD-MPC's and MoDem's eval_mode).
+    eval_action: str = "mean"
+    # Values of the policy-prior trajectories re-estimated every MPPI iteration (TD-MPC: they are part of each
+    # iteration's sample; their terminal Q sees fresh pi noise); off: estimated once per plan.
+    pi_value_every_iteration: bool = False
+
     # --- CPU speed (not MoDem settings; results are unchanged up to precision) ------------------------------
     # Run convs/matmuls in bfloat16 (fast on AMX CPUs / GPUs); losses stay fp32. Where the device has no native
     # bf16 (e.g. AVX2-only CPUs) the policy runs fp32 and says so once (precision.py).
@@ -117,6 +135,8 @@ class GCVRLTDMPCConfig(PreTrainedConfig):
             raise ValueError("frame_stack and horizon must be >= 1.")
         if self.num_elites > self.num_samples + self.num_pi_trajs:
             raise ValueError("num_elites must be <= num_samples + num_pi_trajs.")
+        if self.eval_action not in EVAL_ACTIONS:
+            raise ValueError(f"eval_action must be one of {EVAL_ACTIONS}, got {self.eval_action!r}.")
         if self.n_obs_steps != 1:
             raise ValueError("Use frame_stack for observation history; n_obs_steps must stay 1.")
 

@@ -38,9 +38,12 @@ def tdmpc_loss(
     mask: Tensor,
     cfg,
     weights: Tensor | None = None,
+    include_pi: bool = True,
 ) -> tuple[Tensor, dict[str, Tensor], Tensor]:
     """Returns (loss to backprop, dict of detached terms, (B,) detached priorities). `weights` (B,): importance
-    weights of prioritized replay (None: windows drawn uniformly)."""
+    weights of prioritized replay (None: windows drawn uniformly). include_pi=False leaves the policy loss out of
+    the loss (and its term); terms["pi_inputs"] then holds (zs, z_mask) for `policy_loss` after the model's step
+    (TD-MPC's update order)."""
     b, horizon = actions.shape[:2]
     mask = mask.float()
     rho = cfg.rho ** torch.arange(horizon + 1, device=actions.device, dtype=torch.float32)  # (H+1,)
@@ -82,14 +85,13 @@ def tdmpc_loss(
     with torch.no_grad():
         priority = (w_t * (q_pred - td_target[None]).abs().sum(dim=0)).sum(dim=1).clamp(max=1e4)
 
-    # Policy loss on detached latents z_0..z_H; Q frozen (detached parameters): only pi gets gradients.
+    # Policy loss on detached latents z_0..z_H (now, against Q before the step, or later with policy_loss).
     zs = torch.stack([lat.detach() for lat in latents], dim=1)  # (B, H+1, L)
     z_mask = torch.cat([torch.ones(b, 1, device=mask.device), mask], dim=1)  # z_{t+1} is real iff step t is
-    q_pi = model.Q(zs, model.pi(zs, cfg.min_std, cfg.prior_noise_clip), detach_params=True).float().min(dim=0).values
-    pi_loss = -(rho[None] * z_mask * q_pi).sum(dim=1).mean()
+    pi_loss = policy_loss(model, zs, z_mask, cfg) if include_pi else None
 
     # TD-MPC scales the model gradient by 1/H; the reported terms are unscaled.
-    loss = model_loss / horizon + cfg.pi_coef * pi_loss
+    loss = model_loss / horizon + (cfg.pi_coef * pi_loss if include_pi else 0.0)
     bc = None
     if cfg.bc_coef > 0:  # BC auxiliary on z_0 (gradient into encoder and pi)
         bc = F.mse_loss(model.pi(latents[0]).float(), actions[:, 0])
@@ -99,9 +101,19 @@ def tdmpc_loss(
         "reward": reward.mean().detach(),
         "value": value.mean().detach(),
         "model": model_loss.detach(),
-        "pi": pi_loss.detach(),
+        **({"pi": pi_loss.detach()} if include_pi else {}),
         "q_mean": q_pred.mean().detach(),
     }
+    if not include_pi:
+        terms["pi_inputs"] = (zs, z_mask)
     if bc is not None:
         terms["bc"] = bc.detach()
     return loss, terms, priority
+
+
+def policy_loss(model: WorldModel, zs: Tensor, z_mask: Tensor, cfg) -> Tensor:
+    """-sum_t rho^t mask_t min_i Q_i(z_t, pi(z_t)) over detached latents zs (B, H+1, L), mean over the batch; Q's
+    parameters detached: only pi gets gradients."""
+    rho = cfg.rho ** torch.arange(zs.shape[1], device=zs.device, dtype=torch.float32)
+    q_pi = model.Q(zs, model.pi(zs, cfg.min_std, cfg.prior_noise_clip), detach_params=True).float().min(dim=0).values
+    return -(rho[None] * z_mask * q_pi).sum(dim=1).mean()

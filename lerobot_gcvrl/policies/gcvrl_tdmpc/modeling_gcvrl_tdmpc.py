@@ -61,6 +61,7 @@ class GCVRLTDMPCPolicy(PreTrainedPolicy):
         self.register_buffer("num_updates", torch.zeros((), dtype=torch.long))
         self._stack_workspace: dict[str, Tensor] = {}  # padded-frame buffers reused across training batches
         self.td_priority: Tensor | None = None  # (B,) new replay priorities of the last tdmpc-phase forward's windows
+        self._pi_inputs: tuple[Tensor, Tensor] | None = None  # (zs, z_mask) of the last forward(defer_pi=True)
         self.reset()
 
     @classmethod
@@ -227,7 +228,9 @@ class GCVRLTDMPCPolicy(PreTrainedPolicy):
         return self.select_action(batch, **kwargs)[:, None]
 
     # ---------------------------------------------------------------- training
-    def forward(self, batch: dict[str, Tensor]) -> tuple[Tensor, dict[str, float]]:
+    def forward(self, batch: dict[str, Tensor], defer_pi: bool = False) -> tuple[Tensor, dict[str, float]]:
+        """The phase's loss and its terms. defer_pi (tdmpc phase): the model loss only; the policy loss follows
+        with `deferred_pi_loss()` after the model's optimizer step (config.separate_pi_update, TD-MPC's order)."""
         cfg = self.config
         pad = shift_pad(self.image_size, cfg.random_shift_ratio)  # 0 without images
         actions = batch[ACTION]
@@ -259,10 +262,21 @@ class GCVRLTDMPCPolicy(PreTrainedPolicy):
                 mask,
                 cfg,
                 batch.get(PER_WEIGHT_KEY),
+                include_pi=not defer_pi,
             )
+        self._pi_inputs = terms.pop("pi_inputs", None)
         info = {k: float(v) for k, v in terms.items()}
         info["total"] = float(loss.detach())
         return loss, info
+
+    def deferred_pi_loss(self) -> Tensor:
+        """The policy loss of the last forward(defer_pi=True)'s latents, against Q as it is now (after the step)."""
+        if self._pi_inputs is None:
+            raise RuntimeError("deferred_pi_loss() needs a forward(batch, defer_pi=True) in the tdmpc phase first.")
+        zs, z_mask = self._pi_inputs
+        self._pi_inputs = None
+        with self._autocast():
+            return self.config.pi_coef * losses.policy_loss(self.model, zs, z_mask, self.config)
 
     def _valid_mask(self, batch: dict[str, Tensor], horizon: int) -> Tensor:
         """(B, H) 1 while a_t, r_t and o_{t+1} are real (not padding past the episode end)."""

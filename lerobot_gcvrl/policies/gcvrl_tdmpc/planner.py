@@ -57,7 +57,9 @@ def plan(
     a_dim = model.action_dim
     n, p = cfg.num_samples, cfg.num_pi_trajs
 
-    # Policy-prior trajectories and their values (fixed across iterations).
+    # Policy-prior trajectories (fixed across iterations) and their values (once, or every iteration with
+    # cfg.pi_value_every_iteration, as TD-MPC).
+    every = cfg.pi_value_every_iteration
     pi_actions = pi_value = None
     if p > 0:
         zp = z[:, None].expand(b, p, latent).reshape(b * p, latent)
@@ -68,7 +70,8 @@ def plan(
             acts.append(a)
             zt, _ = model.next(zt, a)
         pi_actions = torch.stack(acts, dim=1).float().view(b, p, horizon, a_dim)
-        pi_value = estimate_value(model, zp, pi_actions.view(b * p, horizon, a_dim).to(zp.dtype), cfg).view(b, p)
+        if not every:
+            pi_value = estimate_value(model, zp, pi_actions.view(b * p, horizon, a_dim).to(zp.dtype), cfg).view(b, p)
 
     mean = torch.zeros(b, horizon, a_dim, device=z.device)
     if prev_mean is not None and prev_mean.shape[0] == b:
@@ -76,13 +79,16 @@ def plan(
         if keep > 0:
             mean[:, :keep] = prev_mean[:, 1 : keep + 1].to(mean)
     std = torch.full_like(mean, cfg.max_std)
-    zs = z[:, None].expand(b, n, latent).reshape(b * n, latent)
+    m = n + p if every and p > 0 else n  # sequences valued per iteration
+    zs = z[:, None].expand(b, m, latent).reshape(b * m, latent)
 
     for _ in range(cfg.iterations):
         noise = torch.randn(b, n, horizon, a_dim, device=z.device)
         actions = (mean[:, None] + std[:, None] * noise).clamp_(-1.0, 1.0)
-        value = estimate_value(model, zs, actions.view(b * n, horizon, a_dim).to(zs.dtype), cfg).view(b, n)
-        if p > 0:
+        if p > 0 and every:
+            actions = torch.cat([actions, pi_actions], dim=1)
+        value = estimate_value(model, zs, actions.reshape(b * m, horizon, a_dim).to(zs.dtype), cfg).view(b, m)
+        if p > 0 and not every:
             actions = torch.cat([actions, pi_actions], dim=1)
             value = torch.cat([value, pi_value], dim=1)
         value = torch.nan_to_num(value, nan=-1e9)
@@ -102,6 +108,9 @@ def plan(
         pick = torch.multinomial(score, 1).squeeze(1)  # (B,)
         action = elite_actions[torch.arange(b, device=z.device), pick, 0]
         action = action + std[:, 0] * torch.randn_like(action)
+    elif cfg.eval_action == "elite":  # TD-MPC's / MoDem's eval: an elite by its score, no noise
+        pick = torch.multinomial(score, 1).squeeze(1)
+        action = elite_actions[torch.arange(b, device=z.device), pick, 0]
     else:
         action = mean[:, 0]
     return action.clamp(-1.0, 1.0), mean

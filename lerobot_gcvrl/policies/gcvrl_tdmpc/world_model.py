@@ -173,6 +173,7 @@ class WorldModel(nn.Module):
         self.pi_net = mlp(cfg.latent_dim, cfg.mlp_dim, action_dim)
         self.apply(_orthogonal_init)
         self.q = TwinQ(cfg.latent_dim + action_dim, cfg.mlp_dim)
+        self.straight_through = bool(getattr(cfg, "pi_straight_through", False))
         nn.init.zeros_(self.reward[-1].weight)  # zero-init reward head, as TD-MPC
         nn.init.zeros_(self.reward[-1].bias)
 
@@ -186,13 +187,18 @@ class WorldModel(nn.Module):
 
     def pi(self, z: Tensor, std: float = 0.0, clip: float = 0.3) -> Tensor:
         """tanh policy prior; std > 0 adds N(0, std) noise clipped to +-clip, then clamps to [-1, 1]."""
-        return self.prior_noise(torch.tanh(self.pi_net(z)), std, clip)
+        return self.prior_noise(torch.tanh(self.pi_net(z)), std, clip, self.straight_through)
 
     @staticmethod
-    def prior_noise(mu: Tensor, std: float, clip: float) -> Tensor:
+    def prior_noise(mu: Tensor, std: float, clip: float, straight_through: bool = False) -> Tensor:
+        """straight_through: the clamp passes the gradient as if it were the identity (TD-MPC's TruncatedNormal);
+        the values are the clamp's either way."""
         if std > 0:
             eps = (torch.randn_like(mu) * std).clamp(-clip, clip)
-            mu = (mu + eps).clamp(-1.0, 1.0)
+            noisy = mu + eps
+            mu = noisy.clamp(-1.0, 1.0)
+            if straight_through and noisy.requires_grad:
+                mu = noisy + (mu - noisy).detach()
         return mu
 
     def Q(self, z: Tensor, a: Tensor, detach_params: bool = False) -> Tensor:  # noqa: N802
