@@ -84,11 +84,25 @@ def dmc_tdmpc(task: str) -> dict:
     }
 
 
+def dmc_cpu_scale(task: str) -> dict:
+    """The same task at the Adroit CPU-scale learner settings (cpu_scale above): batch 64, training horizon 3, a
+    128 x 4 planner with 16 elites and 8 prior trajectories, 500 seed steps: what the CPU scale itself costs on a task
+    with a published curve."""
+    cfg = dmc_tdmpc(task)
+    cfg["job_name"] = f"dmc_{task}_cpu"
+    cfg["batch_size"] = 64
+    cfg["policy"].update(horizon=3, num_samples=128, num_elites=16, num_pi_trajs=8, iterations=4,
+                         drop_n_last_frames=3)
+    cfg["online"].update(seed_steps=500)
+    return cfg
+
+
 def main() -> None:
     root = Path(__file__).parent
     (root / "dmc").mkdir(exist_ok=True)
     for task in DMC_TASKS:
         (root / "dmc" / f"{task}.json").write_text(json.dumps(dmc_tdmpc(task), indent=2) + "\n")
+        (root / "dmc" / f"{task}_cpu.json").write_text(json.dumps(dmc_cpu_scale(task), indent=2) + "\n")
     for task in TASKS:
         (root / task).mkdir(exist_ok=True)
         for name in CONFIGS:
