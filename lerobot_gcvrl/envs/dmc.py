@@ -76,7 +76,8 @@ class DMCStateEnv(gym.Env):
             {"agent_pos": gym.spaces.Box(-np.inf, np.inf, (state_dim,), np.float32)})
         self.action_space = gym.spaces.Box(-1.0, 1.0, spec.shape, np.float32)
         self.render_mode, self.render_size = render_mode, render_size or 224
-        self.metadata = {**self.metadata, "render_fps": round(1.0 / (self._env.control_timestep() * self.action_repeat))}
+        fps = round(1.0 / (self._env.control_timestep() * self.action_repeat))
+        self.metadata = {**self.metadata, "render_fps": fps}
         self._t = 0
 
     @property

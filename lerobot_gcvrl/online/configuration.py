@@ -14,6 +14,7 @@ from lerobot.configs.train import TrainPipelineConfig
 
 from lerobot_gcvrl.online.buffer import Prioritized
 from lerobot_gcvrl.online.mixer import SCHEDULES, DemoShareSchedule
+from lerobot_gcvrl.validation import GCVRLInputError
 
 VIP_MODES = ("value", "delta")
 ORACLE_TRANSFORMS = ("linear", "symlog")
@@ -163,19 +164,34 @@ class GCVRLTrainConfig(TrainPipelineConfig):
         else:
             super().validate()
         if self.env is None or self.env.type not in ENV_TYPES:
-            raise ValueError(f"lerobot-gcvrl-train needs --env.type= one of {list(ENV_TYPES)} (the env it interacts "
-                             "with).")
+            raise GCVRLInputError(f"lerobot-gcvrl-train needs --env.type= one of {list(ENV_TYPES)} (the env it "
+                                  "interacts with).")
         oc = self.online
-        needs = [name for name, on in (("online.bc_pretrain", oc.bc_pretrain),
-                                       (f"online.demo_schedule={oc.demo_schedule}", oc.uses_demos_online),
-                                       ("the VIP reward's automatic scale", oc.use_vip_reward and oc.vip_scale is None),
-                                       ("the oracle's automatic scale", oc.oracle_dense_reward and oc.oracle_scale is None))
-                 if on]
+        self._check_sizes()
+        needs = [name for name, on in (
+            ("online.bc_pretrain", oc.bc_pretrain),
+            (f"online.demo_schedule={oc.demo_schedule}", oc.uses_demos_online),
+            ("the VIP reward's automatic scale", oc.use_vip_reward and oc.vip_scale is None),
+            ("the oracle's automatic scale", oc.oracle_dense_reward and oc.oracle_scale is None)) if on]
         if self.dataset is None and needs:
-            raise ValueError(f"No --dataset.repo_id given, but {', '.join(needs)} needs the demos: give the dataset, "
-                             "or turn them off (online.bc_pretrain=false online.demo_schedule=none ...).")
+            raise GCVRLInputError(f"No --dataset.repo_id given, but {', '.join(needs)} needs the demos: give the "
+                                  "dataset, or turn them off (online.bc_pretrain=false online.demo_schedule=none).")
         if self.policy is None or self.policy.type != "gcvrl_tdmpc":
-            raise ValueError("lerobot-gcvrl-train trains --policy.type=gcvrl_tdmpc.")
+            raise GCVRLInputError("lerobot-gcvrl-train trains --policy.type=gcvrl_tdmpc.")
         if self.online.use_vip_reward and not self.online.vip_path:
-            raise ValueError("online.use_vip_reward=true needs online.vip_path (VIP weights; see "
-                             "`lerobot-gcvrl-train-vip` to train in-domain weights offline).")
+            raise GCVRLInputError("online.use_vip_reward=true needs online.vip_path (VIP weights; see "
+                                  "`lerobot-gcvrl-train-vip` to train in-domain weights offline).")
+
+    def _check_sizes(self) -> None:
+        """Sizes that would otherwise fail only after an episode was collected (or silently do nothing)."""
+        oc = self.online
+        if self.batch_size < 1:
+            raise GCVRLInputError(f"batch_size must be >= 1, got {self.batch_size}.")
+        if oc.bc_steps is not None and oc.bc_steps < (1 if oc.bc_pretrain else 0):
+            raise GCVRLInputError(f"online.bc_steps must be >= 1 with online.bc_pretrain=true (or null for the default "
+                             f"2 x demos x episode length), got {oc.bc_steps}.")
+        episode_length = getattr(self.env, "episode_length", None)
+        if oc.buffer_capacity is not None and episode_length and oc.buffer_capacity < episode_length:
+            raise GCVRLInputError(f"online.buffer_capacity={oc.buffer_capacity} cannot hold one episode of "
+                             f"{episode_length} agent steps (--env.episode_length); give >= {episode_length} or null "
+                             "(= online.agent_steps, nothing evicted).")

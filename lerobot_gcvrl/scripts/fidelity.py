@@ -1,4 +1,4 @@
-"""`lerobot-gcvrl-fidelity`: gather DMControl fidelity runs against TD-MPC's published curves (lerobot_gcvrl/fidelity.py).
+"""`lerobot-gcvrl-fidelity`: DMControl fidelity runs against TD-MPC's published curves (lerobot_gcvrl/fidelity.py).
 
     lerobot-gcvrl-fidelity --runs /root/fidelity/runs/asis --out results/fidelity
 

@@ -41,9 +41,8 @@ def tdmpc_loss(
     include_pi: bool = True,
 ) -> tuple[Tensor, dict[str, Tensor], Tensor]:
     """Returns (loss to backprop, dict of detached terms, (B,) detached priorities). `weights` (B,): importance
-    weights of prioritized replay (None: windows drawn uniformly). include_pi=False leaves the policy loss out of
-    the loss (and its term); terms["pi_inputs"] then holds (zs, z_mask) for `policy_loss` after the model's step
-    (TD-MPC's update order)."""
+    weights of prioritized replay (None: uniform). include_pi=False: no policy loss; terms["pi_inputs"] then holds
+    (zs, z_mask) for `policy_loss` after the model's step (TD-MPC's update order)."""
     b, horizon = actions.shape[:2]
     mask = mask.float()
     rho = cfg.rho ** torch.arange(horizon + 1, device=actions.device, dtype=torch.float32)  # (H+1,)

@@ -104,13 +104,15 @@ def plan(
         std = elite_std.clamp(std_floor, cfg.max_std)
         mean = cfg.momentum * mean + (1.0 - cfg.momentum) * elite_mean
 
-    if explore:
-        pick = torch.multinomial(score, 1).squeeze(1)  # (B,)
-        action = elite_actions[torch.arange(b, device=z.device), pick, 0]
-        action = action + std[:, 0] * torch.randn_like(action)
-    elif cfg.eval_action == "elite":  # TD-MPC's / MoDem's eval: an elite by its score, no noise
-        pick = torch.multinomial(score, 1).squeeze(1)
-        action = elite_actions[torch.arange(b, device=z.device), pick, 0]
-    else:
-        action = mean[:, 0]
-    return action.clamp(-1.0, 1.0), mean
+    return _first_action(mean, std, elite_actions, score, explore, cfg.eval_action).clamp(-1.0, 1.0), mean
+
+
+def _first_action(mean: Tensor, std: Tensor, elite_actions: Tensor, score: Tensor, explore: bool,
+                  eval_action: str) -> Tensor:
+    """(B, A): explore (train): one elite drawn by its score + std * N(0, 1), as TD-MPC; eval: the mean's first
+    action, or with eval_action="elite" (TD-MPC's / MoDem's eval) an elite drawn by its score, without noise."""
+    if not explore and eval_action != "elite":
+        return mean[:, 0]
+    pick = torch.multinomial(score, 1).squeeze(1)  # (B,)
+    action = elite_actions[torch.arange(score.shape[0], device=score.device), pick, 0]
+    return action + std[:, 0] * torch.randn_like(action) if explore else action
