@@ -7,6 +7,7 @@ VIP + sparse rewards, balanced sampling. The five configurations of Fig. 3 are J
 from __future__ import annotations
 
 from dataclasses import dataclass, field
+from pathlib import Path
 from types import SimpleNamespace
 
 from lerobot.configs.default import DatasetConfig
@@ -154,15 +155,25 @@ class GCVRLTrainConfig(TrainPipelineConfig):
     num_threads: int = 1  # torch intra-op threads (1 per process is fastest on a 2-core machine)
 
     def validate(self) -> None:
-        if self.dataset is None:
-            # LeRobot's validate() reads dataset.repo_id and dataset.eval_split: an empty stand-in, removed after.
-            self.dataset = SimpleNamespace(repo_id=None, eval_split=0.0)
-            try:
-                super().validate()
-            finally:
-                self.dataset = None
-        else:
+        out = Path(self.output_dir) if self.output_dir else None
+        if not self.resume and out is not None and out.is_dir() and (out / "checkpoints").exists():
+            raise GCVRLInputError(
+                f"{out} holds a run with checkpoints: resume it with --config_path "
+                f"{out}/checkpoints/last/pretrained_model/train_config.json --resume=true, or give another "
+                "--output_dir.")
+        # A folder without checkpoints (empty, a mount point or a symlink, or left by a run killed before its first
+        # checkpoint) is used as it is (loop.check_inputs sets old files aside): LeRobot's validate() would refuse
+        # any existing folder, so it does not see this one. It also reads dataset.repo_id / eval_split: a stand-in.
+        reuse = not self.resume and out is not None and out.is_dir()
+        saved = self.dataset, self.output_dir
+        self.dataset = self.dataset if self.dataset is not None else SimpleNamespace(repo_id=None, eval_split=0.0)
+        self.output_dir = None if reuse else self.output_dir
+        try:
             super().validate()
+        finally:
+            self.dataset = saved[0]
+            if reuse:
+                self.output_dir = saved[1]
         if self.env is None or self.env.type not in ENV_TYPES:
             raise GCVRLInputError(f"lerobot-gcvrl-train needs --env.type= one of {list(ENV_TYPES)} (the env it "
                                   "interacts with).")

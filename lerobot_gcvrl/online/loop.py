@@ -190,9 +190,9 @@ class Run:
 # ---------------------------------------------------------------------------------------------------- set-up
 def check_inputs(cfg: GCVRLTrainConfig) -> dict | None:
     """Every input checked before anything is loaded; returns the local dataset's info (None for a hub dataset)."""
-    if not cfg.resume and cfg.output_dir and Path(cfg.output_dir).is_dir() and not any(Path(cfg.output_dir).iterdir()):
-        Path(cfg.output_dir).rmdir()  # an empty output_dir (e.g. left by an older failed start) is not a run to keep
     cfg.validate()
+    if not cfg.resume:
+        set_aside_files_of_unfinished_start(Path(cfg.output_dir))
     torch.set_num_threads(cfg.num_threads)
     set_seed(cfg.seed)
     if cfg.resume and cfg.checkpoint_path:  # a damaged checkpoint file is named; the newest earlier complete one
@@ -206,6 +206,23 @@ def check_inputs(cfg: GCVRLTrainConfig) -> dict | None:
     if dataset_info is not None:
         check_dataset_matches_env(cfg.dataset.root, cfg.env, dataset_info)
     return dataset_info
+
+
+def set_aside_files_of_unfinished_start(out: Path) -> None:
+    """A fresh run in an existing folder without checkpoints (cfg.validate refuses one with): a start killed before
+    its first checkpoint left logs there. They move to <out>/unfinished-<time>/ (nothing is deleted; the folder
+    itself stays, so a mount point or a symlink works too) and the run starts over."""
+    if not out.is_dir():
+        return
+    old = [p for p in out.iterdir() if not p.name.startswith("unfinished-")]
+    if not old:
+        return
+    aside = out / f"unfinished-{time.strftime('%Y%m%d-%H%M%S')}"
+    aside.mkdir()
+    for p in old:
+        p.rename(aside / p.name)
+    print(f"{out} has no checkpoint (a start killed before its first one): its {len(old)} files moved to {aside}; "
+          "starting over.")
 
 
 def make_run(cfg: GCVRLTrainConfig, dataset_info: dict | None) -> Run:
@@ -256,6 +273,7 @@ def make_run(cfg: GCVRLTrainConfig, dataset_info: dict | None) -> Run:
         step, optimizer, scheduler = load_training_state(cfg.checkpoint_path, optimizer, scheduler)
         if step != state.step:
             raise RuntimeError(f"Checkpoint step {step} != online state step {state.step}.")
+        _apply_config_lr(optimizer, cfg.policy.optimizer_lr)
         log.info("Resumed at agent step %d with %d buffered frames", state.step, len(online) if online else 0)
         out = Path(cfg.output_dir)
         _migrate_csv(out / "eval_log.csv", EVAL_FIELDS, max_step=state.step)
@@ -271,6 +289,16 @@ def make_run(cfg: GCVRLTrainConfig, dataset_info: dict | None) -> Run:
           f"{0 if demo_buffer is None else len(demo_buffer)} frames")
     return Run(cfg, Path(cfg.output_dir), policy, pre, post, optimizer, scheduler, env, image_key, spec, Timer(),
                rewards, demos, demo_buffer, online, state)
+
+
+def _apply_config_lr(optimizer: torch.optim.Optimizer, lr: float) -> None:
+    """The optimizer state restored at resume holds the learning rate it was saved with; the config's (the saved
+    one, or --policy.optimizer_lr given at resume, e.g. to recover from a divergence) is the one that runs."""
+    old = {group["lr"] for group in optimizer.param_groups}
+    for group in optimizer.param_groups:
+        group["lr"] = lr
+    if old != {lr}:
+        print(f"learning rate {', '.join(f'{v:g}' for v in sorted(old))} -> {lr:g} (--policy.optimizer_lr)")
 
 
 def start(run: Run) -> None:

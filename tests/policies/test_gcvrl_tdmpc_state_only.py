@@ -95,10 +95,14 @@ def test_train_resume_save_load_and_lerobot_eval(tmp_path):
     train_cfg = json.loads((out / "checkpoints/last/pretrained_model/train_config.json").read_text())
     assert train_cfg["dataset"] is None and train_cfg["online"]["prioritized_replay"] is True
 
-    # Resume with a larger budget: continues from the checkpoint with its buffer.
-    _run([sys.executable, "-m", "lerobot_gcvrl.scripts.train",
-          f"--config_path={out}/checkpoints/last/pretrained_model/train_config.json", "--resume=true",
-          "--online.agent_steps=375"])
+    # Resume with a larger budget and a lower learning rate: continues from the checkpoint with its buffer, and the
+    # learning rate given at resume is the one that runs (not the one in the saved optimizer state).
+    proc = _run([sys.executable, "-m", "lerobot_gcvrl.scripts.train",
+                 f"--config_path={out}/checkpoints/last/pretrained_model/train_config.json", "--resume=true",
+                 "--online.agent_steps=375", "--policy.optimizer_lr=0.0005"])
+    assert "learning rate 0.001 -> 0.0005 (--policy.optimizer_lr)" in proc.stdout
+    groups = json.loads((out / "checkpoints/last/training_state/optimizer_param_groups.json").read_text())
+    assert [g["lr"] for g in groups] == [0.0005]
     summary = json.loads((out / "summary.json").read_text())
     assert summary["agent_steps"] == 375 and summary["buffer_frames"] == 375 and summary["updates"] == 375
     assert [int(r["step"]) for r in csv.DictReader(open(out / "eval_log.csv"))] == [125, 250, 375]
