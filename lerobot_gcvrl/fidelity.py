@@ -124,8 +124,9 @@ def plot(ours: dict[str, Curves], refs: dict[str, Curves], path: Path, title: st
                 continue
             vals = [curves.at(s) for s in steps]
             x = np.asarray(steps) / 1000
+            n = len(curves.seeds)
             ax.plot(x, [np.mean(v) for v in vals], color=color, marker="o", ms=3,
-                    label=f"{label}" if curves is ref else f"{label} ({len(curves.seeds)} seeds)")
+                    label=label if curves is ref else f"{label} ({n} seed{'s' if n != 1 else ''})")
             ax.fill_between(x, [min(v) for v in vals], [max(v) for v in vals], color=color, alpha=0.2)
         for p in JUDGED.get(task, ()):
             ax.plot([p / 1000], [BAR * np.mean(ref.at(p))], marker="_", ms=18, color="tab:red")
