@@ -174,6 +174,8 @@ class GCVRLTrainConfig(TrainPipelineConfig):
             self.dataset = saved[0]
             if reuse:
                 self.output_dir = saved[1]
+        if self.resume and self.checkpoint_path is not None:
+            self._resume_in_the_checkpoints_run()
         if self.env is None or self.env.type not in ENV_TYPES:
             raise GCVRLInputError(f"lerobot-gcvrl-train needs --env.type= one of {list(ENV_TYPES)} (the env it "
                                   "interacts with).")
@@ -192,6 +194,22 @@ class GCVRLTrainConfig(TrainPipelineConfig):
         if self.online.use_vip_reward and not self.online.vip_path:
             raise GCVRLInputError("online.use_vip_reward=true needs online.vip_path (VIP weights; see "
                                   "`lerobot-gcvrl-train-vip` to train in-domain weights offline).")
+
+    def _resume_in_the_checkpoints_run(self) -> None:
+        """--resume continues the run the checkpoint belongs to (<run>/checkpoints/<step>), not the output_dir its
+        train_config.json names (another folder when the run was copied or moved); an explicit different
+        --output_dir is refused, naming both."""
+        from lerobot.configs import parser
+
+        run_dir = Path(self.checkpoint_path).absolute().parent.parent
+        if Path(self.output_dir).resolve() == run_dir.resolve():
+            return
+        if parser.parse_arg("output_dir"):
+            raise GCVRLInputError(f"--resume=true with the checkpoint {self.checkpoint_path} of the run {run_dir}, "
+                                  f"but --output_dir {self.output_dir}: a run resumes in its own folder. Leave "
+                                  "--output_dir out, or copy the run there first.")
+        print(f"resuming the run in {run_dir} (the checkpoint's; its train_config.json names {self.output_dir})")
+        self.output_dir = run_dir
 
     def _check_sizes(self) -> None:
         """Sizes that would otherwise fail only after an episode was collected (or silently do nothing)."""

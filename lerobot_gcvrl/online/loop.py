@@ -21,6 +21,8 @@ import csv
 import json
 import logging
 import resource
+import signal
+import threading
 import time
 from dataclasses import asdict, dataclass, field, fields
 from pathlib import Path
@@ -49,6 +51,7 @@ from lerobot_gcvrl.online.plots import plot_learning_curves, write_csv
 from lerobot_gcvrl.online.rewards import LabelledRewards, TransitionRewards
 from lerobot_gcvrl.online.rollout import ONLINE, PolicyActor
 from lerobot_gcvrl.online.rollout import evaluate as evaluate_episodes
+from lerobot_gcvrl.online.run_lock import LOCK_NAME, RunLock
 from lerobot_gcvrl.policies.gcvrl_tdmpc.windows import WindowSpec
 from lerobot_gcvrl.validation import check_dataset_matches_env, check_dataset_root, check_policy_matches_env
 
@@ -191,8 +194,6 @@ class Run:
 def check_inputs(cfg: GCVRLTrainConfig) -> dict | None:
     """Every input checked before anything is loaded; returns the local dataset's info (None for a hub dataset)."""
     cfg.validate()
-    if not cfg.resume:
-        set_aside_files_of_unfinished_start(Path(cfg.output_dir))
     torch.set_num_threads(cfg.num_threads)
     set_seed(cfg.seed)
     if cfg.resume and cfg.checkpoint_path:  # a damaged checkpoint file is named; the newest earlier complete one
@@ -214,7 +215,7 @@ def set_aside_files_of_unfinished_start(out: Path) -> None:
     itself stays, so a mount point or a symlink works too) and the run starts over."""
     if not out.is_dir():
         return
-    old = [p for p in out.iterdir() if not p.name.startswith("unfinished-")]
+    old = [p for p in out.iterdir() if not p.name.startswith("unfinished-") and p.name != LOCK_NAME]
     if not old:
         return
     aside = out / f"unfinished-{time.strftime('%Y%m%d-%H%M%S')}"
@@ -489,9 +490,47 @@ def finish(run: Run, eval_success: float | None) -> dict:
     return summary
 
 
+class TerminationRequest:
+    """SIGTERM (what SLURM and the sweep send) while the loop runs: remembered, acted on at the next episode end
+    (a checkpoint, then exit 143 with the resume command), so no work since the last checkpoint is lost."""
+
+    def __init__(self):
+        self.received, self._previous = False, None
+
+    def __enter__(self) -> "TerminationRequest":
+        if threading.current_thread() is threading.main_thread():
+            self._previous = signal.signal(signal.SIGTERM, self._on_signal)
+        return self
+
+    def __exit__(self, *exc) -> None:
+        if self._previous is not None:
+            signal.signal(signal.SIGTERM, self._previous)
+
+    def _on_signal(self, signum, frame) -> None:
+        self.received = True
+        print("SIGTERM: stopping at the next episode end with a checkpoint", flush=True)
+
+
+def stop_for_termination(run: Run, saved: bool) -> None:
+    if not saved:
+        checkpoint(run, interim=True)
+    print(f"stopped by SIGTERM at agent step {run.state.step}; checkpoint written. Resume with:\n"
+          f"  lerobot-gcvrl-train --config_path {run.out}/checkpoints/last/pretrained_model/train_config.json "
+          "--resume=true", flush=True)
+    raise SystemExit(143)
+
+
 # ---------------------------------------------------------------------------------------------------- Algorithm 1
 def train(cfg: GCVRLTrainConfig) -> dict:
-    run = make_run(cfg, check_inputs(cfg))
+    """Algorithm 1 in cfg.output_dir, holding its lock (one run per folder), stopping cleanly on SIGTERM."""
+    dataset_info = check_inputs(cfg)
+    with RunLock(Path(cfg.output_dir)), TerminationRequest() as termination:
+        if not cfg.resume:
+            set_aside_files_of_unfinished_start(Path(cfg.output_dir))
+        return run_algorithm(make_run(cfg, dataset_info), termination)
+
+
+def run_algorithm(run: Run, termination: TerminationRequest | None = None) -> dict:
     start(run)
     oc, state = run.oc, run.state
     if oc.bc_pretrain and not state.bc_done:
@@ -513,8 +552,11 @@ def train(cfg: GCVRLTrainConfig) -> dict:
             state.next_eval = _due(state.step, state.next_eval, oc.eval_freq)
         pbar.set_postfix(ep_success=int(ep.success), eval=None if eval_success is None else f"{eval_success:.0%}")
         milestone = state.step >= state.next_save or last
-        if milestone or checkpoint_overdue(run):
+        saving = milestone or checkpoint_overdue(run)
+        if saving:
             checkpoint(run, interim=not milestone)
             state.next_save = _due(state.step, state.next_save, oc.save_freq)
+        if termination is not None and termination.received and not last:
+            stop_for_termination(run, saved=saving)
     pbar.close()
     return finish(run, eval_success)
