@@ -201,6 +201,15 @@ class GCVRLTrainConfig(TrainPipelineConfig):
         --output_dir is refused, naming both."""
         from lerobot.configs import parser
 
+        if not (Path(self.checkpoint_path) / "pretrained_model").is_dir():  # --config_path is no checkpoint's
+            out = Path(self.output_dir)
+            has = (out / "checkpoints").is_dir() and any((out / "checkpoints").iterdir())
+            raise GCVRLInputError(
+                f"--resume=true needs --config_path <run>/checkpoints/<step or last>/pretrained_model/"
+                f"train_config.json; {parser.parse_arg('config_path')} is not in a checkpoint. "
+                + (f"{out} has checkpoints: pass {out}/checkpoints/last/pretrained_model/train_config.json."
+                   if has else f"{out} has no checkpoint (a start killed before its first one?): run the same "
+                   "command without --resume=true to start over there (its files are set aside, nothing is lost)."))
         run_dir = Path(self.checkpoint_path).absolute().parent.parent
         if Path(self.output_dir).resolve() == run_dir.resolve():
             return

@@ -222,8 +222,8 @@ def set_aside_files_of_unfinished_start(out: Path) -> None:
     aside.mkdir()
     for p in old:
         p.rename(aside / p.name)
-    print(f"{out} has no checkpoint (a start killed before its first one): its {len(old)} files moved to {aside}; "
-          "starting over.")
+    print(f"{out} has no checkpoint (a start killed before its first one): {len(old)} of its entries moved to "
+          f"{aside}; starting over.")
 
 
 def make_run(cfg: GCVRLTrainConfig, dataset_info: dict | None) -> Run:

@@ -93,3 +93,15 @@ def test_resuming_a_copied_run_continues_the_copy(tmp_path):
     res = train(f"--config_path={copy}/checkpoints/last/pretrained_model/train_config.json", "--resume=true",
                 "--online.agent_steps=375", f"--output_dir={original}")
     assert res.returncode == 1 and "a run resumes in its own folder" in res.stderr and "Traceback" not in res.stderr
+
+
+def test_resume_without_a_checkpoint_names_the_run_folder_and_the_fix(tmp_path):
+    out = tmp_path / "run"
+    out.mkdir()
+    (out / "train_log.csv").write_text("step\n")  # a start killed before its first checkpoint
+    res = train(*TINY, f"--output_dir={out}", "--resume=true")
+    assert res.returncode == 1 and "Traceback" not in res.stderr
+    assert f"{out} has no checkpoint" in res.stderr and "without --resume=true to start over" in res.stderr
+    res = train(*TINY, f"--output_dir={out}", "--online.agent_steps=125")  # the same command, fresh: starts over
+    assert res.returncode == 0, res.stderr[-3000:]
+    assert "has no checkpoint (a start killed before its first one): 1 of its entries moved to" in res.stdout
