@@ -17,10 +17,7 @@ from lerobot.rl import RLAlgorithm, RLAlgorithmConfig
 from lerobot.rl.algorithms.configs import TrainingStats
 
 from lerobot_gcvrl.features import PER_WEIGHT_KEY
-
-
-class NonFiniteLossError(FloatingPointError):
-    """A loss or gradient became NaN/inf: training stops before the optimizer step, so the weights stay finite."""
+from lerobot_gcvrl.policies.gcvrl_tdmpc.losses import NonFiniteLossError  # noqa: F401  (raised here, caught by CLIs)
 
 
 @RLAlgorithmConfig.register_subclass("gcvrl_tdmpc")
@@ -65,7 +62,8 @@ class TDMPCAlgorithm(RLAlgorithm):
         self.policy.train()
         cfg = self.policy.config
         defer_pi = bool(getattr(cfg, "separate_pi_update", False)) and getattr(cfg, "phase", None) == "tdmpc"
-        loss, info = self.policy.forward(batch, defer_pi=True) if defer_pi else self.policy.forward(batch)
+        # check_finite=False: the checks below say more (update number, phase, agent step)
+        loss, info = self.policy.forward(batch, defer_pi=defer_pi, check_finite=False)
         bad = {k: float(v) for k, v in info.items() if not math.isfinite(float(v))}
         if bad or not torch.isfinite(loss.detach()).all():
             bad = bad or {"total": float(loss.detach())}

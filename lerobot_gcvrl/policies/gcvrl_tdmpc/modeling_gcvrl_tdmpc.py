@@ -73,7 +73,7 @@ class GCVRLTDMPCPolicy(PreTrainedPolicy):
         from lerobot_gcvrl.validation import DamagedCheckpointError, FeatureMismatchError
 
         try:
-            return super()._load_as_safetensor(model, model_file, map_location, strict)
+            loaded = super()._load_as_safetensor(model, model_file, map_location, strict)
         except SafetensorError as exc:
             raise DamagedCheckpointError(model_file, f"not a readable safetensors file ({exc}); the checkpoint is "
                                          "damaged (truncated or overwritten).") from exc
@@ -86,6 +86,13 @@ class GCVRLTDMPCPolicy(PreTrainedPolicy):
                 f"{model_file}: the weights do not fit a policy with the features "
                 f"{', '.join(f'{k} {tuple(v.shape)}' for k, v in feats.items())} (the env's, if it was made from "
                 f"--env.*): {first} Pass the env options it was trained with (--env.task, --env.image_size).") from exc
+        # lerobot-eval and lerobot-gcvrl-eval would evaluate a diverged checkpoint silently (0 %)
+        bad = [k for k, t in loaded.state_dict().items() if t.is_floating_point() and not torch.isfinite(t).all()]
+        if bad:
+            raise DamagedCheckpointError(model_file, f"holds non-finite weights ({len(bad)} tensors, e.g. "
+                                         f"{', '.join(bad[:3])}): it was written after training diverged. Evaluate "
+                                         "an earlier checkpoint.")
+        return loaded
 
     # ---------------------------------------------------------------- LeRobot API
     def get_optim_params(self):
@@ -228,9 +235,22 @@ class GCVRLTDMPCPolicy(PreTrainedPolicy):
         return self.select_action(batch, **kwargs)[:, None]
 
     # ---------------------------------------------------------------- training
-    def forward(self, batch: dict[str, Tensor], defer_pi: bool = False) -> tuple[Tensor, dict[str, float]]:
+    def forward(self, batch: dict[str, Tensor], defer_pi: bool = False,
+                check_finite: bool = True) -> tuple[Tensor, dict[str, float]]:
         """The phase's loss and its terms. defer_pi (tdmpc phase): the model loss only; the policy loss follows
-        with `deferred_pi_loss()` after the model's optimizer step (config.separate_pi_update, TD-MPC's order)."""
+        with `deferred_pi_loss()` after the model's optimizer step (config.separate_pi_update, TD-MPC's order).
+        check_finite: a NaN/inf loss raises NonFiniteLossError before anyone steps on it (lerobot-train's loop has
+        no such guard and would write non-finite checkpoints)."""
+        loss, info = self._loss(batch, defer_pi)
+        if check_finite and not torch.isfinite(loss.detach()).all():
+            bad = ", ".join(f"{k}={v}" for k, v in info.items() if v != v or abs(v) == float("inf"))
+            raise losses.NonFiniteLossError(
+                f"gcvrl_tdmpc: non-finite loss ({bad or info}) in the {self.config.phase} phase at update "
+                f"{int(self.num_updates) + 1}; stopped before the optimizer step. Check the batch (actions, rewards, "
+                "states: NaN/inf in the dataset?) or lower --policy.optimizer_lr.")
+        return loss, info
+
+    def _loss(self, batch: dict[str, Tensor], defer_pi: bool) -> tuple[Tensor, dict[str, float]]:
         cfg = self.config
         pad = shift_pad(self.image_size, cfg.random_shift_ratio)  # 0 without images
         actions = batch[ACTION]
