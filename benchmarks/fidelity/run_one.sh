@@ -1,0 +1,22 @@
+#!/usr/bin/env bash
+# Resumable fidelity run (results/fidelity): run_one.sh <worktree> <variant> <task> <seed> <agent_steps> [--flags...]
+# Fresh if the run has no checkpoint, else resumes from checkpoints/last (with its buffer). Runs the code of a pinned
+# worktree (git worktree add /root/fidelity/wt_<commit> <commit>) with the checkout's .venv, at nice 10, into
+# $FIDELITY_ROOT/runs/<variant>/<task>/seed_<n> (default /root/fidelity). CONFIG=<name> picks configs/dmc/<name>.json
+# (default: the task's). Gather with: lerobot-gcvrl-fidelity --runs $FIDELITY_ROOT/runs/<variant> --out results/fidelity
+set -u
+WT=$1; VARIANT=$2; TASK=$3; SEED=$4; STEPS=$5; shift 5
+ROOT=${FIDELITY_ROOT:-/root/fidelity}
+OUT=$ROOT/runs/$VARIANT/$TASK/seed_$SEED
+export OMP_NUM_THREADS=1 MKL_NUM_THREADS=1 MUJOCO_GL=egl HF_HUB_OFFLINE=1 PYTHONPATH=$WT
+PY=${VENV_PYTHON:-$(cd "$(dirname "$0")/../.." && pwd)/.venv/bin/python}  # the checkout's venv (run this copy)
+cd "$WT"
+if [ -f "$OUT/checkpoints/last/pretrained_model/train_config.json" ]; then
+  exec nice -n 10 $PY -m lerobot_gcvrl.scripts.train --config_path "$OUT/checkpoints/last/pretrained_model/train_config.json" \
+    --resume=true --online.agent_steps=$STEPS "$@"
+else
+  [ -d "$OUT" ] && mv "$OUT" "$OUT.failed.$(date +%s)"
+  mkdir -p "$(dirname "$OUT")"
+  exec nice -n 10 $PY -m lerobot_gcvrl.scripts.train --config_path configs/dmc/${CONFIG:-$TASK}.json --seed $SEED \
+    --output_dir "$OUT" --online.agent_steps=$STEPS "$@"
+fi
