@@ -16,25 +16,10 @@ import time
 import numpy as np
 import torch
 from torch import nn
-from torch.utils.flop_counter import FlopCounterMode
+from bench_tdmpc import count_flops as flops  # benchmarks/ is on sys.path when run as a script
+from bench_tdmpc import matmul_rate
 
 S, A, B, H, MLP, LAT, ENC = 5, 1, 512, 5, 512, 50, 256
-
-
-def matmul_rate(n: int = 1024, reps: int = 10) -> float:
-    a, b = torch.randn(n, n), torch.randn(n, n)
-    for _ in range(3):
-        a @ b
-    t = time.perf_counter()
-    for _ in range(reps):
-        a @ b
-    return 2 * n**3 * reps / (time.perf_counter() - t)
-
-
-def flops(fn) -> float:
-    with FlopCounterMode(display=False) as counter:
-        fn()
-    return float(counter.get_total_flops())
 
 
 def timed(fn, iters: int) -> float:
@@ -187,7 +172,7 @@ def main() -> None:
     args = ap.parse_args()
     torch.set_num_threads(args.threads)
     torch.manual_seed(0)
-    rate = matmul_rate()
+    rate = matmul_rate(torch.float32)
     our_update, our_plan, our_sample = ours()
     peer_update, peer_plan = peer()
     rows = [("update (B=512, H=5)", our_update, peer_update)]
