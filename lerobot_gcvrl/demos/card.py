@@ -92,7 +92,7 @@ def _character_text(task: str, eps: list[dict]) -> list[str]:
         lines.append(f"- action smoothness, mean `|a_t - a_{{t-1}}|` over consecutive actions and action dimensions "
                      f"(actions in [-1, 1]): {min(smooth):.3f}-{max(smooth):.3f} per episode, "
                      f"mean {np.mean(smooth):.3f}")
-    if task in MODEM_REFERENCE:
+    if task in MODEM_REFERENCE and not all(e.get("source") == "modem" for e in eps):  # a MoDem set itself
         first, sm = MODEM_REFERENCE[task]
         lines.append(f"- for reference, MoDem's released human-derived {task} demos first succeed at agent steps "
                      f"{first} and have mean `|a_t - a_{{t-1}}|` of about {sm:.2f} (measured from their files by "
@@ -245,11 +245,59 @@ def _merge_stats(eps: list[dict], stats: list[dict] | None) -> list[dict]:
     return [{**e, **s} for e, s in zip(eps, stats)]
 
 
+MODEM_ATTRIBUTION = (
+    "**Source and license.** These are MoDem's released Adroit demonstrations (Hansen, Lin, Kumar, Rajeswaran, "
+    "Wang, Rajeswaran: \"MoDem: Accelerating Visual Model-Based Reinforcement Learning with Demonstrations\", ICLR "
+    "2023; facebookresearch/modem, MIT license), five per task, derived from human teleoperation, as redistributed "
+    "unchanged in the GitHub repository yangsizhe/MoVie (MIT license, Copyright (c) 2023 yangsizhe), folder "
+    "`src/algorithms/modem/demonstrations/adroit-<task>/`. This converted dataset is shared under the same MIT "
+    "license; keep this attribution with it.")
+
+
+def _modem_text(meta: dict, eps: list[dict]) -> list[str]:
+    """How a MoDem import was made, and how closely re-simulating each file reproduced the file's own record."""
+    tol = meta.get("modem_checks", {})
+    lines = [MODEM_ATTRIBUTION, "",
+             "**How they were converted** (`lerobot-gcvrl-import-demos --format modem`). Each file is loaded without "
+             "running any code from it (numeric numpy arrays only). MoDem recorded `infos[t]['env_state']` after the "
+             "first of the two physics sub-steps of action t (mj_envs v0 saves the state before simulating, and "
+             "MoDem's wrapper steps twice per agent step): each frame is that state restored with "
+             "gymnasium-robotics' `set_env_state`, the second sub-step simulated with a_t, and re-rendered with "
+             "lerobot_gcvrl's camera (MoDem's own PNG frames are not used; they match within ~5/255 mean absolute "
+             "difference, mostly MoDem's shadows). Actions are the file's. `next.success` and `next.reward` "
+             "(success - 1) are the file's own recorded `goal_achieved`, as MoDem trains on them; frame 0 is the "
+             "env's reset pose with the episode's randomised object, with the file's joint angles where they "
+             "differ (pen).",
+             "",
+             "**How closely the re-simulation (MuJoCo 3) reproduces each file's record** (mujoco-py then), the checks "
+             "a file must pass to import: median over agent steps of the largest joint/object position error <= "
+             f"{tol.get('median_position', '?')}; object state (door latch and hinge; hammer and nail position; pen "
+             f"position and axis) at the first recorded success and at the end <= {tol.get('object_state', '?')}; "
+             f"success flags differing at <= {tol.get('success_steps', '?')} agent steps, with the same episode "
+             "success.",
+             "",
+             "| episode | file | position error median / max | object error at first success / end | "
+             "steps whose success differs | first success recorded / re-simulated |",
+             "|---|---|---|---|---|---|"]
+    for i, e in enumerate(eps):
+        c = e.get("modem_check") or {}
+        if not c:
+            lines.append(f"| {i} | {e.get('file', '-')} | unchecked | | | |")
+            continue
+        first = c["object_error_first_success"]
+        lines.append(f"| {i} | {e.get('file', '-')} | {c['position_error_median']:.1e} / {c['position_error_max']:.1e}"
+                     f" | {'-' if first is None else f'{first:.1e}'} / {c['object_error_end']:.1e} | "
+                     f"{c['success_steps_differing']} | {e['first_success']} / {c['first_success_resimulated']} |")
+    return lines
+
+
 def _how_made_lines(meta: dict, eps: list[dict]) -> list[str]:
     task, source = meta["task"], meta.get("source", "mppi_expert")
     lines = []
     if source == "mppi_expert":
         lines.append(_expert_text(meta))
+    elif source == "modem":
+        lines += _modem_text(meta, eps)
     else:
         lines.append(
             f"Imported from {source} demonstration files ({meta.get('import_source', '')}); every frame was "
@@ -268,9 +316,9 @@ def _how_made_lines(meta: dict, eps: list[dict]) -> list[str]:
     ]
     if "failed_seeds" in meta:
         lines.append(f"- failed (skipped) seeds: {meta['failed_seeds'] or 'none'}")
-    if task == "pen" and source == "mppi_expert":
-        if not meta.get("consecutive"):
-            lines += ["", _pen_bias_text(meta)]
+    if task == "pen" and source == "mppi_expert" and not meta.get("consecutive"):
+        lines += ["", _pen_bias_text(meta)]
+    if task == "pen" and source in ("mppi_expert", "modem"):
         coverage = _pen_coverage_text(meta, eps)
         if coverage:
             lines += ["", coverage]
@@ -295,9 +343,10 @@ def _episode_lines(task: str, eps: list[dict], smooth_col: bool) -> list[str]:
         lines += ["", "Mean abs action change: mean `|a_t - a_{t-1}|` over the episode's consecutive actions and all "
                   "action dimensions."]
     if start:
-        lines += ["", "Wall time: one episode of the expert on a shared 2-core CPU (rendering included). "
-                  "Initial progress: "
-                  "the task measurement at reset (pen_orien: dot of the pen axis with the target axis)."]
+        wall = ("Wall time: one episode of the expert on a shared 2-core CPU (rendering included). "
+                if any("wall_time_s" in e for e in eps) else "")
+        lines += ["", wall + "Initial progress: the task measurement at reset (pen_orien: dot of the pen axis with "
+                  "the target axis)."]
     if smooth_col:
         lines += _character_text(task, eps)
     return lines
@@ -332,7 +381,7 @@ def _feature_lines(meta: dict) -> list[str]:
         "```python",
         "from lerobot.datasets.lerobot_dataset import LeRobotDataset",
         f"ds = LeRobotDataset(\"{meta.get('repo_id', 'lerobot_gcvrl/gcvrl_adroit_' + task)}\", "
-        f"root=\"datasets/gcvrl_adroit_{task}\",",
+        f"root=\"datasets/{meta.get('repo_id', 'lerobot_gcvrl/gcvrl_adroit_' + task).split('/')[-1]}\",",
         "                    delta_timestamps={\"action\": [i / 50 for i in range(5)]})",
         "```",
     ]
@@ -365,7 +414,8 @@ def dataset_card(repo_id: str, meta: dict, info: dict | None = None, stats: list
     from lerobot.datasets.utils import create_lerobot_dataset_card
 
     description = dataset_description({**meta, "repo_id": repo_id}, stats)
-    card = create_lerobot_dataset_card(tags=TAGS[1:], dataset_info=None, license="apache-2.0", repo_id=repo_id,
+    card = create_lerobot_dataset_card(tags=TAGS[1:], dataset_info=None, license=meta.get("license", "apache-2.0"),
+                                       repo_id=repo_id,
                                        dataset_description=description)
     text = str(card)
     if info is not None:

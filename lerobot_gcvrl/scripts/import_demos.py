@@ -15,6 +15,7 @@ import logging
 from pathlib import Path
 
 from lerobot_gcvrl.demos.importers import ImportConfig, import_demos
+from lerobot_gcvrl.validation import run_cli
 
 
 def parse_args(argv: list[str] | None = None) -> ImportConfig:
@@ -30,18 +31,27 @@ def parse_args(argv: list[str] | None = None) -> ImportConfig:
     p.add_argument("--max-episodes", type=int, default=None)
     p.add_argument("--frame-step", type=int, default=2, help="minari: env steps per agent step (action repeat)")
     p.add_argument("--modem-alignment", choices=["check", "warn"], default="check",
-                   help="modem: refuse files whose env_states fail to reproduce their own observations (check), or "
+                   help="modem: refuse files whose re-simulation does not reproduce their own record (check), or "
                         "import them anyway with a warning (warn)")
-    p.add_argument("--modem-tolerance", type=float, default=1e-3,
-                   help="modem: max position error (rad / m) of the alignment check")
+    p.add_argument("--modem-median-tolerance", type=float, default=1e-2,
+                   help="modem: largest allowed median (over agent steps) position error, rad / m (measured on "
+                        "MoDem's files: 1.1-4.5e-3)")
+    p.add_argument("--modem-object-tolerance", type=float, default=2e-2,
+                   help="modem: largest allowed object-state error at the first recorded success and at the end "
+                        "(measured: <= 7.9e-3)")
+    p.add_argument("--modem-success-steps", type=int, default=2,
+                   help="modem: agent steps whose re-simulated success may differ from the recorded one "
+                        "(measured: <= 1)")
     p.add_argument("--vcodec", default="libsvtav1")
     a = p.parse_args(argv)
     return ImportConfig(**vars(a))
 
 
 def main(argv: list[str] | None = None) -> None:
-    logging.basicConfig(level=logging.INFO, format="%(asctime)s %(levelname)s %(message)s")
-    print(f"Dataset written to {import_demos(parse_args(argv))}")
+    # force: importing lerobot has configured the root logger already, and basicConfig would be a no-op
+    logging.basicConfig(level=logging.INFO, format="%(asctime)s %(levelname)s %(message)s", force=True)
+    cfg = parse_args(argv)
+    run_cli("lerobot-gcvrl-import-demos", lambda: print(f"Dataset written to {import_demos(cfg)}"))
 
 
 if __name__ == "__main__":

@@ -155,13 +155,13 @@ def test_modem_import_refuses_a_misaligned_file(tmp_path, caplog):
     # The assumption the importer used to make: infos[t] holds the state after the whole of action t.
     demo["infos"] = [{"goal_achieved": False, "env_state": s} for s in truth[1:]]
     src = _save_modem(tmp_path, demo)
-    with pytest.raises(ModemAlignmentError, match=r"alignment check failed.*--modem-alignment warn"):
+    with pytest.raises(ModemAlignmentError, match=r"does not reproduce its own record: median position error.*--modem-alignment warn"):
         _import_modem(tmp_path, src, task)
     assert not (tmp_path / "ds").exists()
     with caplog.at_level(logging.WARNING, logger="lerobot_gcvrl.demos.importers"):
         ds = _import_modem(tmp_path, src, task, modem_alignment="warn")
     assert len(ds) == STEPS
-    assert any("alignment check failed" in r.getMessage() for r in caplog.records)
+    assert any("Importing it anyway" in r.getMessage() for r in caplog.records)
 
 
 def test_modem_import_refuses_a_file_it_cannot_verify(tmp_path):
