@@ -23,7 +23,8 @@ ORACLE_TRANSFORMS = ("linear", "symlog")
 
 @dataclass
 class OnlineConfig:
-    # Interaction budget in agent steps (after action repeat 2), as the paper's 100K.
+    # Interaction budget in agent steps (after action repeat 2), as the paper's 100K. 0 = a BC-only run: phase 1,
+    # the BC policy's eval and its checkpoint, no interaction.
     agent_steps: int = 100_000
     # --- Phase 1: BC pre-training on the demos -------------------------------------------------------------
     bc_pretrain: bool = True  # BC pre-training of pi on the demos first; (a) is the only configuration without it
@@ -101,7 +102,7 @@ class OnlineConfig:
             raise ValueError(f"Unknown online.demo_schedule {self.demo_schedule!r}; choose one of {list(SCHEDULES)}.")
         if self.vip_mode not in VIP_MODES:
             raise ValueError(f"Unknown online.vip_mode {self.vip_mode!r}; choose one of {list(VIP_MODES)}.")
-        for name in ("agent_steps", "eval_freq", "save_freq", "eval_episodes", "vip_batch_size", "eval_video_size"):
+        for name in ("eval_freq", "save_freq", "eval_episodes", "vip_batch_size", "eval_video_size"):
             if getattr(self, name) < 1:
                 raise ValueError(f"online.{name} must be >= 1, got {getattr(self, name)}.")
         if self.save_every_min is not None and not self.save_every_min > 0:
@@ -233,3 +234,6 @@ class GCVRLTrainConfig(TrainPipelineConfig):
             raise GCVRLInputError(f"online.buffer_capacity={oc.buffer_capacity} cannot hold one episode of "
                              f"{episode_length} agent steps (--env.episode_length); give >= {episode_length} or null "
                              "(= online.agent_steps, nothing evicted).")
+        if oc.agent_steps < 0 or (oc.agent_steps == 0 and not oc.bc_pretrain):
+            raise GCVRLInputError(f"online.agent_steps must be >= 1, or 0 for a BC-only run (with online.bc_pretrain="
+                                  f"true), got {oc.agent_steps} (bc_pretrain={oc.bc_pretrain}).")

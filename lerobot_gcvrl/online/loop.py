@@ -263,7 +263,8 @@ def make_run(cfg: GCVRLTrainConfig, dataset_info: dict | None) -> Run:
     image_key = policy.config.camera_keys[0] if policy.config.camera_keys else None  # None: state-only
     demo_buffer = build_demo_buffer(demos, rewards, image_key) if demos else None
 
-    capacity = oc.buffer_capacity or oc.agent_steps
+    # At least one episode: a BC-only run (agent_steps 0) or a budget shorter than an episode still holds one.
+    capacity = oc.buffer_capacity or max(oc.agent_steps, base_env.episode_length)
     state, online = LoopState.start(oc), None
     if resuming:
         state_dict, online = load_online_state(cfg.checkpoint_path, capacity)
@@ -540,6 +541,10 @@ def run_algorithm(run: Run, termination: TerminationRequest | None = None) -> di
     seeder = seed_actor(run)
     pbar = tqdm(total=oc.agent_steps, initial=state.step, desc="agent steps", dynamic_ncols=True)
     eval_success = None
+    if oc.agent_steps == 0:  # a BC-only run: the BC policy, evaluated, saved as the step-0 checkpoint
+        if not (run.out / "checkpoints").is_dir():
+            checkpoint(run)
+        return finish(run, state.bc_success)
     while state.step < oc.agent_steps:  # Seeding, then Phase 2
         seeding = state.step < oc.seed_steps
         ep, labelled = collect_episode(run, seeder if seeding else run.actor)
