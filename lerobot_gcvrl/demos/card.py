@@ -29,12 +29,12 @@ PEN_BIAS = (
 )
 
 
-# MoDem's released demos (5 per task, human-derived), as measured from their .pt files by another session (not
-# verifiable offline here; method-anchors 1.2 and issue 16): first success (agent step) and mean |a_t - a_{t-1}|.
+# MoDem's released demos (5 per task, human-derived), measured from their imports in datasets/gcvrl_adroit_<task>_modem
+# (read_demo_stats): first success (1-based agent step) and mean |a_t - a_{t-1}|.
 MODEM_REFERENCE = {
-    "door": ("81-97 of 100", 0.09),
-    "hammer": ("110-119 of 125", 0.10),
-    "pen": ("10-21 of 50", 0.04),
+    "door": ("81-97 of 100", 0.094),
+    "hammer": ("111-120 of 125", 0.098),
+    "pen": ("11-22 of 50", 0.042),
 }
 
 
@@ -94,9 +94,8 @@ def _character_text(task: str, eps: list[dict]) -> list[str]:
                      f"mean {np.mean(smooth):.3f}")
     if task in MODEM_REFERENCE and not all(e.get("source") == "modem" for e in eps):  # a MoDem set itself
         first, sm = MODEM_REFERENCE[task]
-        lines.append(f"- for reference, MoDem's released human-derived {task} demos first succeed at agent steps "
-                     f"{first} and have mean `|a_t - a_{{t-1}}|` of about {sm:.2f} (measured from their files by "
-                     "another session, presumably with this measure; not re-checked offline)")
+        lines.append(f"- for reference, MoDem's released human-derived {task} demos (datasets/gcvrl_adroit_{task}_modem) "
+                     f"first succeed at agent steps {first} and have mean `|a_t - a_{{t-1}}|` of {sm:.3f}")
     return lines
 
 

@@ -164,8 +164,8 @@ class ModemChecks:
 
     Measured on MoDem's 15 released files (5 per task, MuJoCo 3 here vs mujoco-py then; 2026-12-21): the median over
     agent steps of the largest position error is 1.1-4.5e-3 (the two wrong alignments give >= 2.0e-2); the object's
-    state (door latch and hinge, hammer and nail position, pen position and axis) differs by at most 7.9e-3 at the
-    first recorded success and 2.5e-3 at the end; the success flags differ at no step in 12 files and at one step in
+    state (door latch and hinge, hammer and nail position, pen position and axis) differs by at most 4.2e-3 at the
+    first recorded success and 3.5e-4 at the end; the success flags differ at no step in 12 files and at one step in
     3, each at a threshold (hammer nail distance 0.01993 vs 0.02, pen axis dot 0.9501 vs 0.95).
     """
 

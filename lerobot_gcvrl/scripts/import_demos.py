@@ -38,7 +38,7 @@ def parse_args(argv: list[str] | None = None) -> ImportConfig:
                         "MoDem's files: 1.1-4.5e-3)")
     p.add_argument("--modem-object-tolerance", type=float, default=2e-2,
                    help="modem: largest allowed object-state error at the first recorded success and at the end "
-                        "(measured: <= 7.9e-3)")
+                        "(measured: <= 4.2e-3)")
     p.add_argument("--modem-success-steps", type=int, default=2,
                    help="modem: agent steps whose re-simulated success may differ from the recorded one "
                         "(measured: <= 1)")

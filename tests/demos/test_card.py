@@ -54,7 +54,7 @@ def test_card_measures_the_written_dataset(tiny_dataset, tmp_path):
     for s in stats:
         assert f"| {s['action_smoothness']:.3f} |" in card
     assert "first success at agent steps 4-4 of 6" in card
-    assert "MoDem's released human-derived door demos first succeed at agent steps 81-97 of 100" in card
+    assert "MoDem's released human-derived door demos (datasets/gcvrl_adroit_door_modem) first succeed at agent steps 81-97 of 100" in card
 
 
 def test_card_refuses_stats_that_contradict_the_metadata(tiny_dataset):

@@ -23,21 +23,25 @@ def test_datasets_folder_is_small():
     assert size < 30e6, f"datasets/ is {size / 1e6:.1f} MB"
 
 
+@pytest.mark.parametrize("demo_set", ["", "_modem"])  # our expert's demos, MoDem's (imported from their files)
 @pytest.mark.parametrize("task", ["door", "hammer", "pen"])
-def test_shipped_dataset(task, monkeypatch):
+def test_shipped_dataset(task, demo_set, monkeypatch):
     from lerobot.datasets.lerobot_dataset import LeRobotDataset
 
     from lerobot_gcvrl.envs.adroit import GoalImageAdroitEnv
 
     monkeypatch.setenv("HF_HUB_OFFLINE", "1")
-    root = DATASETS / f"gcvrl_adroit_{task}"
+    root = DATASETS / f"gcvrl_adroit_{task}{demo_set}"
     assert (root / "meta" / "info.json").is_file(), f"{root} is missing"
-    ds = LeRobotDataset(f"lerobot_gcvrl/gcvrl_adroit_{task}", root=root, video_backend="pyav",
+    ds = LeRobotDataset(f"lerobot_gcvrl/{root.name}", root=root, video_backend="pyav",
                         delta_timestamps={"action": [0.0, 0.02, 0.04], "next.reward": [0.0, 0.02]})
     assert ds.meta.total_episodes == 5 and ds.fps == 50
     assert len(ds) == 5 * LENGTHS[task]
     meta = json.loads((root / META_FILE).read_text())
-    assert len({e["seed"] for e in meta["episodes"]}) == 5
+    assert len({e.get("seed", e.get("file")) for e in meta["episodes"]}) == 5
+    if demo_set == "_modem":  # attribution and license travel with the data
+        card = (root / "README.md").read_text()
+        assert "license: mit" in card and "facebookresearch/modem" in card and "yangsizhe/MoVie" in card
     table = ds.hf_dataset.with_format("numpy")
     episode = np.asarray(table["episode_index"]).reshape(-1)
     success = np.asarray(table["next.success"]).reshape(-1)
@@ -56,7 +60,7 @@ def test_shipped_dataset(task, monkeypatch):
         idx = np.flatnonzero(episode == ep)
         assert len(idx) == LENGTHS[task] and done[idx[-1]] and not done[idx[:-1]].any()
         hits = np.flatnonzero(success[idx])
-        assert bool(len(hits)) != (meta["episodes"][ep]["seed"] in unsuccessful)
+        assert bool(len(hits)) != (meta["episodes"][ep].get("seed") in unsuccessful)
         assert meta["episodes"][ep]["first_success"] == (int(hits[0]) + 1 if len(hits) else None)
         for i in (idx[0], idx[len(idx) // 2]):
             env.set_sim_state(sims[i])
