@@ -29,7 +29,8 @@ HELD_OUT_SEED0 = 1000  # env seeds of evaluation episodes; train_vip's env-made 
 def build_parser() -> argparse.ArgumentParser:
     p = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     p.add_argument("--model", action="append", default=[], help="NAME=SOURCE (load_vip_encoder source); repeatable")
-    p.add_argument("--dataset", default=None, help="LeRobotDataset root with successful episodes")
+    p.add_argument("--dataset", "--dataset.root", dest="dataset", default=None,
+                   help="LeRobotDataset root with successful episodes")
     p.add_argument("--repo-id", default=None)
     p.add_argument("--eval-episodes", type=int, nargs="*", default=None, help="held-out dataset episodes")
     p.add_argument("--synthetic-door", type=int, default=0, help="held-out state-interpolated door episodes")

@@ -40,7 +40,8 @@ def build_parser() -> argparse.ArgumentParser:
     m.add_argument("--seeds", type=int, nargs="+", default=[HELDOUT_SEED0 + i for i in range(3)],
                    help="env seeds (keep them apart from the demos' and train_vip's seeds)")
     m.add_argument("--kinds", nargs="+", choices=KINDS, default=list(KINDS))
-    m.add_argument("--dataset", type=Path, default=None, help="demo dataset for the BC policy (default datasets/gcvrl_adroit_<task>)")
+    m.add_argument("--dataset", "--dataset.root", dest="dataset", type=Path, default=None,
+                   help="demo dataset for the BC policy (default datasets/gcvrl_adroit_<task>)")
     m.add_argument("--staging", type=Path, default=None,
                    help="one npz per recorded episode, for resuming (default ~/.cache/lerobot_gcvrl/heldout/<task>)")
     m.add_argument("--output", type=Path, default=None, help="default results/rewards/heldout/<task>.npz")
@@ -51,7 +52,8 @@ def build_parser() -> argparse.ArgumentParser:
     r.add_argument("--model", action="append", required=True, help="NAME=SOURCE (repeatable)")
     r.add_argument("--goal", nargs="+", choices=GOALS, default=["env"], help="goal images to score against")
     r.add_argument("--heldout", type=Path, default=None, help="default OUTPUT_DIR/heldout/<task>.npz")
-    r.add_argument("--dataset", type=Path, default=None, help="demo dataset for demo_final goals")
+    r.add_argument("--dataset", "--dataset.root", dest="dataset", type=Path, default=None,
+                   help="demo dataset for demo_final goals")
     r.add_argument("--image-size", type=int, default=64,
                    help="render size of frames and goals (64 = the CPU configs' env image size; encoders resize)")
     r.add_argument("--camera", choices=CAMERAS, default="view_1",

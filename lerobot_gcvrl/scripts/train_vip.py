@@ -26,7 +26,8 @@ SYNTH_TRAIN_SEED0 = 0  # seeds 0.. for training episodes; eval_vip_reward uses s
 
 def build_parser() -> argparse.ArgumentParser:
     p = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
-    p.add_argument("--dataset", action="append", default=[], help="LeRobotDataset root folder (repeatable)")
+    p.add_argument("--dataset", "--dataset.root", dest="dataset", action="append", default=[],
+                   help="LeRobotDataset root folder (repeatable)")
     p.add_argument("--repo-id", default=None, help="repo id of --dataset (default: local/<folder name>)")
     p.add_argument("--train-episodes", type=int, nargs="*", default=None, help="dataset episodes to train on")
     p.add_argument("--image-key", default=IMAGE_KEY)
