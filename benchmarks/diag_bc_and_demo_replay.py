@@ -22,6 +22,8 @@ from pathlib import Path
 
 import numpy as np
 
+from lerobot_gcvrl.envs.task_table import TASK_TABLE
+
 
 def replay_table(task: str, env, demos, seeds: list[int]) -> None:
     from lerobot_gcvrl.envs.rollout import Keep, rollout
@@ -108,7 +110,7 @@ def bc_table(task: str, bc_steps: int, seeds: list[int], root: Path, repo_id: st
 
 def main() -> None:
     p = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
-    p.add_argument("--task", choices=("door", "hammer", "pen"), default="door")
+    p.add_argument("--task", choices=list(TASK_TABLE), default="door")
     p.add_argument("--bc-steps", type=int, default=1000)
     p.add_argument("--skip-bc", action="store_true", help="only the replay table")
     p.add_argument("--heldout", type=int, default=10, help="also run the prior on this many held-out eval seeds")

@@ -28,6 +28,8 @@ import sys
 import tempfile
 from pathlib import Path
 
+from lerobot_gcvrl.envs.task_table import TASK_TABLE
+
 HERE = Path(__file__).resolve().parents[1]
 COLUMNS = ["return", "vip_return", "success", "loss_total", "loss_consistency", "loss_reward", "loss_value", "loss_pi",
            "loss_bc"]
@@ -91,7 +93,7 @@ def _short(x: str) -> str:
 def main(argv: list[str] | None = None) -> int:
     p = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     p.add_argument("--peer", type=Path, required=True, help="the other checkout (e.g. a git worktree)")
-    p.add_argument("--task", default="door", choices=("door", "hammer", "pen"))
+    p.add_argument("--task", default="door", choices=list(TASK_TABLE))
     p.add_argument("--config", default="d_balanced", help="configs/<task>/<config>_cpu.json")
     p.add_argument("--steps", type=int, default=300, help="agent steps (default 300: 3 door episodes)")
     p.add_argument("--seed-steps", type=int, default=100)

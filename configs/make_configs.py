@@ -1,5 +1,8 @@
 """Writes configs/<task>/<config>.json: the five configurations of the paper's Fig. 3 at paper scale (GPU), plus
-a CPU scale of every configuration (configs/<task>/<config>_cpu.json, the cells of the Fig. 3 sweep). Run `python configs/make_configs.py` after changing a default here; the JSONs are committed.
+a CPU scale of every configuration (configs/<task>/<config>_cpu.json, the cells of the Fig. 3 sweep) and of the
+diagnostics (configs/<task>/oracle_d_cpu.json). The configurations and their flags are the table in
+lerobot_gcvrl/configurations.py. Run `python configs/make_configs.py` after changing a default here or there; the
+JSONs are committed.
 
     lerobot-gcvrl-train --config_path configs/door/d_balanced.json --seed 1 --output_dir outputs/door_d_s1
 """
@@ -7,23 +10,17 @@ a CPU scale of every configuration (configs/<task>/<config>_cpu.json, the cells 
 import json
 from pathlib import Path
 
-TASKS = ("door", "hammer", "pen")
+from lerobot_gcvrl.configurations import DIAGNOSTIC_CONFIGS, FIG3
+from lerobot_gcvrl.envs.task_table import TASK_TABLE
 
-# (a) sparse TD-MPC, (b) + BC pre-training, (c) + VIP reward, (d) + balanced sampling, (e) = (d) - sparse reward.
-CONFIGS = {
-    "a_sparse": dict(bc_pretrain=False, use_vip_reward=False, use_sparse_reward=True, demo_schedule="none"),
-    "b_bc": dict(bc_pretrain=True, use_vip_reward=False, use_sparse_reward=True, demo_schedule="none"),
-    "c_vip": dict(bc_pretrain=True, use_vip_reward=True, use_sparse_reward=True, demo_schedule="none"),
-    "d_balanced": dict(bc_pretrain=True, use_vip_reward=True, use_sparse_reward=True, demo_schedule="linear"),
-    "e_vip_only": dict(bc_pretrain=True, use_vip_reward=True, use_sparse_reward=False, demo_schedule="linear"),
-}
+TASKS = tuple(TASK_TABLE)  # door, hammer, pen
 
 
 def paper_scale(task: str, name: str) -> dict:
     """100K agent steps, MoDem's Adroit settings (224 px view_1, B=256, 512x8 MPPI); a GPU run."""
     online = dict(agent_steps=100_000, seed_steps=5_000, utd=1.0, eval_freq=5_000, eval_episodes=20, eval_videos=2,
                   save_freq=10_000, demo_share_start=0.75, demo_share_end=0.25, demo_share_steps=50_000,
-                  vip_path=f"outputs/vip/{task}", vip_mode="value", **CONFIGS[name])
+                  vip_path=f"outputs/vip/{task}", vip_mode="value", **FIG3[name].flags)
     if not online["use_vip_reward"]:
         online["vip_path"] = None
     return {
@@ -51,6 +48,16 @@ def cpu_scale(task: str, name: str) -> dict:
                          num_pi_trajs=8, iterations=4, drop_n_last_frames=3)
     cfg["online"].update(agent_steps=20_000, seed_steps=500, eval_freq=1_000, eval_episodes=10, save_freq=2_000,
                          demo_share_steps=10_000, utd=1.0)
+    return cfg
+
+
+def diagnostic_cpu_scale(task: str, name: str) -> dict:
+    """A diagnostic cell: its base configuration's CPU scale with the diagnostic's flags, and no VIP weights."""
+    diag = DIAGNOSTIC_CONFIGS[name]
+    cfg = cpu_scale(task, diag.base)
+    cfg["job_name"] = f"{task}_{name}_cpu"
+    del cfg["online"]["vip_path"]
+    cfg["online"].update(diag.flags)
     return cfg
 
 
@@ -105,10 +112,14 @@ def main() -> None:
         (root / "dmc" / f"{task}_cpu.json").write_text(json.dumps(dmc_cpu_scale(task), indent=2) + "\n")
     for task in TASKS:
         (root / task).mkdir(exist_ok=True)
-        for name in CONFIGS:
+        for name in FIG3:
             (root / task / f"{name}.json").write_text(json.dumps(paper_scale(task, name), indent=2) + "\n")
-        for name in CONFIGS:
+        for name in FIG3:
             (root / task / f"{name}_cpu.json").write_text(json.dumps(cpu_scale(task, name), indent=2) + "\n")
+        for name, diag in DIAGNOSTIC_CONFIGS.items():
+            if diag.tasks is None or task in diag.tasks:
+                cfg = diagnostic_cpu_scale(task, name)
+                (root / task / f"{name}_cpu.json").write_text(json.dumps(cfg, indent=2) + "\n")
 
 
 if __name__ == "__main__":

@@ -4,9 +4,16 @@ The names are LeRobot's conventions: `observation.images.<camera>` for images, `
 proprioception the learner sees. The goal image is one more camera key, the same for the whole episode.
 """
 
+from lerobot.utils.constants import ACTION, DONE, REWARD
+
 IMAGE_KEY = "observation.images.image"  # the env camera (policy view)
 GOAL_KEY = "observation.images.goal"  # the goal image
 STATE_KEY = "observation.state"  # proprioception (env `agent_pos`)
+# Per transition t (LeRobot's names: action a_t, then the reward and done flag of the step it takes):
+ACTION_KEY = ACTION  # "action"
+REWARD_KEY = REWARD  # "next.reward": the sparse reward, success - 1
+DONE_KEY = DONE  # "next.done": the episode's last transition
+SUCCESS_KEY = "next.success"  # whether s_{t+1} solves the task (not a LeRobot constant; kept beside the reward)
 # Not an observation.* key on purpose: LeRobot turns every observation.* float feature into a STATE policy input
 # (lerobot.utils.feature_utils.dataset_to_policy_features) and the learner must never see privileged sim state.
 # Keys outside observation./action are skipped by policies but kept in the dataset for re-rendering.

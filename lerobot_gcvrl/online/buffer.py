@@ -20,7 +20,7 @@ from pathlib import Path
 import numpy as np
 import torch
 
-from lerobot_gcvrl.features import GOAL_KEY, PER_WEIGHT_KEY, STATE_KEY
+from lerobot_gcvrl.features import ACTION_KEY, GOAL_KEY, PER_WEIGHT_KEY, REWARD_KEY, STATE_KEY
 from lerobot_gcvrl.policies.gcvrl_tdmpc.windows import WindowSpec
 
 
@@ -221,11 +221,11 @@ class SequenceBuffer:
         batch[STATE_KEY] = torch.from_numpy(self.states[obs_idx])
         batch[f"{STATE_KEY}_is_pad"] = obs_pad
         act_idx, act_pad = query(spec.action or (0,))  # None (no window): frame 0's own, as a 1-step window
-        batch["action"] = torch.from_numpy(self.actions[act_idx])
-        batch["action_is_pad"] = act_pad
+        batch[ACTION_KEY] = torch.from_numpy(self.actions[act_idx])
+        batch[f"{ACTION_KEY}_is_pad"] = act_pad
         rew_idx, rew_pad = query(spec.reward or (0,))
-        batch["next.reward"] = torch.from_numpy(self.rewards[rew_idx])
-        batch["next.reward_is_pad"] = rew_pad
+        batch[REWARD_KEY] = torch.from_numpy(self.rewards[rew_idx])
+        batch[f"{REWARD_KEY}_is_pad"] = rew_pad
         batch["episode_index"] = torch.from_numpy(eps)
         batch["index"] = torch.from_numpy(starts)
         return batch

@@ -13,7 +13,8 @@ import torch
 from tqdm import tqdm
 
 from lerobot_gcvrl.envs.rollout import Episode
-from lerobot_gcvrl.features import GOAL_KEY, IMAGE_KEY, SIM_STATE_KEY, STATE_KEY
+from lerobot_gcvrl.features import (ACTION_KEY, GOAL_KEY, IMAGE_KEY, REWARD_KEY, SIM_STATE_KEY, STATE_KEY,
+                                    SUCCESS_KEY)
 
 
 def _resize(frames: torch.Tensor, size: int) -> np.ndarray:
@@ -50,9 +51,9 @@ def load_demo_episodes(dataset, env=None, max_episodes: int | None = None,
         rows = np.flatnonzero(ep_index == ep)
         cols = hf.select(rows.tolist()).with_format("numpy")
         states = np.asarray(cols[STATE_KEY], np.float32)
-        actions = np.asarray(cols["action"], np.float32)
-        rewards = np.asarray(cols["next.reward"], np.float32).reshape(-1)
-        success = np.asarray(cols["next.success"], bool).reshape(-1)
+        actions = np.asarray(cols[ACTION_KEY], np.float32)
+        rewards = np.asarray(cols[REWARD_KEY], np.float32).reshape(-1)
+        success = np.asarray(cols[SUCCESS_KEY], bool).reshape(-1)
         oracle = None
         if has_sim_state:
             sim = np.asarray(cols[SIM_STATE_KEY], np.float64)

@@ -15,13 +15,14 @@ import logging
 from pathlib import Path
 
 from lerobot_gcvrl.demos.importers import ImportConfig, import_demos
+from lerobot_gcvrl.envs.task_table import TASK_TABLE
 from lerobot_gcvrl.validation import run_cli
 
 
 def parse_args(argv: list[str] | None = None) -> ImportConfig:
     p = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     p.add_argument("--format", choices=["modem", "minari"], required=True)
-    p.add_argument("--task", choices=["door", "hammer", "pen"], required=True)
+    p.add_argument("--task", choices=list(TASK_TABLE), required=True)
     p.add_argument("--source", type=Path, required=True, help="modem: folder of .pt files; minari: the hdf5 file")
     p.add_argument("--root", type=Path, required=True, help="output dataset folder")
     p.add_argument("--repo-id", default=None)

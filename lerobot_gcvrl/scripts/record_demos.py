@@ -12,12 +12,13 @@ import logging
 from pathlib import Path
 
 from lerobot_gcvrl.demos.record import RecordConfig, record_demos
+from lerobot_gcvrl.envs.task_table import TASK_TABLE
 
 
 def parse_args(argv: list[str] | None = None) -> RecordConfig:
     d = RecordConfig()
     p = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
-    p.add_argument("--task", choices=["door", "hammer", "pen"], default=d.task)
+    p.add_argument("--task", choices=list(TASK_TABLE), default=d.task)
     p.add_argument("--num-episodes", type=int, default=d.num_episodes, help="successful episodes to keep")
     p.add_argument("--root", type=Path, default=None, help="dataset folder (default datasets/gcvrl_adroit_<task>)")
     p.add_argument("--repo-id", default=None, help="dataset repo id (default lerobot_gcvrl/gcvrl_adroit_<task>)")

@@ -14,6 +14,7 @@ from tqdm import tqdm
 import lerobot_gcvrl  # noqa: F401  (headless GL backend before mujoco)
 from lerobot_gcvrl.envs.adroit import GoalImageAdroitEnv
 from lerobot_gcvrl.envs.rollout import Keep, rollout
+from lerobot_gcvrl.envs.task_table import TASK_TABLE
 from lerobot_gcvrl.video import write_mp4, write_png
 
 
@@ -33,7 +34,7 @@ def render_random_episode(task: str, out_dir: Path, seed: int, image_size: int, 
 def main(argv: list[str] | None = None) -> None:
     parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     parser.add_argument("--output-dir", type=Path, default=Path("outputs/demo"))
-    parser.add_argument("--tasks", nargs="+", default=["door", "hammer", "pen"], choices=["door", "hammer", "pen"])
+    parser.add_argument("--tasks", nargs="+", default=list(TASK_TABLE), choices=list(TASK_TABLE))
     parser.add_argument("--seed", type=int, default=0)
     parser.add_argument("--image-size", type=int, default=128)
     parser.add_argument("--camera", default="view_1")

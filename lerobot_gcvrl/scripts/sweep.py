@@ -28,7 +28,7 @@ from pathlib import Path
 from lerobot_gcvrl.sweep.floor import floor_on_eval_seeds, floor_overall, load_floor, measure_floor, write_floor
 from lerobot_gcvrl.sweep.gather import FIG3_SMOOTH, gather, load_results, plot_fig3, write_table
 from lerobot_gcvrl.sweep.grid import (ALL_CONFIGS, CONFIG_DIR, CONFIGS, DEFAULT_ROOT, REPO_ROOT, TASKS, Cell,
-                                      cell_state, make_grid, seconds_to_finish, target_steps, uses_vip, vip_command,
+                                      cell_state, make_grid, seconds_to_finish, target_steps, task_datasets, uses_vip,
                                       vip_ready)
 from lerobot_gcvrl.sweep.jobs import SlurmOptions, TrainJob, VIPJob, make_executor, run_local, submit_slurm
 
@@ -153,7 +153,8 @@ def cmd_run(args) -> int:
     # order of --tasks, --configs and --seeds is the order cells start in.
     todo = [c for c in cells if states[c].status == "resumable"] + [c for c in cells if states[c].status == "new"]
     overrides = tuple(o.removeprefix("--") for o in args.override)
-    jobs = [VIPJob(t, root, args.nice) for t in dict.fromkeys(c.task for c in todo)
+    datasets = task_datasets(cells, args.scale, args.config_dir)  # one demo set per task, before anything starts
+    jobs = [VIPJob(t, root, datasets[t], args.nice) for t in dict.fromkeys(c.task for c in todo)
             if not vip_ready(root, t) and any(uses_vip(c, args.scale, args.config_dir) and states[c].status == "new"
                                               for c in todo if c.task == t)]
     jobs += [TrainJob(c, root, args.scale, args.agent_steps, overrides, args.nice, args.config_dir,
@@ -164,7 +165,7 @@ def cmd_run(args) -> int:
     results_dir = _results_dir(args)
     for j in jobs:
         if isinstance(j, VIPJob):
-            print(f"  [vip {j.task}] {shlex.join(vip_command(j.task, root))}")
+            print(f"  [vip {j.task}] {shlex.join(j.command())}")
         else:
             eta = seconds_to_finish(j.cell, states[j.cell], root, results_dir)
             eta_txt = "" if eta is None else f" (~{eta / 60:.0f} min to finish)"

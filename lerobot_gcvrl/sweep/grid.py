@@ -20,27 +20,25 @@ from contextlib import contextmanager
 from dataclasses import dataclass
 from pathlib import Path
 
+from lerobot_gcvrl.configurations import CONFIGURATIONS, DIAGNOSTIC_CONFIGS, FIG3
 from lerobot_gcvrl.envs.task_table import TASK_TABLE
 from lerobot_gcvrl.machine import same_cpu
 
 TASKS = tuple(TASK_TABLE)  # door, hammer, pen
-CONFIGS = ("a_sparse", "b_bc", "c_vip", "d_balanced", "e_vip_only")
-LABELS = {
-    "a_sparse": "(a) sparse TD-MPC",
-    "b_bc": "(b) + BC pre-training",
-    "c_vip": "(c) + VIP reward",
-    "d_balanced": "(d) + balanced sampling",
-    "e_vip_only": "(e) (d) without sparse reward",
-    "oracle_d": "ceiling: (d) with the simulator's dense reward for VIP",
-}
-# Not Fig. 3's: diagnostic cells run by the same engine (issue 11's ceiling, configs/<task>/oracle_d_cpu.json).
-DIAGNOSTICS = ("oracle_d",)
+CONFIGS = tuple(FIG3)  # a_sparse .. e_vip_only
+LABELS = {name: c.label for name, c in CONFIGURATIONS.items()}
+# Not Fig. 3's: diagnostic cells run by the same engine (the ceiling, configs/<task>/oracle_d_cpu.json).
+DIAGNOSTICS = tuple(DIAGNOSTIC_CONFIGS)
 ALL_CONFIGS = CONFIGS + DIAGNOSTICS
 SCALES = {"cpu": "_cpu", "paper": ""}  # configs/<task>/<config><suffix>.json
 DEFAULT_ROOT = Path(os.environ.get("LEROBOT_GCVRL_SWEEP_ROOT", Path.home() / "lerobot_gcvrl_sweeps"))
 REPO_ROOT = Path(__file__).resolve().parents[2]
 CONFIG_DIR = REPO_ROOT / "configs"  # configs/<task>/<config><suffix>.json
 MARKER = ".job.json"  # .seed_<n>.job.json beside a run's folder while a job runs it: pid + host
+
+
+class GridError(ValueError):
+    """A grid that cannot run as given; the message says why and what to change."""
 
 
 @dataclass(frozen=True)
@@ -347,12 +345,34 @@ def train_command(cell: Cell, root: Path, scale: str, agent_steps: int | None = 
     return cmd
 
 
-def vip_command(task: str, root: Path, repo: Path = REPO_ROOT) -> list[str]:
+def task_datasets(cells: list[Cell], scale: str, config_dir: Path = CONFIG_DIR) -> dict[str, dict]:
+    """task -> the demo dataset ({"repo_id", "root"}) its cells' config files name, the one its VIP weights train
+    on. A sweep root holds one set of VIP weights per task, so a grid whose cells of one task name different demo
+    datasets is refused: their VIP cells would read weights trained on another demo set."""
+    named: dict[str, dict[str, list[str]]] = {}
+    for cell in cells:
+        ds = read_config(cell, scale, config_dir).get("dataset") or {}
+        key = json.dumps({"repo_id": ds.get("repo_id"), "root": ds.get("root")})
+        named.setdefault(cell.task, {}).setdefault(key, []).append(cell.config)
+    for task, sets in named.items():
+        if len(sets) > 1:
+            listing = "; ".join(f"{', '.join(dict.fromkeys(configs))}: {key}" for key, configs in sets.items())
+            raise GridError(f"The {task} cells name different demo datasets in {Path(config_dir)} ({listing}). "
+                            f"All configurations of a task must name one (its VIP weights are trained once, on it): "
+                            f"give every {task} config file the same \"dataset\".")
+    return {task: json.loads(next(iter(sets))) for task, sets in named.items()}
+
+
+def vip_command(task: str, root: Path, dataset: dict, repo: Path = REPO_ROOT) -> list[str]:
     """In-domain VIP weights for a task, with the recipe `make demo` uses (all 5 demos, goal frames appended, door
-    also state-interpolated episodes)."""
+    also state-interpolated episodes), on the demo dataset the task's config files name (`task_datasets`); a
+    relative dataset root is the checkout's, as in lerobot-gcvrl-train."""
+    if not dataset.get("root") or not dataset.get("repo_id"):
+        raise GridError(f"The {task} config files name no local demo dataset (dataset.root and dataset.repo_id): "
+                        f"got {dataset}; VIP weights are trained on its demos.")
     cmd = [sys.executable, "-m", "lerobot_gcvrl.scripts.train_vip",
-           "--dataset", str(Path(repo) / "datasets" / f"gcvrl_adroit_{task}"),
-           "--repo-id", f"lerobot_gcvrl/gcvrl_adroit_{task}", "--append-goal", "5", "--steps", "250",
+           "--dataset", str(Path(repo) / dataset["root"]),
+           "--repo-id", dataset["repo_id"], "--append-goal", "5", "--steps", "250",
            "--output-dir", str(vip_dir(root, task))]
     if task == "door":
         cmd += ["--synthetic-door", "16"]

@@ -120,13 +120,16 @@ class VIPJob(submitit.helpers.Checkpointable):
 
     task: str
     root: Path
+    dataset: dict  # the demo dataset the task's config files name (grid.task_datasets)
     nice: int = 0
+
+    def command(self) -> list[str]:
+        return vip_command(self.task, self.root, self.dataset)
 
     def __call__(self) -> str:
         if not vip_ready(self.root, self.task):
             out = vip_dir(self.root, self.task)
-            _run_logged(vip_command(self.task, self.root), Path(self.root) / "logs" / f"vip_{self.task}.log",
-                        self.nice)
+            _run_logged(self.command(), Path(self.root) / "logs" / f"vip_{self.task}.log", self.nice)
             if not vip_ready(self.root, self.task):
                 raise RuntimeError(f"VIP training for {self.task} finished without weights in {out}")
         return f"vip/{self.task}: ready"

@@ -19,7 +19,8 @@ import torch
 from lerobot_gcvrl.machine import cpu_model
 from lerobot_gcvrl.scripts.sweep import main as sweep_main
 from lerobot_gcvrl.sweep.gather import Curve, auc, cell_stats, findings, load_results, mean_ci, plot_fig3, write_table
-from lerobot_gcvrl.sweep.grid import Cell, cell_state, checkpoint_step, make_grid, train_command, write_marker
+from lerobot_gcvrl.sweep.grid import (CONFIG_DIR, REPO_ROOT, Cell, GridError, cell_state, checkpoint_step, make_grid,
+                                      task_datasets, train_command, write_marker)
 from lerobot_gcvrl.sweep.jobs import SlurmOptions, TrainJob, VIPJob, make_executor, submit_slurm
 from tests.online.conftest import EPISODE_LENGTH, IMAGE_SIZE
 from tests.online.test_train_loop import TINY_POLICY
@@ -83,6 +84,35 @@ def test_ceiling_diagnostic_cells_run_without_vip(tmp_path, capsys):
     (d / "seed_1.json").write_text(json.dumps({"status": "done"}))
     table = write_table(load_results(tmp_path / "gathered"), {"door": 2000}, tmp_path / "README.md").read_text()
     assert "| door | ceiling: (d) with the simulator's dense reward for VIP | 1 (0) | – | 40 " in table
+
+
+def test_vip_jobs_train_on_the_demo_set_the_task_configs_name(tmp_path, capsys):
+    """The VIP job reads its task's demo dataset from the grid's config files: switching a task's demo set in
+    configs/ switches the VIP training too; cells of one task naming different demo sets are refused up front."""
+    config_dir = tmp_path / "configs"
+    for config in ("a_sparse", "d_balanced"):
+        cfg = json.loads((CONFIG_DIR / "door" / f"{config}_cpu.json").read_text())
+        cfg["dataset"] = {"repo_id": "someone/other_door_demos", "root": "datasets/other_door_demos"}
+        (config_dir / "door").mkdir(parents=True, exist_ok=True)
+        (config_dir / "door" / f"{config}_cpu.json").write_text(json.dumps(cfg))
+    root = tmp_path / "sweep"
+    args = ["run", "--root", str(root), "--config-dir", str(config_dir), "--tasks", "door", "--configs", "a_sparse",
+            "d_balanced", "--seeds", "1", "--results", "none", "--dry-run"]
+    assert sweep_main(args) == 0
+    vip = next(ln for ln in capsys.readouterr().out.splitlines() if ln.startswith("  [vip door]"))
+    assert f"--dataset {REPO_ROOT / 'datasets' / 'other_door_demos'} " in vip
+    assert "--repo-id someone/other_door_demos " in vip and "gcvrl_adroit_door" not in vip
+    # The repo's own configs: the shipped door demos, as before.
+    cells = make_grid(["door"], ["a_sparse", "d_balanced"], [1])
+    assert task_datasets(cells, "cpu") == {"door": {"repo_id": "lerobot_gcvrl/gcvrl_adroit_door",
+                                                    "root": "datasets/gcvrl_adroit_door"}}
+    # a_sparse still names the other set, d_balanced the shipped one: refused, naming both, nothing started.
+    cfg = json.loads((CONFIG_DIR / "door" / "d_balanced_cpu.json").read_text())
+    (config_dir / "door" / "d_balanced_cpu.json").write_text(json.dumps(cfg))
+    with pytest.raises(GridError, match="door cells name different demo datasets") as err:
+        sweep_main(args)
+    assert "a_sparse" in str(err.value) and "d_balanced" in str(err.value) and "other_door_demos" in str(err.value)
+    assert not root.exists()
 
 
 def test_grid_rejects_unknown_names():
@@ -160,7 +190,7 @@ def test_slurm_submission_through_submitit_mocked_slurm(tmp_path):
 
     root = tmp_path / "sweep"
     cells = make_grid(["door"], ["a_sparse", "d_balanced"], [1, 2])
-    jobs = [VIPJob("door", root), *(TrainJob(c, root, "paper") for c in cells)]
+    jobs = [VIPJob("door", root, task_datasets(cells, "paper")["door"]), *(TrainJob(c, root, "paper") for c in cells)]
     with mocked_slurm():
         ex = make_executor("slurm", root / "submitit", SlurmOptions(partition="gpu", gpus_per_node=1, time_min=600,
                                                                     cpus_per_task=10), max_parallel=3)
