@@ -33,6 +33,10 @@ class FeatureMismatchError(GCVRLInputError):
     """Dataset, env and policy disagree on a feature (shape) or task."""
 
 
+class GoalImageError(GCVRLInputError):
+    """A goal image (--env.goal_image) that cannot be used: a folder, unreadable, too small or too large."""
+
+
 class DamagedCheckpointError(GCVRLInputError):
     """A checkpoint file is truncated, unreadable or holds non-finite weights."""
 
@@ -41,17 +45,11 @@ class DamagedCheckpointError(GCVRLInputError):
         super().__init__(f"{path}: {reason}")
 
 
-def run_cli(prog: str, fn) -> None:
-    """Run a CLI entry point; a bad input, a damaged checkpoint or a diverged training ends it with its one message
-    on stderr (exit code 1) instead of a traceback."""
-    from lerobot_gcvrl.online.algorithm import NonFiniteLossError
-    from lerobot_gcvrl.online.checkpoint import NonFiniteCheckpointError
+def run_cli(prog: str, fn):
+    """Run a CLI entry point with the common one-line errors (lerobot_gcvrl/cli.py)."""
+    from lerobot_gcvrl.cli import run_cli as run
 
-    try:
-        fn()
-    except (GCVRLInputError, NonFiniteLossError, NonFiniteCheckpointError) as exc:
-        print(f"{prog}: error: {exc}", file=sys.stderr, flush=True)
-        raise SystemExit(1) from None
+    return run(prog, fn)
 
 
 def _offline() -> bool:

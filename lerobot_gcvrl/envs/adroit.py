@@ -51,11 +51,15 @@ def load_goal_image(goal: str | Path | np.ndarray, size: int) -> np.ndarray:
 
     from PIL import Image, UnidentifiedImageError
 
+    from lerobot_gcvrl.validation import GoalImageError  # a ValueError: the CLIs print its message alone
+
     min_side = 8  # px; smaller goal images are refused (the env's image_size is >= 8 too)
     what = "Goal image"
     if isinstance(goal, (str, Path)):
         path = Path(goal)
         what = f"Goal image {path}"
+        if path.is_dir():
+            raise GoalImageError(f"Goal image {path} is a directory, expected an image file (PNG, JPEG, ...).")
         if not path.is_file():
             raise FileNotFoundError(f"Goal image file not found: {path}")
         try:
@@ -66,34 +70,35 @@ def load_goal_image(goal: str | Path | np.ndarray, size: int) -> np.ndarray:
                     if img.mode == "I" and gray.size and gray.max() <= 255 and gray.min() >= 0:
                         gray = gray.astype(np.uint8)  # 8-bit values stored as 32-bit integers
                     elif gray.size and (gray.min() < 0 or gray.max() > 65535):
-                        raise ValueError(f"{what}: integer pixels outside 0-65535 are not supported.")
+                        raise GoalImageError(f"{what}: integer pixels outside 0-65535 are not supported.")
                     else:
                         gray = gray.astype(np.uint16)
                     goal = np.repeat(gray[..., None], 3, axis=2)
                 elif img.mode == "F":
-                    raise ValueError(f"{what}: 32-bit float images are not supported; save it as an 8- or 16-bit "
-                                     "PNG.")
+                    raise GoalImageError(f"{what}: 32-bit float images are not supported; save it as an 8- or "
+                                         "16-bit PNG.")
                 elif img.mode in ("RGBA", "LA", "PA", "La", "RGBa") or "transparency" in img.info:
                     goal = np.asarray(img.convert("RGBA"))  # alpha composited on black below
                 else:
                     goal = np.asarray(img.convert("RGB"))
         except Image.DecompressionBombError as exc:
-            raise ValueError(f"{what} is too large to load safely ({exc}). Downscale it: the env uses "
-                             f"{size}x{size} px.") from exc
+            raise GoalImageError(f"{what} is too large to load safely ({exc}). Downscale it: the env uses "
+                                 f"{size}x{size} px.") from exc
         except (UnidentifiedImageError, OSError) as exc:
-            raise ValueError(f"{what} is not a readable image file: {exc}") from exc
+            raise GoalImageError(f"{what} is not a readable image file: {exc}") from exc
     if not isinstance(goal, np.ndarray):
         raise TypeError(f"Goal image must be a path or a numpy array, got {type(goal).__name__}.")
     if goal.dtype.kind == "u" and goal.dtype.itemsize == 2:
         goal = np.round(goal.astype(np.float32) / 257.0).astype(np.uint8)  # 65535 -> 255
     elif goal.dtype != np.uint8:
-        raise ValueError(f"{what} must be uint8 (0-255) or uint16 (0-65535), got dtype {goal.dtype}.")
+        raise GoalImageError(f"{what} must be uint8 (0-255) or uint16 (0-65535), got dtype {goal.dtype}.")
     if goal.ndim != 3 or goal.shape[2] not in (3, 4):
-        raise ValueError(f"{what} must be HxWx3 (RGB, channels last) or HxWx4 (RGBA), got shape {goal.shape}.")
+        raise GoalImageError(f"{what} must be HxWx3 (RGB, channels last) or HxWx4 (RGBA), got shape "
+                             f"{goal.shape}.")
     h, w = goal.shape[:2]
     if min(h, w) < min_side:
-        raise ValueError(f"{what} is {w}x{h} px (width x height): too small to be a goal image (at least "
-                         f"{min_side} px a side; the env shows {size}x{size}).")
+        raise GoalImageError(f"{what} is {w}x{h} px (width x height): too small to be a goal image (at least "
+                             f"{min_side} px a side; the env shows {size}x{size}).")
     if goal.shape[2] == 4:  # composite on black: a transparent pixel shows black, not its stored colour
         alpha = goal[..., 3:].astype(np.float32) / 255.0
         goal = np.round(goal[..., :3].astype(np.float32) * alpha).astype(np.uint8)

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import logging
 from dataclasses import dataclass, field
+from pathlib import Path
 
 from lerobot.configs import FeatureType, PolicyFeature
 from lerobot.envs.configs import EnvConfig
@@ -11,16 +12,24 @@ from lerobot.utils.constants import ACTION, OBS_STATE
 
 from lerobot_gcvrl.envs.task_table import CAMERAS, SUCCESS_THRESHOLDS, TASK_TABLE
 from lerobot_gcvrl.features import GOAL_KEY, IMAGE_KEY
+from lerobot_gcvrl.validation import GCVRLInputError
 
 SUCCESS_THRESHOLD_NAMES = tuple(SUCCESS_THRESHOLDS)  # modem, gymnasium
 log = logging.getLogger(__name__)
+LOG_INVALID = True  # False where the CLI prints the reason itself (lerobot-gcvrl-eval)
 
 
-def _invalid(message: str, env_type: str = "gcvrl_adroit") -> ValueError:
-    # draccus wraps a ValueError from __post_init__ into "Couldn't instantiate class GCVRLAdroitEnvConfig" and, for
-    # `env: EnvConfig | None` (lerobot-train, lerobot-gcvrl-train), drops the reason: log it so the user sees it.
-    log.error("%s env: %s", env_type, message)
-    return ValueError(message)
+class EnvConfigError(GCVRLInputError):
+    """An invalid --env.* option (a ValueError): the CLIs print its message alone."""
+
+
+def _invalid(message: str, env_type: str = "gcvrl_adroit") -> EnvConfigError:
+    # draccus wraps an error from __post_init__ into "Couldn't instantiate class GCVRLAdroitEnvConfig" (the CLIs
+    # print the cause: lerobot_gcvrl/cli.py) and, for `env: EnvConfig | None` (lerobot-train, lerobot-gcvrl-train),
+    # may drop it: log it too, so the user sees it either way.
+    if LOG_INVALID:
+        log.error("%s env: %s", env_type, message)
+    return EnvConfigError(f"{env_type} env: {message}")
 
 
 @EnvConfig.register_subclass("gcvrl_adroit")
@@ -52,6 +61,10 @@ class GCVRLAdroitEnvConfig(EnvConfig):
             )
         if self.image_size < 8:
             raise _invalid(f"image_size must be >= 8, got {self.image_size}.")
+        if self.goal_image is not None and Path(self.goal_image).expanduser().is_dir():  # found here, not at gym.make
+            raise _invalid(f"goal_image {self.goal_image} is a directory, expected an image file (PNG, JPEG, ...).")
+        if self.goal_image is not None and not Path(self.goal_image).expanduser().is_file():
+            raise _invalid(f"goal_image file not found: {self.goal_image}")
         info = TASK_TABLE[self.task]
         if self.episode_length is None:
             self.episode_length = info.episode_length

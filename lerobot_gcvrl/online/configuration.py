@@ -6,6 +6,7 @@ VIP + sparse rewards, balanced sampling. The five configurations of Fig. 3 are J
 
 from __future__ import annotations
 
+import os
 from dataclasses import dataclass, field
 from pathlib import Path
 from types import SimpleNamespace
@@ -147,6 +148,28 @@ class OnlineConfig:
 ENV_TYPES = ("gcvrl_adroit", "dmc")
 
 
+def check_paths_are_utf8(paths: dict | None = None, resume: bool | None = None) -> None:
+    """safetensors opens files by UTF-8 path only: a run under a non-UTF-8 folder name (b'run_\\xff') trains and
+    writes its checkpoints, but no resume could read them back (and draccus cannot even parse such a --config_path).
+    Refused before anything is parsed or written; paths=None: --output_dir and --config_path on the command line."""
+    from lerobot.configs import parser
+
+    if paths is None:
+        paths = {f"--{flag}": parser.parse_arg(flag) for flag in ("output_dir", "config_path")}
+    if resume is None:
+        resume = str(parser.parse_arg("resume")).lower() in ("true", "1", "yes")
+    for flag, path in paths.items():
+        text = str(Path(path).absolute()) if path else ""
+        try:
+            text.encode("utf-8")
+        except UnicodeEncodeError:
+            shown = os.fsencode(text).decode("utf-8", "backslashreplace")
+            fix = ("Rename the run folder (mv) to a UTF-8 name and resume from the renamed one (a run resumes in the "
+                   "folder its checkpoint is in)" if resume else "Give --output_dir a UTF-8 name")
+            raise GCVRLInputError(f"{flag} {shown} is not valid UTF-8: the checkpoints (safetensors) cannot be opened "
+                                  f"under such a path, so the run could never resume. {fix}.") from None
+
+
 @dataclass(kw_only=True)
 class GCVRLTrainConfig(TrainPipelineConfig):
     # The demos (LeRobotDataset). None: no demos, for runs without BC and without demos in the batches (e.g.
@@ -156,6 +179,7 @@ class GCVRLTrainConfig(TrainPipelineConfig):
     num_threads: int = 1  # torch intra-op threads (1 per process is fastest on a 2-core machine)
 
     def validate(self) -> None:
+        self._check_paths_are_utf8()  # first: LeRobot's validate() below re-parses the checkpoint's config by path
         out = Path(self.output_dir) if self.output_dir else None
         if not self.resume and out is not None and out.is_dir() and (out / "checkpoints").exists():
             raise GCVRLInputError(
@@ -195,6 +219,22 @@ class GCVRLTrainConfig(TrainPipelineConfig):
         if self.online.use_vip_reward and not self.online.vip_path:
             raise GCVRLInputError("online.use_vip_reward=true needs online.vip_path (VIP weights; see "
                                   "`lerobot-gcvrl-train-vip` to train in-domain weights offline).")
+        if self.online.use_vip_reward:
+            self._check_vip_weights_exist()
+
+    def _check_vip_weights_exist(self) -> None:
+        """The VIP configs ((c), (d)) read in-domain weights from outputs/vip/<task>, which a fresh checkout does not
+        have: say how to make them before anything runs (otherwise: after the dataset and env are loaded)."""
+        text = str(self.online.vip_path)
+        hub_id = (text.count("/") == 1 and not text.startswith((".", "/", "~"))
+                  and not text.endswith((".pt", ".safetensors")))  # as load_vip_encoder tells them apart
+        if Path(text).expanduser().exists() or text in ("official", "resnet50") or text.startswith("random") or hub_id:
+            return
+        demos = self.dataset.root if self.dataset is not None and self.dataset.root else "<the demos' dataset folder>"
+        raise GCVRLInputError(
+            f"online.vip_path={text} does not exist: this configuration's VIP reward needs in-domain VIP weights "
+            f"there. Train them first: lerobot-gcvrl-train-vip --dataset {demos} --output-dir {text} (a few minutes "
+            "on 2 cores), or pass --online.vip_path=official (the released ResNet-50 weights; downloaded once).")
 
     def _resume_in_the_checkpoints_run(self) -> None:
         """--resume continues the run the checkpoint belongs to (<run>/checkpoints/<step>), not the output_dir its
@@ -220,6 +260,9 @@ class GCVRLTrainConfig(TrainPipelineConfig):
                                   "--output_dir out, or copy the run there first.")
         print(f"resuming the run in {run_dir} (the checkpoint's; its train_config.json names {self.output_dir})")
         self.output_dir = run_dir
+
+    def _check_paths_are_utf8(self) -> None:
+        check_paths_are_utf8({"--output_dir": self.output_dir}, self.resume)  # also one from a config file
 
     def _check_sizes(self) -> None:
         """Sizes that would otherwise fail only after an episode was collected (or silently do nothing)."""

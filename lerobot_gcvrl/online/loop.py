@@ -196,6 +196,10 @@ def check_inputs(cfg: GCVRLTrainConfig) -> dict | None:
     cfg.validate()
     torch.set_num_threads(cfg.num_threads)
     set_seed(cfg.seed)
+    if getattr(cfg.env, "goal_image", None):  # a bad goal image fails here, not at gym.make inside the run folder
+        from lerobot_gcvrl.envs.adroit import load_goal_image
+
+        load_goal_image(cfg.env.goal_image, cfg.env.image_size)
     if cfg.resume and cfg.checkpoint_path:  # a damaged checkpoint file is named; the newest earlier complete one
         checkpoint = resumable_checkpoint(cfg.checkpoint_path)  # is taken instead
         if checkpoint != cfg.checkpoint_path:

@@ -29,6 +29,7 @@ import torchvision
 from torch import nn
 
 from lerobot_gcvrl.rewards.preprocessing import RESIZE_RATIO, Layout, preprocess
+from lerobot_gcvrl.validation import GCVRLInputError
 
 OFFICIAL_MODEL_URL = "https://pytorch.s3.amazonaws.com/models/rl/vip/model.pt"
 OFFICIAL_CONFIG_URL = "https://pytorch.s3.amazonaws.com/models/rl/vip/config.yaml"
@@ -41,6 +42,11 @@ BACKBONES = ("resnet", "conv")
 
 class VIPWeightsUnavailableError(RuntimeError):
     """VIP weights could not be obtained (offline, unreachable URL, missing hub files)."""
+
+
+class VIPWeightsError(GCVRLInputError):
+    """A VIP weights file or folder does not load (damaged, another format, wrong architecture): the CLIs print its
+    message alone (a ValueError, as before)."""
 
 
 @dataclass
@@ -241,10 +247,10 @@ def _load_official_file(model_path: Path, config_path: Path | None, device) -> V
                   "Re-save just its tensors ({'vip': state_dict}) or as model.safetensors + config.json "
                   "(lerobot-gcvrl-train-vip's format)"
                   if needs_code else f"not a torch checkpoint of plain tensors ({type(exc).__name__}: {detail})")
-        raise ValueError(f"{model_path} is not a loadable VIP checkpoint: {reason}.") from None
+        raise VIPWeightsError(f"{model_path} is not a loadable VIP checkpoint: {reason}.") from None
     if not isinstance(payload, dict) or "vip" not in payload:
         keys = list(payload)[:5] if isinstance(payload, dict) else type(payload).__name__
-        raise ValueError(f"{model_path}: expected VIP's format, a dict with key 'vip'; got {keys}.")
+        raise VIPWeightsError(f"{model_path}: expected VIP's format, a dict with key 'vip'; got {keys}.")
     encoder = VIPEncoder(_read_official_config(config_path))
     _load_state(encoder, _strip_prefix(payload["vip"]), model_path)
     return encoder.to(device)
@@ -258,7 +264,7 @@ def _load_safetensors_file(model_path: Path, device) -> VIPEncoder:
         raise FileNotFoundError(f"{model_path} needs its config.json beside it.")
     raw = json.loads(config_path.read_text())
     if raw.get("format") != FORMAT_NAME:
-        raise ValueError(f"{config_path} is not a {FORMAT_NAME} config (format={raw.get('format')!r}).")
+        raise VIPWeightsError(f"{config_path} is not a {FORMAT_NAME} config (format={raw.get('format')!r}).")
     names = {"size", "backbone", "hidden_dim", "input_size", "resize_ratio", "extra"}
     encoder = VIPEncoder(VIPEncoderConfig(**{k: v for k, v in raw.items() if k in names}))
     from safetensors import SafetensorError
@@ -266,7 +272,7 @@ def _load_safetensors_file(model_path: Path, device) -> VIPEncoder:
     try:
         state = load_file(model_path)
     except (SafetensorError, OSError) as exc:
-        raise ValueError(f"{model_path} is not a readable safetensors file ({exc}): damaged or not VIP weights.") \
+        raise VIPWeightsError(f"{model_path} is not a readable safetensors file ({exc}): damaged or not VIP weights.") \
             from exc
     _load_state(encoder, _strip_prefix(state), model_path)
     return encoder.to(device)
@@ -278,7 +284,7 @@ def _load_state(encoder: VIPEncoder, state: dict, where: Path) -> None:
     unexpected = [k for k in state if k not in expected]
     mismatched = [k for k in expected if k in state and tuple(state[k].shape) != tuple(expected[k].shape)]
     if missing or unexpected or mismatched:
-        raise ValueError(
+        raise VIPWeightsError(
             f"{where}: weights do not match a VIP {encoder.name} / {encoder.config.hidden_dim}-d "
             f"encoder: {len(missing)} missing (e.g. {missing[:3]}), {len(unexpected)} unexpected "
             f"(e.g. {unexpected[:3]}), {len(mismatched)} with other shapes (e.g. {mismatched[:3]})."
@@ -290,7 +296,7 @@ def _load_ensemble(path: Path, device) -> VIPEnsemble:
     spec = json.loads((path / ENSEMBLE_FILE).read_text())
     members = spec.get("members") or []
     if not members:
-        raise ValueError(f"{path / ENSEMBLE_FILE} lists no members.")
+        raise VIPWeightsError(f"{path / ENSEMBLE_FILE} lists no members.")
     paths = [path / p for p in members]  # relative to the folder; an absolute member path stays as it is
     missing = [str(p) for p in paths if not p.exists()]
     if missing:
@@ -424,5 +430,7 @@ def load_vip_encoder(
     elif text.count("/") == 1 and not text.startswith((".", "/", "~")) and not text.endswith((".pt", ".safetensors")):
         encoder = _load_hub(text, revision, device)
     else:
-        raise FileNotFoundError(f"VIP weights not found: {text!r} is not a file, folder, 'official' or hub repo id.")
+        raise FileNotFoundError(f"VIP weights not found: {text!r} is not a file, folder, 'official' or hub repo id. "
+                                "In-domain weights are made with `lerobot-gcvrl-train-vip --dataset <demos folder> "
+                                f"--output-dir {text}`.")
     return encoder.eval()

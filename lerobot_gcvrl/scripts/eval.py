@@ -22,9 +22,27 @@ from lerobot.policies import make_policy, make_pre_post_processors
 from lerobot.utils.utils import init_logging
 
 import lerobot_gcvrl  # noqa: F401
+from lerobot_gcvrl.envs import configs as _env_configs
 from lerobot_gcvrl.envs.configs import GCVRLAdroitEnvConfig
 from lerobot_gcvrl.online.rollout import PolicyActor, evaluate
-from lerobot_gcvrl.validation import check_policy_matches_env, run_cli
+from lerobot_gcvrl.validation import GCVRLInputError, check_policy_matches_env, run_cli
+
+
+def policy_folder(policy_path: str) -> Path:
+    """--policy.path as the folder holding config.json: a checkpoint step folder means its pretrained_model/."""
+    path = Path(policy_path)
+    if not path.exists():
+        raise GCVRLInputError(f"--policy.path {path} does not exist.")
+    if (path / "config.json").is_file():
+        return path
+    if (path / "pretrained_model" / "config.json").is_file():
+        print(f"--policy.path {path} is a checkpoint step folder: evaluating its pretrained_model/")
+        return path / "pretrained_model"
+    if path.parent.name == "checkpoints" or (path / "training_state").is_dir():
+        raise GCVRLInputError(f"{path} is a checkpoint folder without pretrained_model/config.json (incomplete or "
+                              f"partly deleted). Evaluate another checkpoint in {path.parent}.")
+    raise GCVRLInputError(f"--policy.path {path} holds no config.json: give a policy folder "
+                          "(<run>/checkpoints/<step>/pretrained_model, or policies/<name>).")
 
 
 @dataclass
@@ -40,14 +58,13 @@ class GCVRLEvalConfig:
     def __post_init__(self):
         policy_path = parser.get_path_arg("policy")
         if not policy_path:
-            raise ValueError("Give the checkpoint to evaluate with --policy.path=<...>/pretrained_model.")
-        if not Path(policy_path).exists():
-            raise FileNotFoundError(f"--policy.path {policy_path} does not exist.")
+            raise GCVRLInputError("Give the checkpoint to evaluate with --policy.path=<...>/pretrained_model.")
+        policy_dir = policy_folder(policy_path)
         overrides = parser.get_cli_overrides("policy") or []
-        self.policy = PreTrainedConfig.from_pretrained(policy_path, cli_overrides=overrides)
-        self.policy.pretrained_path = Path(policy_path)
+        self.policy = PreTrainedConfig.from_pretrained(policy_dir, cli_overrides=overrides)
+        self.policy.pretrained_path = policy_dir
         if self.episodes < 1:
-            raise ValueError(f"--episodes must be >= 1, got {self.episodes}.")
+            raise GCVRLInputError(f"--episodes must be >= 1, got {self.episodes}.")
         if self.output_dir is None:
             self.output_dir = Path("outputs/eval") / f"{dt.datetime.now():%Y-%m-%d/%H-%M-%S}_{self.env.task}"
 
@@ -72,6 +89,7 @@ def eval_cli(cfg: GCVRLEvalConfig) -> dict:
 
 def main() -> None:
     init_logging()
+    _env_configs.LOG_INVALID = False  # GCVRLEvalConfig.env is no union: draccus keeps the reason, printed once
     run_cli("lerobot-gcvrl-eval", eval_cli)
 
 

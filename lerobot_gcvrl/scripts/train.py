@@ -11,7 +11,7 @@ from lerobot.configs import parser
 from lerobot.utils.utils import init_logging
 
 import lerobot_gcvrl  # noqa: F401  (registers gcvrl_adroit and gcvrl_tdmpc)
-from lerobot_gcvrl.online.configuration import GCVRLTrainConfig
+from lerobot_gcvrl.online.configuration import GCVRLTrainConfig, check_paths_are_utf8
 from lerobot_gcvrl.online.loop import train
 from lerobot_gcvrl.validation import run_cli
 
@@ -24,7 +24,7 @@ def train_cli(cfg: GCVRLTrainConfig) -> None:
 
 def main() -> None:
     init_logging()
-    run_cli("lerobot-gcvrl-train", train_cli)
+    run_cli("lerobot-gcvrl-train", lambda: (check_paths_are_utf8(), train_cli()))  # before draccus parses them
 
 
 if __name__ == "__main__":
