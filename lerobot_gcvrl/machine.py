@@ -1,10 +1,12 @@
-"""The machine a run is on: CPU model and vector ISA, for run summaries and for time estimates that only hold on the
-same kind of CPU."""
+"""The machine a run is on: CPU model and vector ISA, for run summaries, policy cards and time estimates that only
+hold on the same kind of CPU."""
 
 from __future__ import annotations
 
 import functools
+import os
 import platform
+import socket
 from pathlib import Path
 
 
@@ -32,6 +34,20 @@ def same_cpu(machine: dict | None) -> bool:
     machine = machine or {}
     return (machine.get("cpu") == cpu_model()
             and machine.get("torch_cpu_capability") == torch.backends.cpu.get_cpu_capability())
+
+
+def machine_description() -> str:
+    """One line for policy cards: host, cores, CPU model, GPU (or none), OS and architecture."""
+    gpu = ""
+    try:
+        import torch  # here: only a card asks for the GPU's name
+
+        if torch.cuda.is_available():
+            gpu = f", GPU {torch.cuda.get_device_name(0)}"
+    except Exception:  # pragma: no cover
+        pass
+    return f"{socket.gethostname()}: {os.cpu_count()} cores {cpu_model()}{gpu or ', no GPU'}, {platform.system()} " \
+           f"{platform.machine()}"
 
 
 @functools.cache

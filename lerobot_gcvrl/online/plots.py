@@ -1,11 +1,13 @@
-"""Learning-curve figures (eval success vs agent steps and wall clock, one line per run; seed groups with 95 % CIs)
-and the CSV and figure helpers the sweep's gathering shares (read_csv, write_csv, pyplot, style_success_axis,
-save_figure, t95, mean_ci95)."""
+"""Learning-curve figures (eval success vs agent steps and wall clock, one line per run; seed groups with 95 % CIs,
+lerobot_gcvrl/stats.py) and the CSV and figure helpers the sweep's gathering shares (read_csv, write_csv, pyplot,
+style_success_axis, save_figure)."""
 
 from __future__ import annotations
 
 import csv
 from pathlib import Path
+
+from lerobot_gcvrl.stats import mean_ci95
 
 
 def read_csv(path: Path) -> list[dict]:
@@ -87,30 +89,6 @@ def plot_learning_curves(runs: dict[str, Path], out_png: Path, title: str = "", 
     ax_steps.legend(fontsize=8)
     fig.suptitle(title)
     return save_figure(fig, out_png)
-
-
-# Two-sided 95 % Student-t critical values by degrees of freedom (n seeds - 1); the normal 1.96 beyond 30.
-_T95 = {1: 12.706, 2: 4.303, 3: 3.182, 4: 2.776, 5: 2.571, 6: 2.447, 7: 2.365, 8: 2.306, 9: 2.262, 10: 2.228,
-        15: 2.131, 20: 2.086, 30: 2.042}
-
-
-def t95(dof: int) -> float:
-    if dof < 1:
-        return float("nan")
-    keys = [k for k in sorted(_T95) if k <= dof]
-    return _T95[keys[-1]] if dof <= 30 else 1.96
-
-
-def mean_ci95(curves: list[dict[int, float]]) -> tuple[list[int], list[float], list[float]]:
-    """Mean and 95 % confidence half-width (Student t over seeds) at the steps every seed evaluated."""
-    import numpy as np
-
-    steps = sorted(set.intersection(*(set(c) for c in curves)))
-    values = np.array([[c[s] for s in steps] for c in curves], dtype=float)  # (seeds, steps)
-    n = len(curves)
-    mean = values.mean(0)
-    half = t95(n - 1) * values.std(0, ddof=1) / np.sqrt(n) if n > 1 else np.zeros_like(mean)
-    return steps, mean.tolist(), half.tolist()
 
 
 def plot_seed_groups(groups: dict[str, list[Path]], out_png: Path, title: str = "") -> Path:

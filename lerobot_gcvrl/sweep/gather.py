@@ -14,7 +14,6 @@ from __future__ import annotations
 
 import csv
 import json
-import math
 import textwrap
 import time
 from dataclasses import dataclass
@@ -22,7 +21,8 @@ from pathlib import Path
 
 import numpy as np
 
-from lerobot_gcvrl.online.plots import pyplot, save_figure, style_success_axis, t95, write_csv
+from lerobot_gcvrl.online.plots import pyplot, save_figure, style_success_axis, write_csv
+from lerobot_gcvrl.stats import chi2_sf, half_width95, mean_ci
 from lerobot_gcvrl.sweep.floor import floor_on_eval_seeds, floor_overall
 from lerobot_gcvrl.sweep.grid import ALL_CONFIGS, CONFIGS, LABELS, TASKS, Cell, CellState
 
@@ -126,14 +126,6 @@ def load_results(out: Path) -> dict[tuple[str, str], list[Curve]]:
     return res
 
 
-def mean_ci(values: list[float]) -> tuple[float, float]:
-    """Mean and Student-t 95 % half-width over seeds (nan half-width for one seed)."""
-    v = np.asarray(values, float)
-    if len(v) < 2:
-        return float(v.mean()), float("nan")
-    return float(v.mean()), float(t95(len(v) - 1) * v.std(ddof=1) / np.sqrt(len(v)))
-
-
 def value_at(curve: Curve, step: int, values: list[float] | None = None) -> float:
     """Success (or `values`, one per eval) at the last eval at or before `step` (evals land on episode ends, a few
     steps past the mark)."""
@@ -180,37 +172,6 @@ def cell_stats(curves: list[Curve], budget: int) -> CellStats | None:
     bc = mean_ci([c.bc_success for c in done]) if all(c.bc_success is not None for c in done) else None
     return CellStats(len(done), mean_ci(finals), mean_ci([window_mean(c, budget // 2, width) for c in done]),
                      mean_ci([auc(c, budget) for c in done]), finals, dense, bc)
-
-
-def chi2_sf(x: float, dof: int) -> float:
-    """P(X >= x) for a chi-square with dof degrees of freedom: the regularized upper incomplete gamma Q(dof/2, x/2)
-    (series below a + 1, continued fraction above; Numerical Recipes' gammq)."""
-    a, x = dof / 2.0, x / 2.0
-    if x <= 0:
-        return 1.0
-    gln = math.lgamma(a)
-    if x < a + 1:
-        term = total = 1.0 / a
-        for n in range(1, 500):
-            term *= x / (a + n)
-            total += term
-            if abs(term) < abs(total) * 1e-12:
-                break
-        return max(0.0, 1.0 - total * math.exp(-x + a * math.log(x) - gln))
-    b, c, d = x + 1 - a, 1e300, 1 / (x + 1 - a)
-    h = d
-    for i in range(1, 500):
-        an = -i * (i - a)
-        b += 2
-        d = an * d + b
-        d = 1e-300 if abs(d) < 1e-300 else d
-        c = b + an / c
-        c = 1e-300 if abs(c) < 1e-300 else c
-        d = 1 / d
-        h *= d * c
-        if abs(d * c - 1) < 1e-12:
-            break
-    return math.exp(-x + a * math.log(x) - gln) * h
 
 
 @dataclass
@@ -266,7 +227,7 @@ def _draw_cells(ax, task: str, results: dict[tuple[str, str], list[Curve]], metr
         label = f"{LABELS[config]} (n={len(use)}{'' if done else ', unfinished'})"
         ax.plot(steps, mean, ls=ls, color=colors[config], label=label)
         if len(use) > 1:
-            half = t95(len(use) - 1) * vals.std(0, ddof=1) / np.sqrt(len(use))
+            half = half_width95(vals)
             ax.fill_between(steps, mean - half, mean + half, color=colors[config], alpha=0.12, lw=0)
 
 

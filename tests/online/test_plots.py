@@ -5,8 +5,8 @@ import csv
 import numpy as np
 import pytest
 
-from lerobot_gcvrl.online.plots import mean_ci95, t95
 from lerobot_gcvrl.scripts.plot_results import main
+from lerobot_gcvrl.stats import mean_ci95, t95
 
 
 def test_mean_and_ci95_over_four_seeds():

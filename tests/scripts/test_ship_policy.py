@@ -69,7 +69,7 @@ def _video_shape(path: Path) -> tuple[int, int]:
 
 
 def test_wilson_interval_matches_the_readme():
-    from lerobot_gcvrl.scripts.ship_policy import wilson_interval
+    from lerobot_gcvrl.stats import wilson_interval
 
     assert wilson_interval(8, 20) == pytest.approx((0.2188, 0.6134), abs=1e-4)
     assert wilson_interval(14, 110) == pytest.approx((0.077, 0.202), abs=1e-3)  # README: 7.7-20.2 %
@@ -102,7 +102,7 @@ def test_shipped_folder_card_and_numbers(shipped):
     assert [r["seed"] for r in ev["episodes"]] == [SEED + i for i in range(EPISODES)]
     assert e["successes"] == sum(r["success"] for r in ev["episodes"])
     assert e["success_rate"] == pytest.approx(ev["success_rate"])
-    from lerobot_gcvrl.scripts.ship_policy import wilson_interval
+    from lerobot_gcvrl.stats import wilson_interval
 
     assert e["wilson_ci95"] == pytest.approx(list(wilson_interval(e["successes"], EPISODES)))
 
@@ -259,21 +259,21 @@ def test_bad_inputs_are_one_error(tiny_checkpoint, tmp_path, monkeypatch, capsys
 
 
 def test_failure_mid_ship_leaves_no_folder_and_keeps_the_old_one(tiny_checkpoint, tmp_path, monkeypatch):
-    from lerobot_gcvrl.scripts import ship_policy
+    from lerobot_gcvrl.shipping import folder, ship
 
     def broken_eval(*a, **k):
         raise RuntimeError("simulated crash during the eval")
 
-    monkeypatch.setattr(ship_policy, "evaluate_folder", broken_eval)
+    monkeypatch.setattr(folder, "evaluate_folder", broken_eval)
     policies = tmp_path / "policies"
     with pytest.raises(RuntimeError, match="simulated"):
-        ship_policy.ship(tiny_checkpoint, "door_x", policies, 2, SEED, tmp_path / "ev", 0, 224, 2, force=False)
+        ship(tiny_checkpoint, "door_x", policies, 2, SEED, tmp_path / "ev", 0, 224, 2, force=False)
     assert list(policies.iterdir()) == []
     old = policies / "door_x"
     old.mkdir()
     (old / "README.md").write_text("previous card")
     with pytest.raises(RuntimeError, match="simulated"):
-        ship_policy.ship(tiny_checkpoint, "door_x", policies, 2, SEED, tmp_path / "ev", 0, 224, 2, force=True)
+        ship(tiny_checkpoint, "door_x", policies, 2, SEED, tmp_path / "ev", 0, 224, 2, force=True)
     assert [p.name for p in policies.iterdir()] == ["door_x"] and (old / "README.md").read_text() == "previous card"
 
 
@@ -281,7 +281,7 @@ def test_success_strip_from_a_video(tmp_path):
     import numpy as np
     from PIL import Image
 
-    from lerobot_gcvrl.scripts.ship_policy import success_strip
+    from lerobot_gcvrl.shipping.strip import success_strip
     from lerobot_gcvrl.video import write_mp4
 
     frames = [np.full((224, 448, 3), 10 * i, np.uint8) for i in range(20)]

@@ -18,7 +18,8 @@ import torch
 
 from lerobot_gcvrl.machine import cpu_model
 from lerobot_gcvrl.scripts.sweep import main as sweep_main
-from lerobot_gcvrl.sweep.gather import Curve, auc, cell_stats, findings, load_results, mean_ci, plot_fig3, write_table
+from lerobot_gcvrl.stats import chi2_sf, mean_ci
+from lerobot_gcvrl.sweep.gather import Curve, auc, cell_stats, findings, load_results, plot_fig3, write_table
 from lerobot_gcvrl.sweep.grid import (CONFIG_DIR, REPO_ROOT, Cell, GridError, cell_state, checkpoint_step, make_grid,
                                       task_datasets, train_command, write_marker)
 from lerobot_gcvrl.sweep.jobs import SlurmOptions, TrainJob, VIPJob, make_executor, submit_slurm
@@ -348,7 +349,7 @@ def test_figure_smooths_each_seed_over_trailing_evals_and_keeps_the_bc_start(tmp
 
 
 def test_stability_tells_eval_noise_from_a_swinging_policy():
-    from lerobot_gcvrl.sweep.gather import chi2_sf, stability
+    from lerobot_gcvrl.sweep.gather import stability
 
     assert chi2_sf(3.841, 1) == pytest.approx(0.05, abs=1e-3) and chi2_sf(18.307, 10) == pytest.approx(0.05, abs=1e-3)
     # Session 2's door (d) run, 20K-30K: 0-40 % between evals, yet consistent with one rate over 10 episodes each.

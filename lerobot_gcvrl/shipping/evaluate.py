@@ -1,0 +1,41 @@
+"""The shipped copy's evaluation: lerobot-gcvrl-eval's loading and rollout code on held-out seeds."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+from lerobot_gcvrl.shipping.source import env_config
+
+# Held-out eval seeds 200000 + i: training episodes use seeds seed * 1000003 + i and the training loop's evals
+# 100000 + i, so neither picked the checkpoint.
+HELD_OUT_SEED = 200_000
+
+
+def evaluate_folder(folder: Path, train_cfg: dict, episodes: int, seed: int, eval_dir: Path, videos: int,
+                    video_size: int, batch: int, device: str | None = None) -> dict:
+    """lerobot-gcvrl-eval's evaluation of the policy in `folder` (same loading, same rollout code), with episodes
+    planned `batch` at a time and torch seeded, so the same call gives the same numbers."""
+    # Lazy: torch, gymnasium and LeRobot load only once the inputs are checked and the folder copied.
+    import gymnasium as gym
+    import torch
+    from lerobot.configs.policies import PreTrainedConfig
+    from lerobot.policies import make_policy, make_pre_post_processors
+
+    import lerobot_gcvrl  # noqa: F401
+    from lerobot_gcvrl.online.rollout import PolicyActor, evaluate
+
+    overrides = [f"--device={device}"] if device else []
+    policy_cfg = PreTrainedConfig.from_pretrained(folder, cli_overrides=overrides)
+    policy_cfg.pretrained_path = Path(folder)
+    plain_env = env_config(train_cfg)
+    policy = make_policy(policy_cfg, env_cfg=plain_env)
+    pre, post = make_pre_post_processors(policy_cfg, pretrained_path=folder)
+    size = max(video_size, plain_env.image_size) if videos else None
+    envs = [gym.make(plain_env.gym_id, disable_env_checker=True, **env_config(train_cfg, size).gym_kwargs)
+            for _ in range(max(1, min(batch or episodes, episodes)))]
+    torch.manual_seed(seed)
+    try:
+        return evaluate(envs, PolicyActor(policy, pre, post), episodes, seed, eval_dir, videos, desc="ship eval")
+    finally:
+        for env in envs:
+            env.close()
