@@ -1,7 +1,7 @@
 """The one episode type and the one episode loop of every place that steps the env.
 
 Online rollouts and evals (`online/rollout.py`), expert demo recording (`demos/record.py`), reward-evaluation and
-held-out benchmark episodes (`rewards/eval_episodes.py`, `rewards/heldout.py`) and the render script
+held-out benchmark episodes (`reward_eval/eval_episodes.py`, `reward_eval/heldout.py`) and the render script
 (`scripts/render_episodes.py`) all run `rollout`; they differ only in what they keep (`Keep`), when they stop
 (`max_steps`, `stop`) and how they act. Batched evaluation steps many envs itself but records each episode with the
 same `EpisodeRecorder`.

@@ -1,8 +1,8 @@
-"""VIP goal-conditioned rewards: the encoder phi and its loader, preprocessing, the reward V(s; g) =
--||phi(s) - phi(g)||, in-domain VIP training (Eq. 3) and reward-quality measures."""
+"""VIP goal-conditioned rewards, as the method trains with them: the encoder phi and its loader, preprocessing, the
+reward V(s; g) = -||phi(s) - phi(g)|| and in-domain VIP training (Eq. 3). How good a reward is (reward quality, the
+held-out benchmark, the clips it is judged on) is lerobot_gcvrl/reward_eval/."""
 
 from lerobot_gcvrl.rewards.preprocessing import preprocess
-from lerobot_gcvrl.rewards.reward_quality import Clip, evaluate_reward_quality, spearman_rho, value_order_rho
 from lerobot_gcvrl.rewards.vip_model import (
     OFFICIAL_CONFIG_URL,
     OFFICIAL_MODEL_URL,
@@ -25,8 +25,8 @@ from lerobot_gcvrl.rewards.vip_reward import (
 from lerobot_gcvrl.rewards.vip_training import VIPTrainingConfig, train_vip, vip_loss
 
 __all__ = [
-    "OFFICIAL_CONFIG_URL", "OFFICIAL_MODEL_URL", "Clip", "RelabelResult", "VIPEncoder", "VIPEncoderConfig", "VIPEnsemble",
-    "VIPReward", "VIPTrainingConfig", "VIPWeightsUnavailableError", "evaluate_reward_quality", "load_vip_encoder",
-    "preprocess", "relabel_dataset", "rewards_from_values", "save_official_format", "save_vip_encoder", "save_vip_ensemble",
-    "spearman_rho", "train_vip", "value_order_rho", "vip_loss", "vip_value",
+    "OFFICIAL_CONFIG_URL", "OFFICIAL_MODEL_URL", "RelabelResult", "VIPEncoder", "VIPEncoderConfig", "VIPEnsemble",
+    "VIPReward", "VIPTrainingConfig", "VIPWeightsUnavailableError", "load_vip_encoder", "preprocess", "relabel_dataset",
+    "rewards_from_values", "save_official_format", "save_vip_encoder", "save_vip_ensemble", "train_vip", "vip_loss",
+    "vip_value",
 ]

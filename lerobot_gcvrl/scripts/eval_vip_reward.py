@@ -19,7 +19,7 @@ from pathlib import Path
 import numpy as np
 import torch
 
-from lerobot_gcvrl.rewards.reward_quality import evaluate_reward_quality, format_table, plot_value_curves
+from lerobot_gcvrl.reward_eval.reward_quality import evaluate_reward_quality, format_table, plot_value_curves
 from lerobot_gcvrl.rewards.vip_model import load_vip_encoder
 from lerobot_gcvrl.rewards.vip_reward import VIPReward
 
@@ -53,7 +53,7 @@ def collect_episodes(args):
     if args.dataset:
         from lerobot.datasets.lerobot_dataset import LeRobotDataset
 
-        from lerobot_gcvrl.rewards.eval_episodes import dataset_episodes
+        from lerobot_gcvrl.reward_eval.eval_episodes import dataset_episodes
 
         root = Path(args.dataset)
         ds = LeRobotDataset(args.repo_id or f"local/{root.name}", root=root)
@@ -62,7 +62,7 @@ def collect_episodes(args):
     if args.synthetic_door or args.random_episodes:
         import lerobot_gcvrl  # noqa: F401  (sets MUJOCO_GL before mujoco loads)
         from lerobot_gcvrl.envs.adroit import GoalImageAdroitEnv
-        from lerobot_gcvrl.rewards.eval_episodes import interpolated_door_episode, random_policy_episode
+        from lerobot_gcvrl.reward_eval.eval_episodes import interpolated_door_episode, random_policy_episode
 
         if args.synthetic_door:
             env = GoalImageAdroitEnv(task="door", image_size=args.env_image_size)

@@ -12,8 +12,8 @@ Three sub-commands:
 
 --model NAME=SOURCE: SOURCE is a load_vip_encoder source; several comma-separated checkpoints, or a folder of
 seed_*/ checkpoints, are the training seeds of one reward model (mean and min are reported over them); a random-
-init baseline (random18@64, random50) is run once per --random-seeds seed. See lerobot_gcvrl/rewards/benchmark.py
-for the metrics and lerobot_gcvrl/rewards/heldout.py for the held-out set.
+init baseline (random18@64, random50) is run once per --random-seeds seed. See lerobot_gcvrl/reward_eval/benchmark.py
+for the metrics and lerobot_gcvrl/reward_eval/heldout.py for the held-out set.
 """
 
 from __future__ import annotations
@@ -24,19 +24,20 @@ import logging
 from pathlib import Path
 
 from lerobot_gcvrl.envs.configs import CAMERAS
+from lerobot_gcvrl.envs.task_table import TASK_TABLE
 
 RESULTS = Path("results/rewards")
 
 
 def build_parser() -> argparse.ArgumentParser:
-    from lerobot_gcvrl.rewards.benchmark import GOALS
-    from lerobot_gcvrl.rewards.heldout import HELDOUT_SEED0, KINDS
+    from lerobot_gcvrl.reward_eval.benchmark import GOALS
+    from lerobot_gcvrl.reward_eval.heldout import HELDOUT_SEED0, KINDS
 
     p = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     sub = p.add_subparsers(dest="command", required=True)
 
     m = sub.add_parser("make-heldout", help="record a task's held-out episodes")
-    m.add_argument("--task", choices=("door", "hammer", "pen"), required=True)
+    m.add_argument("--task", choices=list(TASK_TABLE), required=True)
     m.add_argument("--seeds", type=int, nargs="+", default=[HELDOUT_SEED0 + i for i in range(3)],
                    help="env seeds (keep them apart from the demos' and train_vip's seeds)")
     m.add_argument("--kinds", nargs="+", choices=KINDS, default=list(KINDS))
@@ -48,7 +49,7 @@ def build_parser() -> argparse.ArgumentParser:
     m.add_argument("--episode-length", type=int, default=None, help="agent steps (default: the task's; for tests)")
 
     r = sub.add_parser("run", help="score reward models on a task's held-out set")
-    r.add_argument("--task", choices=("door", "hammer", "pen"), required=True)
+    r.add_argument("--task", choices=list(TASK_TABLE), required=True)
     r.add_argument("--model", action="append", required=True, help="NAME=SOURCE (repeatable)")
     r.add_argument("--goal", nargs="+", choices=GOALS, default=["env"], help="goal images to score against")
     r.add_argument("--heldout", type=Path, default=None, help="default OUTPUT_DIR/heldout/<task>.npz")
@@ -73,7 +74,7 @@ def build_parser() -> argparse.ArgumentParser:
 def make_heldout_cmd(args) -> None:
     import os
 
-    from lerobot_gcvrl.rewards.heldout import make_heldout, save_episodes, summary
+    from lerobot_gcvrl.reward_eval.heldout import make_heldout, save_episodes, summary
 
     dataset = args.dataset or Path("datasets") / f"gcvrl_adroit_{args.task}"
     staging = args.staging or Path(os.environ.get("XDG_CACHE_HOME", Path.home() / ".cache")) / "lerobot_gcvrl" / "heldout" / args.task
@@ -90,9 +91,10 @@ def make_heldout_cmd(args) -> None:
 def run_cmd(args) -> None:
     import numpy as np
 
-    from lerobot_gcvrl.rewards.benchmark import (evaluate_model, expand_model_spec, merge_results,
-                                                 plot_value_vs_progress, render_heldout, update_readme_table)
-    from lerobot_gcvrl.rewards.heldout import PROGRESS_DEFINITION, load_episodes, summary
+    from lerobot_gcvrl.reward_eval.benchmark import (evaluate_model, expand_model_spec, plot_value_vs_progress,
+                                                     render_heldout)
+    from lerobot_gcvrl.reward_eval.heldout import PROGRESS_DEFINITION, load_episodes, summary
+    from lerobot_gcvrl.reward_eval.report import merge_results, update_readme_table
 
     heldout = args.heldout or args.output_dir / "heldout" / f"{args.task}.npz"
     if not heldout.exists():
@@ -136,7 +138,7 @@ def main(argv: list[str] | None = None) -> None:
     elif args.command == "run":
         run_cmd(args)
     else:
-        from lerobot_gcvrl.rewards.benchmark import update_readme_table
+        from lerobot_gcvrl.reward_eval.report import update_readme_table
 
         update_readme_table(args.output_dir / "README.md", args.output_dir)
         print((args.output_dir / "README.md").read_text())

@@ -18,10 +18,9 @@ from pathlib import Path
 
 from lerobot_gcvrl.envs.configs import CAMERAS
 from lerobot_gcvrl.features import IMAGE_KEY
+from lerobot_gcvrl.reward_eval.videos import VideoSourceError, collect_videos, video_weights
 from lerobot_gcvrl.rewards.vip_model import BACKBONES
 from lerobot_gcvrl.rewards.vip_training import VIPTrainingConfig, save_training_run, train_vip
-
-SYNTH_TRAIN_SEED0 = 0  # seeds 0.. for training episodes; eval_vip_reward uses seeds from 1000 on (held out)
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -34,8 +33,8 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--synthetic-door", type=int, default=0, help="number of state-interpolated door episodes")
     p.add_argument("--random-episodes", type=int, default=0, help="number of random-policy episodes (env task)")
     p.add_argument("--object-progress", type=int, default=0,
-                   help="number of object-progress videos (rewards/object_progress.py): the --task object moves to "
-                        "its goal while the hand takes random poses of the first --dataset's demos")
+                   help="number of object-progress videos (reward_eval/object_progress.py): the --task object moves "
+                        "to its goal while the hand takes random poses of the first --dataset's demos")
     p.add_argument("--redraw", type=float, default=0.5,
                    help="per-frame probability that an object-progress video draws a new demo pose")
     p.add_argument("--task", default="door", help="env task for --random-episodes and --object-progress")
@@ -77,133 +76,22 @@ def build_parser() -> argparse.ArgumentParser:
     return p
 
 
-def _with_goal(ep, copies: int, source: str = "env"):
-    import numpy as np
-
-    if copies <= 0:
-        return ep.frames
-    goal = ep.frames[-1] if source == "last_frame" else ep.goal
-    if goal.shape != ep.frames.shape[1:]:
-        raise ValueError(f"{ep.source}: goal image {goal.shape} and frames {ep.frames.shape[1:]} differ in size.")
-    return np.concatenate([ep.frames, np.repeat(goal[None], copies, axis=0)])
-
-
-def until_first_success(ep, min_frames: int = 3):
-    """The episode's frames up to and including its first success frame (all of them if it never succeeds).
-
-    `ep.success` is a dataset's `next.success`: row t says whether s_{t+1} succeeds, so the first frame showing
-    success is s_{t+1} for the first such t."""
-    import numpy as np
-
-    if ep.success is None or not np.any(ep.success):
-        return ep
-    first = int(np.argmax(np.asarray(ep.success, bool))) + 1
-    ep.frames = ep.frames[: max(first + 1, min_frames)]
-    ep.success = np.asarray(ep.success)[: len(ep.frames)]
-    return ep
+def training_videos(args) -> tuple[list, list[str], int]:
+    """reward_eval.videos.collect_videos with this command's options; a source that cannot be made ends the command
+    with its message."""
+    try:
+        return collect_videos(args.dataset, args.repo_id, args.train_episodes, args.image_key, task=args.task,
+                              env_image_size=args.env_image_size, camera=args.camera,
+                              episode_length=args.episode_length, until_success=args.until_success,
+                              append_goal=args.append_goal, append_goal_source=args.append_goal_source,
+                              synthetic_door=args.synthetic_door, random_episodes=args.random_episodes,
+                              object_progress=args.object_progress, redraw=args.redraw)
+    except VideoSourceError as exc:
+        raise SystemExit(str(exc)) from None
 
 
 def _camera(args) -> str:
-    return getattr(args, "camera", None) or "view_1"
-
-
-def _camera_env(args):
-    """The env that re-renders dataset episodes through --camera (None: use the dataset's videos)."""
-    if getattr(args, "camera", None) is None:
-        return None
-    import lerobot_gcvrl  # noqa: F401  (sets MUJOCO_GL before mujoco loads)
-    from lerobot_gcvrl.envs.adroit import GoalImageAdroitEnv
-
-    return GoalImageAdroitEnv(task=args.task, image_size=args.env_image_size, camera=args.camera)
-
-
-def collect_videos(args) -> tuple[list, list[str], int]:
-    """Training videos, their source names, and how many of them (the first ones) are dataset episodes."""
-    videos, sources, datasets = [], [], []
-    for root in args.dataset:
-        from lerobot.datasets.lerobot_dataset import LeRobotDataset
-
-        from lerobot_gcvrl.rewards.eval_episodes import dataset_episodes
-
-        root = Path(root)
-        ds = LeRobotDataset(args.repo_id or f"local/{root.name}", root=root)
-        datasets.append(ds)
-        camera_env = _camera_env(args)
-        try:
-            episodes = dataset_episodes(ds, args.train_episodes, image_key=args.image_key, env=camera_env)
-        finally:
-            if camera_env is not None:
-                camera_env.close()
-        for ep in episodes:
-            if getattr(args, "until_success", False):
-                ep = until_first_success(ep)
-            videos.append(_with_goal(ep, args.append_goal, getattr(args, "append_goal_source", "env")))
-            sources.append(ep.source)
-    n_dataset = len(videos)
-    if getattr(args, "object_progress", 0):
-        if not datasets:
-            raise SystemExit("--object-progress needs --dataset: its videos take the hand poses of the demos.")
-        videos_op, sources_op = object_progress_videos(args, datasets[0])
-        videos += videos_op
-        sources += sources_op
-    if args.synthetic_door or args.random_episodes:
-        import lerobot_gcvrl  # noqa: F401  (sets MUJOCO_GL before mujoco loads)
-        from lerobot_gcvrl.envs.adroit import GoalImageAdroitEnv
-        from lerobot_gcvrl.rewards.eval_episodes import interpolated_door_episode, random_policy_episode
-
-        if args.synthetic_door:
-            env = GoalImageAdroitEnv(task="door", image_size=args.env_image_size, camera=_camera(args))
-            for i in range(args.synthetic_door):
-                ep = interpolated_door_episode(env, SYNTH_TRAIN_SEED0 + i, args.episode_length)
-                videos.append(_with_goal(ep, args.append_goal, getattr(args, "append_goal_source", "env")))
-                sources.append(ep.source)
-            env.close()
-        if args.random_episodes:
-            env = GoalImageAdroitEnv(task=args.task, image_size=args.env_image_size, camera=_camera(args))
-            for i in range(args.random_episodes):
-                ep = random_policy_episode(env, SYNTH_TRAIN_SEED0 + i, args.episode_length)
-                videos.append(ep.frames)
-                sources.append(ep.source)
-            env.close()
-    if not videos:
-        raise SystemExit("No training data: pass --dataset and/or --synthetic-door / --random-episodes / --object-progress.")
-    return videos, sources, n_dataset
-
-
-def object_progress_videos(args, dataset) -> tuple[list, list[str]]:
-    """--object-progress videos on env seeds SYNTH_TRAIN_SEED0.. with the hand poses of `dataset`'s demos, each
-    ending with --append-goal goal images."""
-    from tqdm import tqdm
-
-    import lerobot_gcvrl  # noqa: F401  (sets MUJOCO_GL before mujoco loads)
-    from lerobot_gcvrl.envs.adroit import GoalImageAdroitEnv
-    from lerobot_gcvrl.rewards.object_progress import demo_qpos, object_progress_episode
-
-    env = GoalImageAdroitEnv(task=args.task, image_size=args.env_image_size, camera=_camera(args))
-    videos, sources = [], []
-    try:
-        try:
-            poses = demo_qpos(dataset, env)
-        except ValueError as err:
-            raise SystemExit(f"--object-progress: {err} (is --task {args.task} right?)") from None
-        for i in tqdm(range(args.object_progress), desc=f"object-progress videos ({args.task})"):
-            ep = object_progress_episode(env, poses, SYNTH_TRAIN_SEED0 + i, args.episode_length, redraw=args.redraw)
-            videos.append(_with_goal(ep, args.append_goal, getattr(args, "append_goal_source", "env")))
-            sources.append(ep.source)
-    finally:
-        env.close()
-    return videos, sources
-
-
-def video_weights(n_videos: int, n_dataset: int, demo_share: float | None) -> list[float] | None:
-    """Per-video sampling weights giving dataset episodes `demo_share` of the samples (None = uniform)."""
-    if demo_share is None:
-        return None
-    if not 0.0 < demo_share < 1.0:
-        raise SystemExit(f"--demo-share must be in (0, 1), got {demo_share}.")
-    if n_dataset == 0 or n_dataset == n_videos:
-        raise SystemExit("--demo-share needs both --dataset episodes and env-made episodes.")
-    return [demo_share / n_dataset] * n_dataset + [(1 - demo_share) / (n_videos - n_dataset)] * (n_videos - n_dataset)
+    return args.camera or "view_1"
 
 
 def _validation(args, config):
@@ -215,8 +103,8 @@ def _validation(args, config):
     import numpy as np
     from lerobot.datasets.lerobot_dataset import LeRobotDataset
 
-    from lerobot_gcvrl.rewards.eval_episodes import dataset_episodes
-    from lerobot_gcvrl.rewards.reward_quality import value_order_rho
+    from lerobot_gcvrl.reward_eval.eval_episodes import dataset_episodes
+    from lerobot_gcvrl.reward_eval.reward_quality import value_order_rho
     from lerobot_gcvrl.rewards.vip_reward import VIPReward
 
     if not args.dataset or args.train_episodes is None or set(args.val_episodes) & set(args.train_episodes):
@@ -250,8 +138,11 @@ def main(argv: list[str] | None = None) -> None:
         ema_decay=args.ema_decay if args.ema_decay and args.ema_decay > 0 else None,
         seed=args.seed, device=args.device, num_threads=args.num_threads, log_every=args.log_every,
     )
-    videos, sources, n_dataset = collect_videos(args)
-    weights = video_weights(len(videos), n_dataset, args.demo_share)
+    videos, sources, n_dataset = training_videos(args)
+    try:
+        weights = video_weights(len(videos), n_dataset, args.demo_share)
+    except VideoSourceError as exc:
+        raise SystemExit(str(exc)) from None
     config.extra = {"videos": sources, "demo_share": args.demo_share, "until_success": args.until_success,
                     "append_goal": args.append_goal, "append_goal_source": args.append_goal_source,
                     "object_progress": args.object_progress, "redraw": args.redraw, "camera": _camera(args)}

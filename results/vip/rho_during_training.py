@@ -20,15 +20,16 @@ DECAYS = (0.9, 0.95, 0.98, 0.99)
 def run(seed: int, steps: int, demo_share: float | None, out: Path) -> None:
     from lerobot.datasets.lerobot_dataset import LeRobotDataset
 
-    from lerobot_gcvrl.rewards.eval_episodes import dataset_episodes
-    from lerobot_gcvrl.rewards.reward_quality import value_order_rho
+    from lerobot_gcvrl.reward_eval.eval_episodes import dataset_episodes
+    from lerobot_gcvrl.reward_eval.reward_quality import value_order_rho
+    from lerobot_gcvrl.reward_eval.videos import collect_videos, video_weights
     from lerobot_gcvrl.rewards.vip_reward import VIPReward
     from lerobot_gcvrl.rewards.vip_training import VIPTrainingConfig, WeightAverage, train_vip
-    from lerobot_gcvrl.scripts.train_vip import build_parser, collect_videos, video_weights
 
-    args = build_parser().parse_args(["--dataset", "datasets/gcvrl_adroit_door", "--train-episodes", "0", "1", "2",
-                                      "--synthetic-door", "16", "--append-goal", "5", "--output-dir", "/tmp/unused"])
-    videos, _, n_dataset = collect_videos(args)
+    # lerobot-gcvrl-train-vip --dataset datasets/gcvrl_adroit_door --train-episodes 0 1 2 --synthetic-door 16
+    # --append-goal 5's videos
+    videos, _, n_dataset = collect_videos(["datasets/gcvrl_adroit_door"], train_episodes=[0, 1, 2], synthetic_door=16,
+                                          append_goal=5)
     held = dataset_episodes(LeRobotDataset("local/door", root="datasets/gcvrl_adroit_door"), [3, 4])
     averages, rows, calls = {}, [], {"n": 0}
 

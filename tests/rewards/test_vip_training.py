@@ -4,7 +4,7 @@ import numpy as np
 import pytest
 import torch
 
-from lerobot_gcvrl.rewards.reward_quality import value_order_rho
+from lerobot_gcvrl.reward_eval.reward_quality import value_order_rho
 from lerobot_gcvrl.rewards.vip_model import load_vip_encoder
 from lerobot_gcvrl.rewards.vip_reward import VIPReward
 from lerobot_gcvrl.rewards.vip_training import (
@@ -82,7 +82,7 @@ def test_sampling_follows_the_official_buffer():
 
 
 def test_weighted_sampling_gives_each_video_its_share():
-    from lerobot_gcvrl.scripts.train_vip import video_weights
+    from lerobot_gcvrl.reward_eval.videos import VideoSourceError, video_weights
 
     w = video_weights(5, 2, 0.5)  # 2 demos share half the samples, 3 env-made episodes the other half
     assert w == pytest.approx([0.25, 0.25, 1 / 6, 1 / 6, 1 / 6])
@@ -91,7 +91,7 @@ def test_weighted_sampling_gives_each_video_its_share():
     assert np.bincount(video, minlength=5) / 20000 == pytest.approx(w, abs=0.02)
     with pytest.raises(ValueError, match="video_weights"):
         sample_vip_indices([10, 10], 4, np.random.default_rng(0), [1.0, -1.0])
-    with pytest.raises(SystemExit, match="demo-share"):
+    with pytest.raises(VideoSourceError, match="demo-share"):
         video_weights(5, 2, 1.0)
     assert video_weights(5, 2, None) is None
 

@@ -7,7 +7,7 @@ import pytest
 
 from lerobot_gcvrl.envs.adroit import GoalImageAdroitEnv
 from lerobot_gcvrl.envs.tasks import qpos_address
-from lerobot_gcvrl.rewards.object_progress import demo_qpos, object_progress_episode, object_progress_qpos
+from lerobot_gcvrl.reward_eval.object_progress import demo_qpos, object_progress_episode, object_progress_qpos
 
 
 OBJECT_JOINTS = {"door": ("door_hinge", "latch"), "hammer": ("nail_dir",), "pen": ("OBJRx", "OBJRy", "OBJRz")}
@@ -78,17 +78,17 @@ def test_bad_input_is_refused():
 
 
 def test_train_vip_cli_makes_object_progress_videos():
-    from lerobot_gcvrl.scripts.train_vip import build_parser, collect_videos
+    from lerobot_gcvrl.scripts.train_vip import build_parser, training_videos
 
     args = build_parser().parse_args([
         "--dataset", "datasets/gcvrl_adroit_pen", "--repo-id", "lerobot_gcvrl/gcvrl_adroit_pen", "--task", "pen",
         "--train-episodes", "0", "--object-progress", "2", "--episode-length", "6", "--env-image-size", "16",
         "--append-goal", "1", "--output-dir", "unused"])
-    videos, sources, n_dataset = collect_videos(args)
+    videos, sources, n_dataset = training_videos(args)
     assert n_dataset == 1 and len(videos) == 3
     assert [v.shape for v in videos[1:]] == [(7, 16, 16, 3)] * 2 and sources[1].startswith("object-progress-pen")
     wrong = build_parser().parse_args([
         "--dataset", "datasets/gcvrl_adroit_pen", "--repo-id", "lerobot_gcvrl/gcvrl_adroit_pen", "--task", "hammer",
         "--train-episodes", "0", "--object-progress", "1", "--output-dir", "unused"])
     with pytest.raises(SystemExit, match="another task"):
-        collect_videos(wrong)
+        training_videos(wrong)

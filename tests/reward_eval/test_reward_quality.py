@@ -1,7 +1,7 @@
 import numpy as np
 import pytest
 
-from lerobot_gcvrl.rewards.reward_quality import (
+from lerobot_gcvrl.reward_eval.reward_quality import (
     Clip,
     evaluate_reward_quality,
     format_table,

@@ -15,7 +15,8 @@ import numpy as np
 
 from lerobot_gcvrl.envs.rollout import Keep, rollout
 from lerobot_gcvrl.envs.tasks import qpos_address
-from lerobot_gcvrl.rewards.reward_quality import Clip
+from lerobot_gcvrl.features import GOAL_KEY, IMAGE_KEY, SIM_STATE_KEY, SUCCESS_KEY
+from lerobot_gcvrl.reward_eval.reward_quality import Clip
 
 
 def _smoothstep(t: np.ndarray, t0: float, t1: float) -> np.ndarray:
@@ -83,9 +84,9 @@ def random_policy_episode(env, seed: int, length: int | None = None) -> Clip:
 def dataset_episodes(
     dataset,
     episodes: list[int] | None = None,
-    image_key: str = "observation.images.image",
-    goal_key: str = "observation.images.goal",
-    success_key: str = "next.success",
+    image_key: str = IMAGE_KEY,
+    goal_key: str = GOAL_KEY,
+    success_key: str = SUCCESS_KEY,
     env=None,
 ) -> list[Clip]:
     """Episodes of a LeRobotDataset as uint8 NHWC frames with their first goal frame and per-frame success.
@@ -94,7 +95,6 @@ def dataset_episodes(
     from lerobot_gcvrl.rewards.vip_reward import episode_frames
 
     if env is not None:
-        from lerobot_gcvrl.features import SIM_STATE_KEY
         from lerobot_gcvrl.online.demos import load_demo_episodes
 
         if SIM_STATE_KEY not in dataset.meta.features:

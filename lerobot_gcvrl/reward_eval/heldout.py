@@ -32,6 +32,7 @@ from pathlib import Path
 import numpy as np
 
 from lerobot_gcvrl.envs.rollout import Keep, rollout
+from lerobot_gcvrl.features import ACTION_KEY, SIM_STATE_KEY
 
 log = logging.getLogger(__name__)
 
@@ -194,8 +195,8 @@ def demo_observations(env, dataset_root: str | Path) -> tuple[np.ndarray, np.nda
     files = sorted(Path(dataset_root, "data").rglob("*.parquet"))
     table = pq.read_table(files[0]) if len(files) == 1 else __import__("pyarrow").concat_tables(
         [pq.read_table(f) for f in files])
-    states = np.stack(table["sim_state"].to_numpy(zero_copy_only=False))
-    actions = np.stack(table["action"].to_numpy(zero_copy_only=False)).astype(np.float32)
+    states = np.stack(table[SIM_STATE_KEY].to_numpy(zero_copy_only=False))
+    actions = np.stack(table[ACTION_KEY].to_numpy(zero_copy_only=False)).astype(np.float32)
     episodes = table["episode_index"].to_numpy()
     env.reset(seed=0)
     obs = []

@@ -1,15 +1,15 @@
-"""train_vip's data options for issue 11: --until-success and --append-goal-source, on the shipped door demos."""
+"""train_vip's data options (reward_eval/videos.py): --until-success, --append-goal-source, --camera."""
 
 import numpy as np
 
-from lerobot_gcvrl.scripts.train_vip import build_parser, collect_videos
+from lerobot_gcvrl.scripts.train_vip import build_parser, training_videos
 
 
 def _videos(*extra):
     args = build_parser().parse_args(["--dataset", "datasets/gcvrl_adroit_door", "--repo-id",
                                       "lerobot_gcvrl/gcvrl_adroit_door", "--train-episodes", "0", "3",
                                       "--output-dir", "unused", *extra])
-    return collect_videos(args)[0]
+    return training_videos(args)[0]
 
 
 def test_until_success_cuts_each_demo_at_its_first_success_frame():
@@ -53,7 +53,7 @@ def test_camera_rerenders_the_demos_from_their_sim_states_through_that_camera():
                                           "lerobot_gcvrl/gcvrl_adroit_hammer", "--task", "hammer",
                                           "--train-episodes", "1", "--env-image-size", "32",
                                           "--output-dir", "unused", *extra])
-        return collect_videos(args)[0]
+        return training_videos(args)[0]
 
     (nail,), (view_1,) = hammer("--camera", "nail_view"), hammer("--camera", "view_1")
     assert nail.shape == view_1.shape == (125, 32, 32, 3) and nail.dtype == np.uint8
@@ -70,7 +70,7 @@ def test_rerendering_needs_stored_sim_states():
 
     import pytest
 
-    from lerobot_gcvrl.rewards.eval_episodes import dataset_episodes
+    from lerobot_gcvrl.reward_eval.eval_episodes import dataset_episodes
 
     videos_only = SimpleNamespace(repo_id="local/videos_only", meta=SimpleNamespace(features={"action": {}}))
     with pytest.raises(ValueError, match="cannot be re-rendered through camera 'nail_view'"):

@@ -8,7 +8,7 @@ import pytest
 import torch
 
 import lerobot_gcvrl  # noqa: F401  (MUJOCO_GL before mujoco renders)
-from lerobot_gcvrl.rewards.benchmark import (
+from lerobot_gcvrl.reward_eval.benchmark import (
     GOALS,
     aggregate,
     episode_metrics,
@@ -16,11 +16,9 @@ from lerobot_gcvrl.rewards.benchmark import (
     final_goal_frame,
     pair_accuracy,
     render_heldout,
-    results_table,
     roc_auc,
-    update_readme_table,
 )
-from lerobot_gcvrl.rewards.heldout import (
+from lerobot_gcvrl.reward_eval.heldout import (
     HeldoutEpisode,
     _fields,
     _snapshot,
@@ -33,6 +31,7 @@ from lerobot_gcvrl.rewards.heldout import (
     save_episodes,
     true_progress,
 )
+from lerobot_gcvrl.reward_eval.report import results_table, update_readme_table
 from lerobot_gcvrl.rewards.vip_model import VIPEncoder, VIPEncoderConfig
 from lerobot_gcvrl.rewards.vip_reward import VIPReward
 

@@ -22,7 +22,7 @@ import mujoco
 import numpy as np
 
 from lerobot_gcvrl.envs.tasks import qpos_address
-from lerobot_gcvrl.rewards.reward_quality import Clip
+from lerobot_gcvrl.reward_eval.reward_quality import Clip
 
 PEN_ROT = ("OBJRx", "OBJRy", "OBJRz")  # the pen's orientation joints: its progress (all else is drawn from demos)
 
