@@ -2,7 +2,8 @@
 task or feature, before anything is trained or written.
 
     check_dataset_root(root)                     local LeRobotDataset: meta/info.json, tasks, episodes, every data
-                                                 parquet and every video file the episodes point at
+                                                 parquet (its actions finite and in [-1, 1]) and every video file
+                                                 the episodes point at (holding their frames); no root offline
     check_dataset_matches_env(root, env_cfg)     the dataset's task / state / action (/ image) shapes vs the env's
     check_policy_matches_env(policy_cfg, env_cfg) a trained policy's input/output shapes vs the env's
 
@@ -84,7 +85,10 @@ def _parquet_metadata(path: Path):
         raise DatasetError(f"{path} is damaged (unreadable parquet: {exc}).") from exc
 
 
-def _check_video(path: Path, key: str) -> None:
+def _check_video(path: Path, key: str, frames_needed: int = 0) -> None:
+    """The file opens, holds a video stream, and holds the frames the episodes point at (to_timestamp x fps): a
+    truncated mp4 keeps its moov atom (written first) and opens fine, and LeRobot's decoder then dies at the first
+    batch naming no file. Demuxing counts the packets that are really there and decodes nothing."""
     if not path.is_file():
         raise DatasetError(f"{path} is missing (video of feature {key!r}).")
     if path.stat().st_size == 0:
@@ -95,10 +99,101 @@ def _check_video(path: Path, key: str) -> None:
         with av.open(str(path)) as container:
             if not container.streams.video:
                 raise DatasetError(f"{path} holds no video stream (feature {key!r}).")
+            stream = container.streams.video[0]
+            listed = stream.frames  # the container's frame count (0 where the format does not store one)
+            present = sum(1 for packet in container.demux(stream) if packet.size)
     except DatasetError:
         raise
     except Exception as exc:
         raise DatasetError(f"{path} is damaged (unreadable video of feature {key!r}: {exc}).") from exc
+    have = min(listed, present) if listed else present
+    if have < frames_needed:
+        raise DatasetError(
+            f"{path} is truncated: it holds {have} frames (its header lists {listed}) but the episodes in "
+            f"meta/episodes need {frames_needed} (video of feature {key!r}). Copy the file again from the source, or "
+            "re-record the dataset.")
+
+
+# gcvrl_tdmpc's actions are its tanh policy's, in [-1, 1] (ACTION normalization IDENTITY), and the Adroit env refuses
+# others: a dataset outside that (plus float round-off) trains toward actions it can never take.
+ACTION_LIMIT = 1.0 + 1e-6
+
+
+def _check_actions(path: Path) -> None:
+    """NaN/inf or out-of-range actions (lerobot-train would step on NaN losses, or silently learn clipped targets):
+    the data file, episode and frame of the first one are named."""
+    import numpy as np
+    import pyarrow.parquet as pq
+
+    if "action" not in pq.read_schema(path).names:
+        return
+    try:
+        table = pq.read_table(path, columns=["action", "episode_index", "frame_index"])
+        column = table.column("action").combine_chunks()
+        actions = np.asarray(column.flatten().to_numpy(zero_copy_only=False), np.float64).reshape(len(column), -1)
+    except Exception as exc:
+        raise DatasetError(f"{path} is damaged (its action column does not read: {exc}).") from exc
+    bad = ~np.isfinite(actions) | (np.abs(actions) > ACTION_LIMIT)
+    rows = np.flatnonzero(bad.any(axis=1))
+    if not len(rows):
+        return
+    row, dim = rows[0], int(np.flatnonzero(bad[rows[0]])[0])
+    episodes = table.column("episode_index").to_numpy()
+    frame = int(table.column("frame_index").to_numpy()[row])
+    what = " or ".join(kind for kind, found in (("NaN/inf", ~np.isfinite(actions[rows])),
+                                                 ("outside [-1, 1]", np.abs(actions[rows]) > ACTION_LIMIT))
+                       if found.any())
+    raise DatasetError(
+        f"{path}: episode {int(episodes[row])}, frame {frame} has action[{dim}] = {actions[row, dim]:g} "
+        f"({len(rows)} frames in {len(set(episodes[rows].tolist()))} episode(s) have actions {what}). gcvrl_tdmpc "
+        "learns actions in [-1, 1] and stops on NaN/inf: fix or drop those episodes (actions of another scale: "
+        "rescale them to [-1, 1]).")
+
+
+def _files_of_episodes(root: Path, info: dict, episode_files: list[Path]) -> tuple[set[Path], dict]:
+    """The data parquets and the videos (-> (feature, frames the episodes need)) that meta/episodes points at."""
+    import pyarrow.parquet as pq
+
+    video_keys = [k for k, ft in info["features"].items() if ft.get("dtype") == "video"]
+    fps = float(info.get("fps") or 0)
+    data_files: set[Path] = set()
+    video_files: dict[Path, tuple[str, int]] = {}
+    for ep_file in episode_files:
+        _parquet_metadata(ep_file)
+        columns = ["data/chunk_index", "data/file_index"]
+        for key in video_keys:
+            columns += [f"videos/{key}/chunk_index", f"videos/{key}/file_index"]
+        try:
+            names = set(pq.read_schema(ep_file).names)
+            ends = [f"videos/{key}/to_timestamp" for key in video_keys if f"videos/{key}/to_timestamp" in names]
+            table = pq.read_table(ep_file, columns=columns + ends).to_pydict()
+        except Exception as exc:
+            raise DatasetError(f"{ep_file} is damaged or lacks the file columns {columns}: {exc}") from exc
+        for chunk, file in zip(table["data/chunk_index"], table["data/file_index"]):
+            data_files.add(root / info["data_path"].format(chunk_index=chunk, file_index=file))
+        for key in video_keys:
+            files = zip(table[f"videos/{key}/chunk_index"], table[f"videos/{key}/file_index"])
+            for i, (chunk, file) in enumerate(files):
+                path = root / info["video_path"].format(video_key=key, chunk_index=chunk, file_index=file)
+                end = table.get(f"videos/{key}/to_timestamp", [None] * (i + 1))[i] or 0.0
+                need = max(video_files.get(path, (key, 0))[1], round(end * fps))  # frames 0 .. to_timestamp x fps - 1
+                video_files[path] = (key, need)
+    return data_files, video_files
+
+
+def _default_root_offline(repo_id: str | None) -> None:
+    """No --dataset.root while offline: LeRobot looks in $HF_LEROBOT_HOME/<repo_id> and the hub cache, then tries to
+    download, which ends in OfflineModeIsEnabled naming no flag."""
+    from lerobot.utils.constants import HF_LEROBOT_HOME
+
+    if not repo_id or not _offline():
+        return
+    local = [HF_LEROBOT_HOME / repo_id, HF_LEROBOT_HOME / "hub" / f"datasets--{repo_id.replace('/', '--')}"]
+    if not any(p.exists() for p in local):
+        raise DatasetError(
+            f"No --dataset.root given and offline (HF_HUB_OFFLINE=1): the hub dataset {repo_id!r} cannot be "
+            f"downloaded and is not in {local[0]}. Pass --dataset.root=<a local LeRobotDataset folder> (e.g. "
+            "datasets/gcvrl_adroit_door), or go online.")
 
 
 def check_dataset_root(root: str | Path | None, repo_id: str | None = None) -> dict | None:
@@ -106,10 +201,13 @@ def check_dataset_root(root: str | Path | None, repo_id: str | None = None) -> d
 
     LeRobot treats a missing or incomplete root as "download from the hub", which offline ends in
     `OfflineModeIsEnabled` whatever the local problem was, and a truncated parquet gives a raw
-    `DatasetGenerationError`. Here each problem names its file. `root=None` (a hub dataset) and a root that does
-    not exist yet while online (LeRobot downloads into it) are left to LeRobot.
+    `DatasetGenerationError`. Here each problem names its file: info/tasks/episodes metadata, every data parquet
+    (and its actions: finite, in [-1, 1]) and every video (its frames cover the episodes). `root=None` (a hub
+    dataset: refused offline unless cached) and a root that does not exist yet while online (LeRobot downloads
+    into it) are left to LeRobot.
     """
     if root is None:
+        _default_root_offline(repo_id)
         return None
     root = Path(root).expanduser()
     if not root.exists():
@@ -130,30 +228,12 @@ def check_dataset_root(root: str | Path | None, repo_id: str | None = None) -> d
     episode_files = sorted((root / "meta" / "episodes").glob("*/*.parquet"))
     if not episode_files:
         raise DatasetError(f"{root / 'meta' / 'episodes'} holds no episode metadata (meta/episodes/*/*.parquet).")
-    import pyarrow.parquet as pq
-
-    video_keys = [k for k, ft in features.items() if ft.get("dtype") == "video"]
-    data_files: set[Path] = set()
-    video_files: dict[Path, str] = {}
-    for ep_file in episode_files:
-        _parquet_metadata(ep_file)
-        columns = ["data/chunk_index", "data/file_index"]
-        for key in video_keys:
-            columns += [f"videos/{key}/chunk_index", f"videos/{key}/file_index"]
-        try:
-            table = pq.read_table(ep_file, columns=columns).to_pydict()
-        except Exception as exc:
-            raise DatasetError(f"{ep_file} is damaged or lacks the file columns {columns}: {exc}") from exc
-        for chunk, file in zip(table["data/chunk_index"], table["data/file_index"]):
-            data_files.add(root / info["data_path"].format(chunk_index=chunk, file_index=file))
-        for key in video_keys:
-            for chunk, file in zip(table[f"videos/{key}/chunk_index"], table[f"videos/{key}/file_index"]):
-                video_files[root / info["video_path"].format(video_key=key, chunk_index=chunk,
-                                                             file_index=file)] = key
+    data_files, video_files = _files_of_episodes(root, info, episode_files)
     for path in sorted(data_files):
         _parquet_metadata(path)
-    for path, key in sorted(video_files.items()):
-        _check_video(path, key)
+        _check_actions(path)
+    for path, (key, frames_needed) in sorted(video_files.items()):
+        _check_video(path, key, frames_needed)
     return info
 
 
