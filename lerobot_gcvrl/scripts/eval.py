@@ -4,11 +4,14 @@
 
 Writes <output_dir>/eval_info.json ({success_rate, avg_return, episodes: [{seed, success, return, length,
 first_success_step, video}]}) and <output_dir>/videos/eval_episode_<i>.mp4. The env options are the
-`gcvrl_adroit` ones (`--env.image_size`, `--env.camera`, ...); they must match what the policy was trained on.
+`gcvrl_adroit` ones (`--env.image_size`, `--env.camera`, ...): each one not given on the command line is the
+checkpoint's (its train_config.json, or ship_info.json for a shipped policy), and the options taken and those
+overridden are printed. They must match what the policy was trained on.
 `lerobot-eval --policy.path=... --env.type=gcvrl_adroit --env.task=door` works on the same checkpoints too
 (LeRobot's metrics and camera-only videos).
 """
 
+import dataclasses
 import datetime as dt
 import json
 from dataclasses import dataclass, field
@@ -25,7 +28,11 @@ import lerobot_gcvrl  # noqa: F401
 from lerobot_gcvrl.envs import configs as _env_configs
 from lerobot_gcvrl.envs.configs import GCVRLAdroitEnvConfig
 from lerobot_gcvrl.online.rollout import PolicyActor, evaluate
-from lerobot_gcvrl.validation import GCVRLInputError, check_policy_matches_env, run_cli
+from lerobot_gcvrl.validation import DamagedCheckpointError, GCVRLInputError, check_policy_matches_env, run_cli
+
+# What a checkpoint's env options can set (the rest are derived: features, fps).
+ENV_FROM_CHECKPOINT = ("task", "image_size", "camera", "action_repeat", "episode_length", "success_threshold",
+                       "hide_target", "render_size", "goal_image")
 
 
 def policy_folder(policy_path: str) -> Path:
@@ -43,6 +50,41 @@ def policy_folder(policy_path: str) -> Path:
                               f"partly deleted). Evaluate another checkpoint in {path.parent}.")
     raise GCVRLInputError(f"--policy.path {path} holds no config.json: give a policy folder "
                           "(<run>/checkpoints/<step>/pretrained_model, or policies/<name>).")
+
+
+def checkpoint_env_options(policy_dir: Path) -> tuple[dict, Path | None]:
+    """The gcvrl_adroit env options the policy was trained with (train_config.json) or shipped with
+    (ship_info.json), and the file they come from."""
+    for name in ("train_config.json", "ship_info.json"):
+        path = policy_dir / name
+        if not path.is_file():
+            continue
+        try:
+            env = json.loads(path.read_text()).get("env") or {}
+        except (OSError, UnicodeDecodeError, json.JSONDecodeError) as exc:
+            raise DamagedCheckpointError(path, f"not valid JSON ({exc}).") from exc
+        if env.get("type", "gcvrl_adroit") != "gcvrl_adroit":  # e.g. a dmc run: nothing this CLI can take
+            return {}, path
+        return {k: env[k] for k in ENV_FROM_CHECKPOINT if k in env}, path
+    return {}, None
+
+
+def env_with_checkpoint_defaults(env: GCVRLAdroitEnvConfig, policy_dir: Path) -> GCVRLAdroitEnvConfig:
+    """The checkpoint's env options where no --env.* flag gave one; prints what was taken and what was overridden."""
+    saved, source = checkpoint_env_options(policy_dir)
+    given = {arg.split("=", 1)[0].removeprefix("--") for arg in parser.get_cli_overrides("env") or []}
+    if saved.get("goal_image") and not Path(saved["goal_image"]).is_file():
+        print(f"{source}: its goal image {saved['goal_image']} is not here; rendering each episode's goal instead")
+        saved.pop("goal_image")
+    taken = {k: v for k, v in saved.items() if k not in given and getattr(env, k) != v}
+    overridden = {k: v for k, v in saved.items() if k in given and getattr(env, k) != v}
+    if taken:
+        print(f"env options from {source}: {' '.join(f'--env.{k}={v}' for k, v in taken.items())}")
+        env = dataclasses.replace(env, **taken)  # __post_init__ again: features follow image_size and task
+    if overridden:
+        print("overridden on the command line: " + ", ".join(f"--env.{k}={getattr(env, k)} (checkpoint: {v})"
+                                                            for k, v in overridden.items()))
+    return env
 
 
 @dataclass
@@ -63,6 +105,7 @@ class GCVRLEvalConfig:
         overrides = parser.get_cli_overrides("policy") or []
         self.policy = PreTrainedConfig.from_pretrained(policy_dir, cli_overrides=overrides)
         self.policy.pretrained_path = policy_dir
+        self.env = env_with_checkpoint_defaults(self.env, policy_dir)
         if self.episodes < 1:
             raise GCVRLInputError(f"--episodes must be >= 1, got {self.episodes}.")
         if self.output_dir is None:
