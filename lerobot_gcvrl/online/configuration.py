@@ -269,6 +269,9 @@ class GCVRLTrainConfig(TrainPipelineConfig):
         oc = self.online
         if self.batch_size < 1:
             raise GCVRLInputError(f"batch_size must be >= 1, got {self.batch_size}.")
+        if oc.agent_steps < 0 or (oc.agent_steps == 0 and not oc.bc_pretrain):
+            raise GCVRLInputError(f"online.agent_steps must be >= 1, or 0 for a BC-only run (with online.bc_pretrain="
+                                  f"true), got {oc.agent_steps} (bc_pretrain={oc.bc_pretrain}).")
         if oc.bc_steps is not None and oc.bc_steps < (1 if oc.bc_pretrain else 0):
             raise GCVRLInputError(f"online.bc_steps must be >= 1 with online.bc_pretrain=true (or null for the default "
                              f"2 x demos x episode length), got {oc.bc_steps}.")
@@ -277,6 +280,3 @@ class GCVRLTrainConfig(TrainPipelineConfig):
             raise GCVRLInputError(f"online.buffer_capacity={oc.buffer_capacity} cannot hold one episode of "
                              f"{episode_length} agent steps (--env.episode_length); give >= {episode_length} or null "
                              "(= online.agent_steps, nothing evicted).")
-        if oc.agent_steps < 0 or (oc.agent_steps == 0 and not oc.bc_pretrain):
-            raise GCVRLInputError(f"online.agent_steps must be >= 1, or 0 for a BC-only run (with online.bc_pretrain="
-                                  f"true), got {oc.agent_steps} (bc_pretrain={oc.bc_pretrain}).")

@@ -541,14 +541,14 @@ def run_algorithm(run: Run, termination: TerminationRequest | None = None) -> di
     if oc.bc_pretrain and not state.bc_done:
         bc_pretrain(run)  # Phase 1
     run.policy.set_phase("tdmpc")
-    run.trainer.set_data_mixer(run.mixer)
-    seeder = seed_actor(run)
-    pbar = tqdm(total=oc.agent_steps, initial=state.step, desc="agent steps", dynamic_ncols=True)
-    eval_success = None
     if oc.agent_steps == 0:  # a BC-only run: the BC policy, evaluated, saved as the step-0 checkpoint
         if not (run.out / "checkpoints").is_dir():
             checkpoint(run)
         return finish(run, state.bc_success)
+    run.trainer.set_data_mixer(run.mixer)
+    seeder = seed_actor(run)
+    pbar = tqdm(total=oc.agent_steps, initial=state.step, desc="agent steps", dynamic_ncols=True)
+    eval_success = None
     while state.step < oc.agent_steps:  # Seeding, then Phase 2
         seeding = state.step < oc.seed_steps
         ep, labelled = collect_episode(run, seeder if seeding else run.actor)
