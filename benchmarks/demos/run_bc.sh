@@ -4,6 +4,9 @@
 # then 20 held-out episodes of the BC prior. Runs the code of a pinned worktree with the checkout's venv at nice 10,
 # into $DEMOS_ROOT/runs/bc/<task>/<set>/seed_<n> (default /root/demos). A finished run (summary.json) is skipped.
 set -u
+# Linux groups processes by session (autogroup) and shares the CPU between groups first: plain nice acts only
+# inside this run's own session (setsid), so the group itself is niced, and interactive work keeps its share.
+echo 10 > /proc/self/autogroup 2>/dev/null || true
 WT=$1; TASK=$2; SET=$3; SEED=$4
 ROOT=${DEMOS_ROOT:-/root/demos}
 OUT=$ROOT/runs/bc/$TASK/$SET/seed_$SEED

@@ -5,6 +5,9 @@
 # $FIDELITY_ROOT/runs/<variant>/<task>/seed_<n> (default /root/fidelity). CONFIG=<name> picks configs/dmc/<name>.json
 # (default: the task's). Gather with: lerobot-gcvrl-fidelity --runs $FIDELITY_ROOT/runs/<variant> --out results/fidelity
 set -u
+# Linux groups processes by session (autogroup) and shares the CPU between groups first: plain nice acts only
+# inside this run's own session (setsid), so the group itself is niced, and interactive work keeps its share.
+echo 10 > /proc/self/autogroup 2>/dev/null || true
 WT=$1; VARIANT=$2; TASK=$3; SEED=$4; STEPS=$5; shift 5
 ROOT=${FIDELITY_ROOT:-/root/fidelity}
 OUT=$ROOT/runs/$VARIANT/$TASK/seed_$SEED
