@@ -3,7 +3,7 @@ line on stderr, `<prog>: error: <what happened and what to do>`, and exit code 1
 traceback instead. Bugs (any other exception) keep their traceback.
 
 One line is printed for
-- our own error types (every exception class defined in lerobot_gcvrl: GCVRLInputError and its subclasses such as
+- our own error types (every exception class of lerobot_gcvrl, in errors.py: GCVRLInputError and its subclasses such as
   DatasetError / FeatureMismatchError / DamagedCheckpointError / RunLockedError, NonFiniteLossError,
   NonFiniteCheckpointError, VIPWeightsUnavailableError, the demo importers' UnsafeDemoFileError /
   ModemAlignmentError, ShipError, ...);

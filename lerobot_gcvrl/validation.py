@@ -18,32 +18,8 @@ import os
 import sys
 from pathlib import Path
 
+from lerobot_gcvrl.errors import DatasetError, FeatureMismatchError
 from lerobot_gcvrl.features import GOAL_KEY, IMAGE_KEY, STATE_KEY
-
-
-class GCVRLInputError(ValueError):
-    """A bad input (dataset, env options, checkpoint, goal image) found before any work was done. The CLIs print its
-    message alone, without a traceback."""
-
-
-class DatasetError(GCVRLInputError):
-    """A local dataset is missing, incomplete or damaged."""
-
-
-class FeatureMismatchError(GCVRLInputError):
-    """Dataset, env and policy disagree on a feature (shape) or task."""
-
-
-class GoalImageError(GCVRLInputError):
-    """A goal image (--env.goal_image) that cannot be used: a folder, unreadable, too small or too large."""
-
-
-class DamagedCheckpointError(GCVRLInputError):
-    """A checkpoint file is truncated, unreadable or holds non-finite weights."""
-
-    def __init__(self, path: Path | str, reason: str):
-        self.path, self.reason = Path(path), reason
-        super().__init__(f"{path}: {reason}")
 
 
 def run_cli(prog: str, fn):

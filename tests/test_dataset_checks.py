@@ -57,7 +57,8 @@ def truncate_video(root: Path, keep: float = 0.6) -> Path:
 @pytest.mark.parametrize("value, kind", [(float("nan"), "NaN/inf"), (float("inf"), "NaN/inf"),
                                          (5.0, "outside [-1, 1]"), (-1.01, "outside [-1, 1]")])
 def test_1_bad_actions_are_refused_at_load_naming_file_episode_and_frame(door_data, tmp_path, value, kind):
-    from lerobot_gcvrl.validation import DatasetError, check_dataset_root
+    from lerobot_gcvrl.errors import DatasetError
+    from lerobot_gcvrl.validation import check_dataset_root
 
     root = copy_of(door_data, tmp_path)
     path = set_actions(root, [EPISODE_LENGTH + 2, EPISODE_LENGTH + 3], 3, value)  # episode 1, frames 2 and 3
@@ -106,7 +107,8 @@ def test_1_both_eval_clis_refuse_a_non_finite_checkpoint(finished_run, tmp_path)
 
 # ------------------------------------------------------------------------------------------------ 7. videos
 def test_7_a_truncated_video_is_named_by_the_dataset_check(door_data, tmp_path):
-    from lerobot_gcvrl.validation import DatasetError, check_dataset_root
+    from lerobot_gcvrl.errors import DatasetError
+    from lerobot_gcvrl.validation import check_dataset_root
 
     root = copy_of(door_data, tmp_path)
     video = truncate_video(root)

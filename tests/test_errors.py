@@ -131,7 +131,8 @@ def test_1_a_checkpoint_with_non_finite_weights_is_never_written(finished_run, t
     import torch
 
     import lerobot_gcvrl  # noqa: F401
-    from lerobot_gcvrl.online.checkpoint import NonFiniteCheckpointError, save_online_checkpoint
+    from lerobot_gcvrl.errors import NonFiniteCheckpointError
+    from lerobot_gcvrl.online.checkpoint import save_online_checkpoint
     from lerobot_gcvrl.policies.gcvrl_tdmpc.modeling_gcvrl_tdmpc import GCVRLTDMPCPolicy
 
     policy = GCVRLTDMPCPolicy.from_pretrained(finished_run / "checkpoints" / "last" / "pretrained_model")
@@ -375,10 +376,10 @@ def test_9_train_clis_show_why_the_env_config_is_invalid(cli, tmp_path):
 def test_9_vip_errors_name_the_file_and_a_real_flag(tmp_path, monkeypatch):
     import torch
 
+    from lerobot_gcvrl.errors import VIPWeightsUnavailableError
     from lerobot_gcvrl.rewards.vip_model import (
         VIPEncoder,
         VIPEncoderConfig,
-        VIPWeightsUnavailableError,
         load_vip_encoder,
         save_vip_encoder,
     )

@@ -12,10 +12,7 @@ from pathlib import Path
 
 from lerobot_gcvrl.demos.card import TAGS, dataset_description
 from lerobot_gcvrl.demos.features import META_FILE
-
-
-class HubPushError(RuntimeError):
-    """The dataset could not be pushed; the message says why and what to do."""
+from lerobot_gcvrl.errors import HubPushError
 
 
 def _check_hub_access(repo_id: str) -> str:

@@ -37,7 +37,7 @@ import numpy as np
 from lerobot_gcvrl.demos.episodes import write_dataset
 from lerobot_gcvrl.demos.features import FPS, default_repo_id
 from lerobot_gcvrl.envs.rollout import Episode
-from lerobot_gcvrl.validation import GCVRLInputError
+from lerobot_gcvrl.errors import GCVRLInputError, ModemAlignmentError, UnsafeDemoFileError
 
 log = logging.getLogger(__name__)
 
@@ -150,14 +150,6 @@ class _Renderer:
 
 
 # ------------------------------------------------------------------------------------------------ MoDem
-class UnsafeDemoFileError(GCVRLInputError):
-    """A demo file needs more than plain data (numpy arrays, lists, dicts, numbers, strings) to load."""
-
-
-class ModemAlignmentError(GCVRLInputError):
-    """A MoDem file's re-simulation does not reproduce what the file itself records (ModemChecks)."""
-
-
 @dataclass(frozen=True)
 class ModemChecks:
     """What re-simulating a MoDem file must reproduce of the file's own record, and how closely.

@@ -51,7 +51,7 @@ def load_goal_image(goal: str | Path | np.ndarray, size: int) -> np.ndarray:
 
     from PIL import Image, UnidentifiedImageError
 
-    from lerobot_gcvrl.validation import GoalImageError  # a ValueError: the CLIs print its message alone
+    from lerobot_gcvrl.errors import GoalImageError  # a ValueError: the CLIs print its message alone
 
     min_side = 8  # px; smaller goal images are refused (the env's image_size is >= 8 too)
     what = "Goal image"

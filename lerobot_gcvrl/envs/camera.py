@@ -11,8 +11,9 @@ from __future__ import annotations
 import mujoco
 import numpy as np
 
-from lerobot_gcvrl.envs.rendering import RenderingBackendError, check_backend, install_hint
+from lerobot_gcvrl.envs.rendering import check_backend, install_hint
 from lerobot_gcvrl.envs.task_table import CAMERAS
+from lerobot_gcvrl.errors import RenderingBackendError
 
 # MoDem's view_1 (DAPG XMLs): pos and intrinsic-xyz euler angles in radians.
 VIEW_1_POS = (-0.8, -0.8, 0.8)

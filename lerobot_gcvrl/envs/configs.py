@@ -11,16 +11,12 @@ from lerobot.envs.configs import EnvConfig
 from lerobot.utils.constants import ACTION, OBS_STATE
 
 from lerobot_gcvrl.envs.task_table import CAMERAS, SUCCESS_THRESHOLDS, TASK_TABLE
+from lerobot_gcvrl.errors import EnvConfigError, GCVRLInputError
 from lerobot_gcvrl.features import GOAL_KEY, IMAGE_KEY
-from lerobot_gcvrl.validation import GCVRLInputError
 
 SUCCESS_THRESHOLD_NAMES = tuple(SUCCESS_THRESHOLDS)  # modem, gymnasium
 log = logging.getLogger(__name__)
 LOG_INVALID = True  # False where the CLI prints the reason itself (lerobot-gcvrl-eval)
-
-
-class EnvConfigError(GCVRLInputError):
-    """An invalid --env.* option (a ValueError): the CLIs print its message alone."""
 
 
 def _invalid(message: str, env_type: str = "gcvrl_adroit") -> EnvConfigError:

@@ -11,6 +11,8 @@ import ctypes
 import os
 import sys
 
+from lerobot_gcvrl.errors import RenderingBackendError
+
 # Libraries each backend dlopens (names as mujoco/PyOpenGL look for them) and the Debian packages that ship them.
 _BACKEND_LIBS = {
     "egl": ("libEGL.so.1", "libEGL.so"),
@@ -20,10 +22,6 @@ DEBIAN_PACKAGES = {
     "egl": "libegl1 libgl1 libgles2 libegl-mesa0 libgl1-mesa-dri",
     "osmesa": "libosmesa6",
 }
-
-
-class RenderingBackendError(RuntimeError):
-    """No usable headless OpenGL backend."""
 
 
 def _loadable(names: tuple[str, ...]) -> bool:

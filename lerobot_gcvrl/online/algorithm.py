@@ -16,8 +16,8 @@ import torch
 from lerobot.rl import RLAlgorithm, RLAlgorithmConfig
 from lerobot.rl.algorithms.configs import TrainingStats
 
+from lerobot_gcvrl.errors import NonFiniteLossError  # noqa: F401  (raised here, caught by CLIs)
 from lerobot_gcvrl.features import PER_WEIGHT_KEY
-from lerobot_gcvrl.policies.gcvrl_tdmpc.losses import NonFiniteLossError  # noqa: F401  (raised here, caught by CLIs)
 
 
 @RLAlgorithmConfig.register_subclass("gcvrl_tdmpc")

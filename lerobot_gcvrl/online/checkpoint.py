@@ -29,8 +29,8 @@ import torch
 
 from lerobot.common.train_utils import get_step_checkpoint_dir, save_checkpoint, update_last_checkpoint
 
+from lerobot_gcvrl.errors import DamagedCheckpointError, NonFiniteCheckpointError
 from lerobot_gcvrl.online.buffer import SequenceBuffer
-from lerobot_gcvrl.validation import DamagedCheckpointError
 
 log = logging.getLogger(__name__)
 BUFFER_FILE = "online_buffer.npz"
@@ -40,10 +40,6 @@ INTERIM_FILE = "interim"  # in a checkpoint written by the wall-clock cadence: d
 REQUIRED_FILES = ("pretrained_model/config.json", "pretrained_model/model.safetensors",
                   "pretrained_model/train_config.json", "training_state/training_step.json",
                   "training_state/optimizer_state.safetensors", f"training_state/{STATE_FILE}")
-
-
-class NonFiniteCheckpointError(FloatingPointError):
-    """The weights or optimizer state hold NaN/inf: the checkpoint is not written."""
 
 
 def _non_finite(tensors: dict) -> list[str]:

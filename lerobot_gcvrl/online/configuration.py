@@ -14,9 +14,9 @@ from types import SimpleNamespace
 from lerobot.configs.default import DatasetConfig
 from lerobot.configs.train import TrainPipelineConfig
 
+from lerobot_gcvrl.errors import GCVRLInputError
 from lerobot_gcvrl.online.buffer import Prioritized
 from lerobot_gcvrl.online.mixer import SCHEDULES, DemoShareSchedule
-from lerobot_gcvrl.validation import GCVRLInputError
 
 VIP_MODES = ("value", "delta")
 ORACLE_TRANSFORMS = ("linear", "symlog")

@@ -13,14 +13,10 @@ import os
 import socket
 from pathlib import Path
 
-from lerobot_gcvrl.validation import GCVRLInputError
+from lerobot_gcvrl.errors import RunLockedError
 
 LOCK_NAME = ".run.lock"
 log = logging.getLogger(__name__)
-
-
-class RunLockedError(GCVRLInputError):
-    """Another live run writes to this output dir."""
 
 
 def _alive(pid: int) -> bool:

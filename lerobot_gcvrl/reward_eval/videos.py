@@ -10,16 +10,12 @@ from pathlib import Path
 
 import numpy as np
 
+from lerobot_gcvrl.errors import VideoSourceError
 from lerobot_gcvrl.features import IMAGE_KEY
 from lerobot_gcvrl.reward_eval.eval_episodes import dataset_episodes, interpolated_door_episode, random_policy_episode
 from lerobot_gcvrl.reward_eval.object_progress import demo_qpos, object_progress_episode
-from lerobot_gcvrl.validation import GCVRLInputError
 
 SYNTH_TRAIN_SEED0 = 0  # seeds 0.. for training episodes; eval_vip_reward uses seeds from 1000 on (held out)
-
-
-class VideoSourceError(GCVRLInputError):
-    """The asked-for training videos cannot be made (no source given, or a source that does not fit the task)."""
 
 
 def with_goal(ep, copies: int, source: str = "env") -> np.ndarray:

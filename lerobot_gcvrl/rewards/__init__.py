@@ -2,6 +2,7 @@
 reward V(s; g) = -||phi(s) - phi(g)|| and in-domain VIP training (Eq. 3). How good a reward is (reward quality, the
 held-out benchmark, the clips it is judged on) is lerobot_gcvrl/reward_eval/."""
 
+from lerobot_gcvrl.errors import VIPWeightsUnavailableError
 from lerobot_gcvrl.rewards.preprocessing import preprocess
 from lerobot_gcvrl.rewards.vip_model import (
     OFFICIAL_CONFIG_URL,
@@ -9,7 +10,6 @@ from lerobot_gcvrl.rewards.vip_model import (
     VIPEncoder,
     VIPEncoderConfig,
     VIPEnsemble,
-    VIPWeightsUnavailableError,
     load_vip_encoder,
     save_official_format,
     save_vip_encoder,

@@ -28,8 +28,8 @@ import torch
 import torchvision
 from torch import nn
 
+from lerobot_gcvrl.errors import VIPWeightsError, VIPWeightsUnavailableError
 from lerobot_gcvrl.rewards.preprocessing import RESIZE_RATIO, Layout, preprocess
-from lerobot_gcvrl.validation import GCVRLInputError
 
 OFFICIAL_MODEL_URL = "https://pytorch.s3.amazonaws.com/models/rl/vip/model.pt"
 OFFICIAL_CONFIG_URL = "https://pytorch.s3.amazonaws.com/models/rl/vip/config.yaml"
@@ -38,15 +38,6 @@ FORMAT_NAME = "lerobot_gcvrl.vip_encoder"
 FORMAT_VERSION = 1
 RESNET_FEATURES = {18: 512, 34: 512, 50: 2048}
 BACKBONES = ("resnet", "conv")
-
-
-class VIPWeightsUnavailableError(RuntimeError):
-    """VIP weights could not be obtained (offline, unreachable URL, missing hub files)."""
-
-
-class VIPWeightsError(GCVRLInputError):
-    """A VIP weights file or folder does not load (damaged, another format, wrong architecture): the CLIs print its
-    message alone (a ValueError, as before)."""
 
 
 @dataclass

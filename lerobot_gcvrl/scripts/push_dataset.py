@@ -9,7 +9,8 @@ import argparse
 import sys
 from pathlib import Path
 
-from lerobot_gcvrl.demos.hub import HubPushError, push_dataset
+from lerobot_gcvrl.demos.hub import push_dataset
+from lerobot_gcvrl.errors import HubPushError
 
 
 def main(argv: list[str] | None = None) -> int:

@@ -32,8 +32,8 @@ import os
 import sys
 from pathlib import Path
 
-from lerobot_gcvrl.shipping import HELD_OUT_SEED, ShipError, check_push, push, ship
-from lerobot_gcvrl.validation import GCVRLInputError
+from lerobot_gcvrl.errors import GCVRLInputError, ShipError
+from lerobot_gcvrl.shipping import HELD_OUT_SEED, check_push, push, ship
 
 
 def main(argv: list[str] | None = None) -> int:

@@ -17,8 +17,9 @@ import json
 from pathlib import Path
 
 from lerobot_gcvrl.envs.configs import CAMERAS
+from lerobot_gcvrl.errors import VideoSourceError
 from lerobot_gcvrl.features import IMAGE_KEY
-from lerobot_gcvrl.reward_eval.videos import VideoSourceError, collect_videos, video_weights
+from lerobot_gcvrl.reward_eval.videos import collect_videos, video_weights
 from lerobot_gcvrl.rewards.vip_model import BACKBONES
 from lerobot_gcvrl.rewards.vip_training import VIPTrainingConfig, save_training_run, train_vip
 

@@ -9,9 +9,9 @@
     hub.py       push() through LeRobot's policy push, check_push() before anything is done
 """
 
+from lerobot_gcvrl.errors import ShipError
 from lerobot_gcvrl.shipping.evaluate import HELD_OUT_SEED
 from lerobot_gcvrl.shipping.folder import ship
 from lerobot_gcvrl.shipping.hub import check_push, push
-from lerobot_gcvrl.shipping.source import ShipError
 
 __all__ = ["HELD_OUT_SEED", "ShipError", "check_push", "push", "ship"]

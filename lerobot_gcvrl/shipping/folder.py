@@ -10,9 +10,10 @@ import re
 import shutil
 from pathlib import Path
 
+from lerobot_gcvrl.errors import ShipError
 from lerobot_gcvrl.shipping.card import CARD, EVAL_INFO, SHIP_INFO, STRIP, card_text, pct, ship_info
 from lerobot_gcvrl.shipping.evaluate import evaluate_folder
-from lerobot_gcvrl.shipping.source import COPIED, COPIED_GLOBS, ShipError, check_source
+from lerobot_gcvrl.shipping.source import COPIED, COPIED_GLOBS, check_source
 from lerobot_gcvrl.shipping.strip import success_strip
 
 

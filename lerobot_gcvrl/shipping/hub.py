@@ -8,8 +8,8 @@ from __future__ import annotations
 
 from pathlib import Path
 
+from lerobot_gcvrl.errors import ShipError
 from lerobot_gcvrl.shipping.card import CARD, SHIP_INFO
-from lerobot_gcvrl.shipping.source import ShipError
 
 
 def push(folder: Path, repo_id: str, private: bool = False) -> str:
@@ -54,7 +54,8 @@ def push(folder: Path, repo_id: str, private: bool = False) -> str:
 
 def check_push(repo_id: str | None) -> None:
     """A well-formed repo id and a reachable hub we may write to (the dataset push's check), before any work."""
-    from lerobot_gcvrl.demos.hub import HubPushError, _check_hub_access  # lazy: huggingface_hub, for pushes only
+    from lerobot_gcvrl.demos.hub import _check_hub_access  # lazy: huggingface_hub, for pushes only
+    from lerobot_gcvrl.errors import HubPushError
 
     if not repo_id or repo_id.count("/") != 1 or not all(repo_id.split("/")):
         raise ShipError(f"--push-to-hub needs --repo-id <user or org>/<name>, got {repo_id!r}.")

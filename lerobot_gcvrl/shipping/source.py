@@ -10,6 +10,7 @@ from pathlib import Path
 
 from lerobot_gcvrl.configurations import FLAG_NAMES, recognise
 from lerobot_gcvrl.envs.task_table import SUCCESS_THRESHOLDS
+from lerobot_gcvrl.errors import ShipError
 from lerobot_gcvrl.validation import _read_json
 
 REPO_ROOT = Path(__file__).resolve().parents[2]
@@ -18,10 +19,6 @@ COPIED_GLOBS = ("policy_preprocessor*.json", "policy_preprocessor*.safetensors",
                 "policy_postprocessor*.json", "policy_postprocessor*.safetensors")
 ENV_FIELDS = ("task", "image_size", "camera", "action_repeat", "episode_length", "success_threshold", "goal_image",
               "hide_target")
-
-
-class ShipError(RuntimeError):
-    """The policy could not be shipped or pushed; the message says why and what to do."""
 
 
 def check_source(src: Path) -> dict:

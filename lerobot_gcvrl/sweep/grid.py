@@ -22,6 +22,7 @@ from pathlib import Path
 
 from lerobot_gcvrl.configurations import CONFIGURATIONS, DIAGNOSTIC_CONFIGS, FIG3
 from lerobot_gcvrl.envs.task_table import TASK_TABLE
+from lerobot_gcvrl.errors import GridError
 from lerobot_gcvrl.machine import same_cpu
 
 TASKS = tuple(TASK_TABLE)  # door, hammer, pen
@@ -35,10 +36,6 @@ DEFAULT_ROOT = Path(os.environ.get("LEROBOT_GCVRL_SWEEP_ROOT", Path.home() / "le
 REPO_ROOT = Path(__file__).resolve().parents[2]
 CONFIG_DIR = REPO_ROOT / "configs"  # configs/<task>/<config><suffix>.json
 MARKER = ".job.json"  # .seed_<n>.job.json beside a run's folder while a job runs it: pid + host
-
-
-class GridError(ValueError):
-    """A grid that cannot run as given; the message says why and what to change."""
 
 
 @dataclass(frozen=True)

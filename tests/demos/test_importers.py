@@ -13,14 +13,13 @@ import lerobot_gcvrl  # noqa: F401  (GL backend before mujoco)
 import mujoco
 from lerobot_gcvrl.demos.importers import (
     ImportConfig,
-    ModemAlignmentError,
-    UnsafeDemoFileError,
     clean_env_state,
     import_demos,
     load_modem_file,
 )
 from lerobot_gcvrl.envs.adroit import GoalImageAdroitEnv
 from lerobot_gcvrl.envs.tasks import SUCCESS_THRESHOLDS, TASKS
+from lerobot_gcvrl.errors import ModemAlignmentError, UnsafeDemoFileError
 
 SIZE, STEPS = 32, 3
 

@@ -11,7 +11,8 @@ import numpy as np
 import pytest
 
 import lerobot_gcvrl  # noqa: F401  (GL backend before mujoco)
-from lerobot_gcvrl.demos.importers import ImportConfig, ModemAlignmentError, import_demos, load_modem_file
+from lerobot_gcvrl.demos.importers import ImportConfig, import_demos, load_modem_file
+from lerobot_gcvrl.errors import ModemAlignmentError
 
 DATA = Path(__file__).resolve().parents[1] / "data" / "modem_demos"
 FILES = {"door": DATA / "adroit-door" / "0.pt", "hammer": DATA / "adroit-hammer" / "2.pt",
@@ -68,7 +69,7 @@ def test_import_cli_refusal_is_one_line(tmp_path):
 def test_plain_pickle_of_plain_data_loads_and_one_with_code_is_refused(tmp_path):
     import pickle
 
-    from lerobot_gcvrl.demos.importers import UnsafeDemoFileError
+    from lerobot_gcvrl.errors import UnsafeDemoFileError
 
     good, bad = tmp_path / "good.pt", tmp_path / "bad.pt"
     good.write_bytes(pickle.dumps({"actions": np.zeros((2, 3), np.float32), "infos": [{"a": 1}] * 2}, protocol=4))

@@ -9,7 +9,8 @@ import pytest
 import torch
 
 import lerobot_gcvrl  # noqa: F401  (registers gcvrl_tdmpc)
-from lerobot_gcvrl.online.algorithm import NonFiniteLossError, TDMPCAlgorithm, TDMPCAlgorithmConfig
+from lerobot_gcvrl.errors import NonFiniteLossError
+from lerobot_gcvrl.online.algorithm import TDMPCAlgorithm, TDMPCAlgorithmConfig
 from lerobot_gcvrl.online.buffer import SequenceBuffer
 from lerobot_gcvrl.online.configuration import OnlineConfig
 from lerobot_gcvrl.online.loop import LoopState, updates_due

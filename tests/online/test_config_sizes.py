@@ -83,7 +83,7 @@ def test_a_folder_without_checkpoints_is_reused_its_files_set_aside(tmp_path, ca
 
 
 def test_a_folder_with_checkpoints_is_refused_with_the_resume_command(tmp_path):
-    from lerobot_gcvrl.validation import GCVRLInputError
+    from lerobot_gcvrl.errors import GCVRLInputError
 
     out = tmp_path / "run"
     (out / "checkpoints" / "000100").mkdir(parents=True)

@@ -15,7 +15,8 @@ from pathlib import Path
 
 import pytest
 
-from lerobot_gcvrl.online.run_lock import LOCK_NAME, RunLock, RunLockedError
+from lerobot_gcvrl.errors import RunLockedError
+from lerobot_gcvrl.online.run_lock import LOCK_NAME, RunLock
 
 pytest.importorskip("dm_control", reason="dm-control is the optional `dmc` extra (make setup installs it)")
 

@@ -7,8 +7,7 @@ from __future__ import annotations
 import pytest
 import torch
 
-from lerobot_gcvrl.policies.gcvrl_tdmpc.losses import NonFiniteLossError
-from lerobot_gcvrl.validation import DamagedCheckpointError
+from lerobot_gcvrl.errors import DamagedCheckpointError, NonFiniteLossError
 from tests.policies.test_tdmpc_options import batch_of, state_policy
 
 

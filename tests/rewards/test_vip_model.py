@@ -6,11 +6,11 @@ import pytest
 import torch
 import yaml
 
+from lerobot_gcvrl.errors import VIPWeightsUnavailableError
 from lerobot_gcvrl.rewards import vip_model
 from lerobot_gcvrl.rewards.vip_model import (
     VIPEncoder,
     VIPEncoderConfig,
-    VIPWeightsUnavailableError,
     load_vip_encoder,
     save_official_format,
     save_vip_encoder,

@@ -82,7 +82,8 @@ def test_sampling_follows_the_official_buffer():
 
 
 def test_weighted_sampling_gives_each_video_its_share():
-    from lerobot_gcvrl.reward_eval.videos import VideoSourceError, video_weights
+    from lerobot_gcvrl.errors import VideoSourceError
+    from lerobot_gcvrl.reward_eval.videos import video_weights
 
     w = video_weights(5, 2, 0.5)  # 2 demos share half the samples, 3 env-made episodes the other half
     assert w == pytest.approx([0.25, 0.25, 1 / 6, 1 / 6, 1 / 6])

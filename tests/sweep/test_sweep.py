@@ -16,11 +16,12 @@ import numpy as np
 import pytest
 import torch
 
+from lerobot_gcvrl.errors import GridError
 from lerobot_gcvrl.machine import cpu_model
 from lerobot_gcvrl.scripts.sweep import main as sweep_main
 from lerobot_gcvrl.stats import chi2_sf, mean_ci
 from lerobot_gcvrl.sweep.gather import Curve, auc, cell_stats, findings, load_results, plot_fig3, write_table
-from lerobot_gcvrl.sweep.grid import (CONFIG_DIR, REPO_ROOT, Cell, GridError, cell_state, checkpoint_step, make_grid,
+from lerobot_gcvrl.sweep.grid import (CONFIG_DIR, REPO_ROOT, Cell, cell_state, checkpoint_step, make_grid,
                                       task_datasets, train_command, write_marker)
 from lerobot_gcvrl.sweep.jobs import SlurmOptions, TrainJob, VIPJob, make_executor, submit_slurm
 from tests.online.conftest import EPISODE_LENGTH, IMAGE_SIZE

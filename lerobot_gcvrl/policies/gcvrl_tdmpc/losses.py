@@ -22,10 +22,6 @@ from torch import Tensor
 from lerobot_gcvrl.policies.gcvrl_tdmpc.world_model import TargetModel, WorldModel
 
 
-class NonFiniteLossError(FloatingPointError):
-    """A loss or gradient became NaN/inf: training stops before the optimizer step, so the weights stay finite."""
-
-
 def bc_loss(model: WorldModel, obs0: Tensor, state0: Tensor | None, action0: Tensor) -> Tensor:
     """MoDem phase 1: MSE(pi(h(aug(o_0))), a_0) with obs0 already augmented; gradient into encoder and pi."""
     z = model.encode(obs0, state0)

@@ -21,6 +21,7 @@ from torch import Tensor
 from lerobot.policies.pretrained import PreTrainedPolicy
 from lerobot.utils.constants import ACTION, OBS_STATE, REWARD
 
+from lerobot_gcvrl.errors import NonFiniteLossError
 from lerobot_gcvrl.features import PER_WEIGHT_KEY
 from lerobot_gcvrl.policies.gcvrl_tdmpc import losses
 from lerobot_gcvrl.policies.gcvrl_tdmpc.configuration_gcvrl_tdmpc import PHASES, GCVRLTDMPCConfig
@@ -70,7 +71,7 @@ class GCVRLTDMPCPolicy(PreTrainedPolicy):
         metadata") or weights of another shape (a policy trained on another task or image size)."""
         from safetensors import SafetensorError
 
-        from lerobot_gcvrl.validation import DamagedCheckpointError, FeatureMismatchError
+        from lerobot_gcvrl.errors import DamagedCheckpointError, FeatureMismatchError
 
         try:
             loaded = super()._load_as_safetensor(model, model_file, map_location, strict)
@@ -244,7 +245,7 @@ class GCVRLTDMPCPolicy(PreTrainedPolicy):
         loss, info = self._loss(batch, defer_pi)
         if check_finite and not torch.isfinite(loss.detach()).all():
             bad = ", ".join(f"{k}={v}" for k, v in info.items() if v != v or abs(v) == float("inf"))
-            raise losses.NonFiniteLossError(
+            raise NonFiniteLossError(
                 f"gcvrl_tdmpc: non-finite loss ({bad or info}) in the {self.config.phase} phase at update "
                 f"{int(self.num_updates) + 1}; stopped before the optimizer step. Check the batch (actions, rewards, "
                 "states: NaN/inf in the dataset?) or lower --policy.optimizer_lr.")
