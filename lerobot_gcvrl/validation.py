@@ -22,13 +22,6 @@ from lerobot_gcvrl.errors import DatasetError, FeatureMismatchError
 from lerobot_gcvrl.features import GOAL_KEY, IMAGE_KEY, STATE_KEY
 
 
-def run_cli(prog: str, fn):
-    """Run a CLI entry point with the common one-line errors (lerobot_gcvrl/cli.py)."""
-    from lerobot_gcvrl.cli import run_cli as run
-
-    return run(prog, fn)
-
-
 def _offline() -> bool:
     try:
         from huggingface_hub import constants

@@ -25,11 +25,12 @@ from lerobot.policies import make_policy, make_pre_post_processors
 from lerobot.utils.utils import init_logging
 
 import lerobot_gcvrl  # noqa: F401
+from lerobot_gcvrl.cli import run_cli
 from lerobot_gcvrl.envs import configs as _env_configs
 from lerobot_gcvrl.envs.configs import GCVRLAdroitEnvConfig
 from lerobot_gcvrl.errors import DamagedCheckpointError, GCVRLInputError
 from lerobot_gcvrl.online.rollout import PolicyActor, evaluate
-from lerobot_gcvrl.validation import check_policy_matches_env, run_cli
+from lerobot_gcvrl.validation import check_policy_matches_env
 
 # What a checkpoint's env options can set (the rest are derived: features, fps).
 ENV_FROM_CHECKPOINT = ("task", "image_size", "camera", "action_repeat", "episode_length", "success_threshold",

@@ -16,7 +16,7 @@ from pathlib import Path
 
 from lerobot_gcvrl.demos.importers import ImportConfig, import_demos
 from lerobot_gcvrl.envs.task_table import TASK_TABLE
-from lerobot_gcvrl.validation import run_cli
+from lerobot_gcvrl.cli import run_cli
 
 
 def parse_args(argv: list[str] | None = None) -> ImportConfig:

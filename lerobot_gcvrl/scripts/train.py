@@ -13,7 +13,7 @@ from lerobot.utils.utils import init_logging
 import lerobot_gcvrl  # noqa: F401  (registers gcvrl_adroit and gcvrl_tdmpc)
 from lerobot_gcvrl.online.configuration import GCVRLTrainConfig, check_paths_are_utf8
 from lerobot_gcvrl.online.loop import train
-from lerobot_gcvrl.validation import run_cli
+from lerobot_gcvrl.cli import run_cli
 
 
 @parser.wrap()
