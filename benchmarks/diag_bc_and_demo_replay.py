@@ -22,7 +22,7 @@ from pathlib import Path
 
 import numpy as np
 
-from lerobot_gcvrl.envs.task_table import TASK_TABLE
+from lerobot_gcvrl.task_table import TASK_TABLE
 
 
 def replay_table(task: str, env, demos, seeds: list[int]) -> None:

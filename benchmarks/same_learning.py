@@ -28,7 +28,7 @@ import sys
 import tempfile
 from pathlib import Path
 
-from lerobot_gcvrl.envs.task_table import TASK_TABLE
+from lerobot_gcvrl.task_table import TASK_TABLE
 
 HERE = Path(__file__).resolve().parents[1]
 COLUMNS = ["return", "vip_return", "success", "loss_total", "loss_consistency", "loss_reward", "loss_value", "loss_pi",

@@ -11,7 +11,7 @@ import json
 from pathlib import Path
 
 from lerobot_gcvrl.configurations import DIAGNOSTIC_CONFIGS, FIG3
-from lerobot_gcvrl.envs.task_table import TASK_TABLE
+from lerobot_gcvrl.task_table import TASK_TABLE
 
 TASKS = tuple(TASK_TABLE)  # door, hammer, pen
 

@@ -6,30 +6,44 @@ task or feature, before anything is trained or written.
                                                  the episodes point at (holding their frames); no root offline
     check_dataset_matches_env(root, env_cfg)     the dataset's task / state / action (/ image) shapes vs the env's
     check_policy_matches_env(policy_cfg, env_cfg) a trained policy's input/output shapes vs the env's
+    check_made_policy_matches_env(policy_cfg, env_cfg) the same for the policy LeRobot made, named by its origin
 
-Used by `lerobot-gcvrl-train` (online/loop.py), `lerobot-gcvrl-eval`, and, through the policy and env config hooks,
-by LeRobot's own `lerobot-train` / `lerobot-eval` (see `hook_train_pipeline_checks` and `hook_env_processor_checks`).
+Used by `lerobot-gcvrl-train` (online/loop.py), `lerobot-gcvrl-eval`, and by LeRobot's own `lerobot-train` /
+`lerobot-eval` through lerobot_hooks.py and the env config (envs/configs.py).
 """
 
 from __future__ import annotations
 
 import json
 import os
-import sys
 from pathlib import Path
 
+import av
+import numpy as np
+import pyarrow.parquet as pq
+from huggingface_hub import constants as hf_constants
+from lerobot.envs.utils import env_to_policy_features
+from lerobot.utils.constants import HF_LEROBOT_HOME
+
 from lerobot_gcvrl.errors import DatasetError, FeatureMismatchError
-from lerobot_gcvrl.features import GOAL_KEY, IMAGE_KEY, STATE_KEY
+from lerobot_gcvrl.features import (
+    ACTION_KEY,
+    ENV_GOAL_KEY,
+    ENV_IMAGE_KEY,
+    ENV_STATE_KEY,
+    EPISODE_INDEX_KEY,
+    FRAME_INDEX_KEY,
+    GOAL_KEY,
+    IMAGE_KEY,
+    SIM_STATE_KEY,
+    STATE_KEY,
+)
+from lerobot_gcvrl.task_table import task_of_sizes
 
 
 def _offline() -> bool:
-    try:
-        from huggingface_hub import constants
-
-        if constants.HF_HUB_OFFLINE:
-            return True
-    except Exception:  # pragma: no cover
-        pass
+    if hf_constants.HF_HUB_OFFLINE:
+        return True
     return os.environ.get("HF_HUB_OFFLINE", "").strip().lower() in ("1", "true", "yes", "on")
 
 
@@ -44,8 +58,6 @@ def _read_json(path: Path, what: str) -> dict:
 
 
 def _parquet_metadata(path: Path):
-    import pyarrow.parquet as pq
-
     if not path.is_file():
         raise DatasetError(f"{path} is missing.")
     try:
@@ -62,8 +74,6 @@ def _check_video(path: Path, key: str, frames_needed: int = 0) -> None:
         raise DatasetError(f"{path} is missing (video of feature {key!r}).")
     if path.stat().st_size == 0:
         raise DatasetError(f"{path} is empty (video of feature {key!r}).")
-    import av
-
     try:
         with av.open(str(path)) as container:
             if not container.streams.video:
@@ -91,14 +101,11 @@ ACTION_LIMIT = 1.0 + 1e-6
 def _check_actions(path: Path) -> None:
     """NaN/inf or out-of-range actions (lerobot-train would step on NaN losses, or silently learn clipped targets):
     the data file, episode and frame of the first one are named."""
-    import numpy as np
-    import pyarrow.parquet as pq
-
-    if "action" not in pq.read_schema(path).names:
+    if ACTION_KEY not in pq.read_schema(path).names:
         return
     try:
-        table = pq.read_table(path, columns=["action", "episode_index", "frame_index"])
-        column = table.column("action").combine_chunks()
+        table = pq.read_table(path, columns=[ACTION_KEY, EPISODE_INDEX_KEY, FRAME_INDEX_KEY])
+        column = table.column(ACTION_KEY).combine_chunks()
         actions = np.asarray(column.flatten().to_numpy(zero_copy_only=False), np.float64).reshape(len(column), -1)
     except Exception as exc:
         raise DatasetError(f"{path} is damaged (its action column does not read: {exc}).") from exc
@@ -107,8 +114,8 @@ def _check_actions(path: Path) -> None:
     if not len(rows):
         return
     row, dim = rows[0], int(np.flatnonzero(bad[rows[0]])[0])
-    episodes = table.column("episode_index").to_numpy()
-    frame = int(table.column("frame_index").to_numpy()[row])
+    episodes = table.column(EPISODE_INDEX_KEY).to_numpy()
+    frame = int(table.column(FRAME_INDEX_KEY).to_numpy()[row])
     what = " or ".join(kind for kind, found in (("NaN/inf", ~np.isfinite(actions[rows])),
                                                  ("outside [-1, 1]", np.abs(actions[rows]) > ACTION_LIMIT))
                        if found.any())
@@ -121,8 +128,6 @@ def _check_actions(path: Path) -> None:
 
 def _files_of_episodes(root: Path, info: dict, episode_files: list[Path]) -> tuple[set[Path], dict]:
     """The data parquets and the videos (-> (feature, frames the episodes need)) that meta/episodes points at."""
-    import pyarrow.parquet as pq
-
     video_keys = [k for k, ft in info["features"].items() if ft.get("dtype") == "video"]
     fps = float(info.get("fps") or 0)
     data_files: set[Path] = set()
@@ -153,8 +158,6 @@ def _files_of_episodes(root: Path, info: dict, episode_files: list[Path]) -> tup
 def _default_root_offline(repo_id: str | None) -> None:
     """No --dataset.root while offline: LeRobot looks in $HF_LEROBOT_HOME/<repo_id> and the hub cache, then tries to
     download, which ends in OfflineModeIsEnabled naming no flag."""
-    from lerobot.utils.constants import HF_LEROBOT_HOME
-
     if not repo_id or not _offline():
         return
     local = [HF_LEROBOT_HOME / repo_id, HF_LEROBOT_HOME / "hub" / f"datasets--{repo_id.replace('/', '--')}"]
@@ -208,8 +211,6 @@ def check_dataset_root(root: str | Path | None, repo_id: str | None = None) -> d
 
 # ------------------------------------------------------------------------------------------------ features
 def _task_of_shapes(state: tuple | None, action: tuple | None) -> str | None:
-    from lerobot_gcvrl.envs.task_table import task_of_sizes
-
     if state is None or action is None or len(state) != 1 or len(action) != 1:
         return None
     return task_of_sizes(state[0], action[0])
@@ -246,12 +247,12 @@ def check_dataset_matches_env(root: str | Path, env_cfg, info: dict | None = Non
         info = _read_json(root / "meta" / "info.json", "every LeRobotDataset has one")
     feats = info["features"]
     env_task = env_cfg.task
-    env_feats = {STATE_KEY: _shape(env_cfg.features["agent_pos"]),
-                 "action": _shape(env_cfg.features["action"])}
+    env_feats = {STATE_KEY: _shape(env_cfg.features[ENV_STATE_KEY]),
+                 ACTION_KEY: _shape(env_cfg.features[ACTION_KEY])}
     if check_images:
-        env_feats[IMAGE_KEY] = _shape(env_cfg.features["pixels/image"])
+        env_feats[IMAGE_KEY] = _shape(env_cfg.features[ENV_IMAGE_KEY])
         if GOAL_KEY in feats:
-            env_feats[GOAL_KEY] = _shape(env_cfg.features["pixels/goal"])
+            env_feats[GOAL_KEY] = _shape(env_cfg.features[ENV_GOAL_KEY])
     mismatched = []
     for key, env_shape in env_feats.items():
         ds_shape = _shape(feats.get(key))
@@ -260,11 +261,11 @@ def check_dataset_matches_env(root: str | Path, env_cfg, info: dict | None = Non
                                        f"provides with shape {env_shape}.")
         if ds_shape != env_shape:
             mismatched.append(f"{key} has shape {ds_shape} in the dataset but {env_shape} in the {env_task} env")
-    if sim_state_size is not None and "sim_state" in feats and _shape(feats["sim_state"]) != (sim_state_size,):
-        mismatched.append(f"sim_state has shape {_shape(feats['sim_state'])} in the dataset but ({sim_state_size},) "
-                          f"in the {env_task} env")
+    if sim_state_size is not None and SIM_STATE_KEY in feats and _shape(feats[SIM_STATE_KEY]) != (sim_state_size,):
+        mismatched.append(f"{SIM_STATE_KEY} has shape {_shape(feats[SIM_STATE_KEY])} in the dataset but "
+                          f"({sim_state_size},) in the {env_task} env")
     recorded = dataset_task(root)
-    data_task = recorded or _task_of_shapes(_shape(feats.get(STATE_KEY)), _shape(feats.get("action")))
+    data_task = recorded or _task_of_shapes(_shape(feats.get(STATE_KEY)), _shape(feats.get(ACTION_KEY)))
     if (recorded is not None and recorded != env_task) or mismatched:
         detail = "; ".join(mismatched) if mismatched else "the feature shapes agree but the recorded task differs"
         if data_task and data_task != env_task:
@@ -282,10 +283,6 @@ def check_dataset_matches_env(root: str | Path, env_cfg, info: dict | None = Non
 
 def check_policy_matches_env(policy_cfg, env_cfg, source: str = "The policy") -> None:
     """A trained policy's feature shapes (its config.json) must be what the env gives and takes."""
-    from lerobot.envs.utils import env_to_policy_features
-
-    from lerobot_gcvrl.envs.task_table import task_of_sizes
-
     env_feats = env_to_policy_features(env_cfg)
     trained = {**(policy_cfg.input_features or {}), **(policy_cfg.output_features or {})}
     diffs, hints = [], []
@@ -311,46 +308,12 @@ def check_policy_matches_env(policy_cfg, env_cfg, source: str = "The policy") ->
             f"({' '.join(hints)}).")
 
 
-# ------------------------------------------------------------------------------------------------ LeRobot hooks
-def _caller_local(name: str, predicate, max_depth: int = 6):
-    """The first local `name` up the call stack that satisfies `predicate` (None if none)."""
-    frame = sys._getframe(2)
-    for _ in range(max_depth):
-        if frame is None:
-            return None
-        value = frame.f_locals.get(name)
-        if value is not None and predicate(value):
-            return value
-        frame = frame.f_back
-    return None
-
-
-def hook_train_pipeline_checks(policy_cfg) -> None:
-    """Called from GCVRLTDMPCConfig.get_optimizer_preset(), which LeRobot's TrainPipelineConfig.validate() calls
-    before `lerobot-train` opens the dataset. Finds that TrainPipelineConfig up the stack and checks the local
-    dataset root and the dataset against --env (both otherwise fail late: OfflineModeIsEnabled, or a matmul shape
-    error at the first env eval after a checkpoint of the wrong task was written). lerobot-gcvrl-train runs the
-    same checks itself (also on resume), so it is skipped here."""
-    from lerobot.configs.train import TrainPipelineConfig
-
-    cfg = _caller_local("self", lambda v: isinstance(v, TrainPipelineConfig) and v.policy is policy_cfg)
-    if cfg is None or hasattr(cfg, "online") or cfg.dataset is None or isinstance(cfg.dataset.repo_id, list):
+def check_made_policy_matches_env(policy_cfg, env_cfg) -> None:
+    """check_policy_matches_env for the policy that LeRobot made to run in this env (lerobot-train: from the dataset;
+    lerobot-eval: from --policy.path), named by where it came from. A policy without input features is left alone."""
+    if not policy_cfg.input_features:
         return
-    info = check_dataset_root(cfg.dataset.root, cfg.dataset.repo_id)
-    env_cfg = cfg.env
-    if info is not None and env_cfg is not None and getattr(env_cfg, "type", None) == "gcvrl_adroit":
-        # Without explicit input_features the policy is built from the dataset's images, so they must fit the env.
-        check_dataset_matches_env(cfg.dataset.root, env_cfg, info, check_images=not policy_cfg.input_features)
-
-
-def hook_env_processor_checks(env_cfg) -> None:
-    """Called from GCVRLAdroitEnvConfig.get_env_processors(), which LeRobot calls as
-    make_env_pre_post_processors(env_cfg=..., policy_cfg=...) after the policy is made and before the first rollout
-    (lerobot-eval) or the first training step (lerobot-train): checks the policy's shapes against the env."""
-    policy_cfg = _caller_local("policy_cfg", lambda v: hasattr(v, "input_features") and hasattr(v, "type"))
-    if policy_cfg is None or not policy_cfg.input_features:
-        return
-    meta = getattr(policy_cfg, "_runtime_dataset_meta", None)
+    meta = getattr(policy_cfg, "_runtime_dataset_meta", None)  # set by LeRobot's make_policy(ds_meta=...)
     if meta is not None:
         source = f"The policy (built from dataset {getattr(meta, 'root', '?')})"
     elif policy_cfg.pretrained_path:

@@ -13,7 +13,7 @@ import csv
 import json
 from pathlib import Path
 
-from lerobot_gcvrl.envs.task_table import TASK_TABLE
+from lerobot_gcvrl.task_table import TASK_TABLE
 from lerobot_gcvrl.stats import wilson_interval
 
 FIELDS = ["task", "demo_set", "seed", "bc_steps", "successes", "episodes", "avg_dense_return", "wall_s", "cpu"]

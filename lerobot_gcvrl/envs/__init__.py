@@ -4,7 +4,7 @@ are imported only when one is made)."""
 import gymnasium as gym
 
 from lerobot_gcvrl.envs.dmc import GYM_ID as DMC_GYM_ID
-from lerobot_gcvrl.envs.task_table import TASK_TABLE
+from lerobot_gcvrl.task_table import TASK_TABLE
 
 for _task, _info in TASK_TABLE.items():
     if _info.gym_id not in gym.registry:

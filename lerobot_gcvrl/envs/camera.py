@@ -12,7 +12,7 @@ import mujoco
 import numpy as np
 
 from lerobot_gcvrl.envs.rendering import check_backend, install_hint
-from lerobot_gcvrl.envs.task_table import CAMERAS
+from lerobot_gcvrl.task_table import CAMERAS
 from lerobot_gcvrl.errors import RenderingBackendError
 
 # MoDem's view_1 (DAPG XMLs): pos and intrinsic-xyz euler angles in radians.

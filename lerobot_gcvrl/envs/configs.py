@@ -8,11 +8,12 @@ from pathlib import Path
 
 from lerobot.configs import FeatureType, PolicyFeature
 from lerobot.envs.configs import EnvConfig
-from lerobot.utils.constants import ACTION, OBS_STATE
 
-from lerobot_gcvrl.envs.task_table import CAMERAS, SUCCESS_THRESHOLDS, TASK_TABLE
+from lerobot_gcvrl.envs import dmc
 from lerobot_gcvrl.errors import EnvConfigError, GCVRLInputError
-from lerobot_gcvrl.features import GOAL_KEY, IMAGE_KEY
+from lerobot_gcvrl.features import ACTION_KEY, ENV_GOAL_KEY, ENV_IMAGE_KEY, ENV_STATE_KEY, GOAL_KEY, IMAGE_KEY, STATE_KEY
+from lerobot_gcvrl.task_table import CAMERAS, SUCCESS_THRESHOLDS, TASK_TABLE
+from lerobot_gcvrl.validation import check_made_policy_matches_env
 
 SUCCESS_THRESHOLD_NAMES = tuple(SUCCESS_THRESHOLDS)  # modem, gymnasium
 log = logging.getLogger(__name__)
@@ -43,6 +44,8 @@ class GCVRLAdroitEnvConfig(EnvConfig):
     render_size: int | None = None  # size of render() frames (eval videos); None = image_size
     features: dict[str, PolicyFeature] = field(default_factory=dict)
     features_map: dict[str, str] = field(default_factory=dict)
+    # The policy config LeRobot's pipeline runs in this env, handed over by lerobot_hooks.py (not a config field).
+    served_policy = None
 
     def __post_init__(self):
         if self.task not in TASK_TABLE:
@@ -66,26 +69,25 @@ class GCVRLAdroitEnvConfig(EnvConfig):
             self.episode_length = info.episode_length
         size = (self.image_size, self.image_size, 3)
         self.features = {
-            ACTION: PolicyFeature(type=FeatureType.ACTION, shape=(info.action_dim,)),
-            "agent_pos": PolicyFeature(type=FeatureType.STATE, shape=(info.state_dim,)),
-            "pixels/image": PolicyFeature(type=FeatureType.VISUAL, shape=size),
-            "pixels/goal": PolicyFeature(type=FeatureType.VISUAL, shape=size),
+            ACTION_KEY: PolicyFeature(type=FeatureType.ACTION, shape=(info.action_dim,)),
+            ENV_STATE_KEY: PolicyFeature(type=FeatureType.STATE, shape=(info.state_dim,)),
+            ENV_IMAGE_KEY: PolicyFeature(type=FeatureType.VISUAL, shape=size),
+            ENV_GOAL_KEY: PolicyFeature(type=FeatureType.VISUAL, shape=size),
         }
         # Must equal what lerobot.envs.utils.preprocess_observation makes of our {"pixels": {...}} dict.
         self.features_map = {
-            ACTION: ACTION,
-            "agent_pos": OBS_STATE,
-            "pixels/image": IMAGE_KEY,
-            "pixels/goal": GOAL_KEY,
+            ACTION_KEY: ACTION_KEY,
+            ENV_STATE_KEY: STATE_KEY,
+            ENV_IMAGE_KEY: IMAGE_KEY,
+            ENV_GOAL_KEY: GOAL_KEY,
         }
 
     def get_env_processors(self):
         # LeRobot calls this as make_env_pre_post_processors(env_cfg=self, policy_cfg=...) after making the policy and
         # before lerobot-eval's first rollout / lerobot-train's first step: check the policy's shapes against this
         # env there, instead of a raw matmul/conv shape error mid-rollout.
-        from lerobot_gcvrl.validation import hook_env_processor_checks
-
-        hook_env_processor_checks(self)
+        if self.served_policy is not None:
+            check_made_policy_matches_env(self.served_policy, self)
         return super().get_env_processors()
 
     @property
@@ -127,31 +129,27 @@ class DMCEnvConfig(EnvConfig):
     features_map: dict[str, str] = field(default_factory=dict)
 
     def __post_init__(self):
-        from lerobot_gcvrl.envs.dmc import CONTROL_STEPS, default_action_repeat, split_task
-
         try:
-            split_task(self.task)
+            dmc.split_task(self.task)
         except ValueError as exc:
             raise _invalid(str(exc), "dmc") from exc
         if self.action_repeat is None:
-            self.action_repeat = default_action_repeat(self.task)
+            self.action_repeat = dmc.default_action_repeat(self.task)
         if self.action_repeat < 1:
             raise _invalid(f"action_repeat must be >= 1, got {self.action_repeat}.", "dmc")
         if self.episode_length is None:
-            self.episode_length = CONTROL_STEPS // self.action_repeat
+            self.episode_length = dmc.CONTROL_STEPS // self.action_repeat
         self.features = {
-            ACTION: PolicyFeature(type=FeatureType.ACTION, shape=(self.action_dim,)),
-            "agent_pos": PolicyFeature(type=FeatureType.STATE, shape=(self.state_dim,)),
+            ACTION_KEY: PolicyFeature(type=FeatureType.ACTION, shape=(self.action_dim,)),
+            ENV_STATE_KEY: PolicyFeature(type=FeatureType.STATE, shape=(self.state_dim,)),
         }
-        self.features_map = {ACTION: ACTION, "agent_pos": OBS_STATE}
+        self.features_map = {ACTION_KEY: ACTION_KEY, ENV_STATE_KEY: STATE_KEY}
 
     def _spec(self) -> tuple[int, int]:
         """(state_dim, action_dim) from the suite (loads the task once; its name is checked there)."""
         if not hasattr(self, "_dims"):
-            from lerobot_gcvrl.envs.dmc import DMCStateEnv
-
             try:
-                env = DMCStateEnv(self.task, action_repeat=self.action_repeat)
+                env = dmc.DMCStateEnv(self.task, action_repeat=self.action_repeat)
             except ValueError as exc:
                 raise _invalid(str(exc), "dmc") from exc
             self._dims = (env.state_dim, env.action_space.shape[0])
@@ -172,9 +170,7 @@ class DMCEnvConfig(EnvConfig):
 
     @property
     def gym_id(self) -> str:
-        from lerobot_gcvrl.envs.dmc import GYM_ID
-
-        return GYM_ID
+        return dmc.GYM_ID
 
     @property
     def gym_kwargs(self) -> dict:

@@ -16,7 +16,7 @@ from gymnasium_robotics.envs.adroit_hand.adroit_door import AdroitHandDoorEnv
 from gymnasium_robotics.envs.adroit_hand.adroit_hammer import AdroitHandHammerEnv
 from gymnasium_robotics.envs.adroit_hand.adroit_pen import AdroitHandPenEnv
 
-from lerobot_gcvrl.envs.task_table import SUCCESS_THRESHOLDS, TASK_TABLE, TaskInfo  # noqa: F401 (re-exported)
+from lerobot_gcvrl.task_table import SUCCESS_THRESHOLDS, TASK_TABLE, TaskInfo  # noqa: F401 (re-exported)
 
 PEN_MAX_DIST, PEN_MIN_ORIEN = 0.075, 0.95  # same in both
 

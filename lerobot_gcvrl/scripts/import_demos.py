@@ -15,7 +15,7 @@ import logging
 from pathlib import Path
 
 from lerobot_gcvrl.demos.importers import ImportConfig, import_demos
-from lerobot_gcvrl.envs.task_table import TASK_TABLE
+from lerobot_gcvrl.task_table import TASK_TABLE
 from lerobot_gcvrl.cli import run_cli
 
 

@@ -12,7 +12,7 @@ import logging
 from pathlib import Path
 
 from lerobot_gcvrl.demos.record import RecordConfig, record_demos
-from lerobot_gcvrl.envs.task_table import TASK_TABLE
+from lerobot_gcvrl.task_table import TASK_TABLE
 
 
 def parse_args(argv: list[str] | None = None) -> RecordConfig:

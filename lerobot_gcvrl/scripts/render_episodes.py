@@ -14,7 +14,7 @@ from tqdm import tqdm
 import lerobot_gcvrl  # noqa: F401  (headless GL backend before mujoco)
 from lerobot_gcvrl.envs.adroit import GoalImageAdroitEnv
 from lerobot_gcvrl.envs.rollout import Keep, rollout
-from lerobot_gcvrl.envs.task_table import TASK_TABLE
+from lerobot_gcvrl.task_table import TASK_TABLE
 from lerobot_gcvrl.video import write_mp4, write_png
 
 

@@ -24,7 +24,7 @@ import logging
 from pathlib import Path
 
 from lerobot_gcvrl.envs.configs import CAMERAS
-from lerobot_gcvrl.envs.task_table import TASK_TABLE
+from lerobot_gcvrl.task_table import TASK_TABLE
 
 RESULTS = Path("results/rewards")
 

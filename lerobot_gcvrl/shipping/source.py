@@ -9,7 +9,7 @@ import re
 from pathlib import Path
 
 from lerobot_gcvrl.configurations import FLAG_NAMES, recognise
-from lerobot_gcvrl.envs.task_table import SUCCESS_THRESHOLDS
+from lerobot_gcvrl.task_table import SUCCESS_THRESHOLDS
 from lerobot_gcvrl.errors import ShipError
 from lerobot_gcvrl.validation import _read_json
 
@@ -88,7 +88,7 @@ def config_label(online: dict | None) -> str:
 
 
 def success_rule(task: str, threshold: str) -> str:
-    """The task's success test in words, with the thresholds of envs/task_table.py."""
+    """The task's success test in words, with the thresholds of task_table.py."""
     limits = SUCCESS_THRESHOLDS.get(threshold)
     if limits is None:
         return threshold

@@ -21,7 +21,7 @@ from dataclasses import dataclass
 from pathlib import Path
 
 from lerobot_gcvrl.configurations import CONFIGURATIONS, DIAGNOSTIC_CONFIGS, FIG3
-from lerobot_gcvrl.envs.task_table import TASK_TABLE
+from lerobot_gcvrl.task_table import TASK_TABLE
 from lerobot_gcvrl.errors import GridError
 from lerobot_gcvrl.machine import same_cpu
 

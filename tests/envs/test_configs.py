@@ -89,7 +89,7 @@ def test_one_task_table_without_mujoco():
     subprocess.run([sys.executable, "-c", code], check=True)
 
     from lerobot_gcvrl.envs.configs import SUCCESS_THRESHOLD_NAMES
-    from lerobot_gcvrl.envs.task_table import SUCCESS_THRESHOLDS, TASK_TABLE
+    from lerobot_gcvrl.task_table import SUCCESS_THRESHOLDS, TASK_TABLE
     from lerobot_gcvrl.envs.tasks import SUCCESS_THRESHOLDS as SIM_THRESHOLDS
     from lerobot_gcvrl.envs.tasks import TASKS
     from lerobot_gcvrl.sweep.grid import TASKS as SWEEP_TASKS
@@ -103,7 +103,7 @@ def test_one_task_table_without_mujoco():
 def test_the_config_accepts_exactly_the_cameras_the_renderer_draws():
     # One list (task_table.CAMERAS) serves the MuJoCo-free config checks; the renderer must draw each of them.
     from lerobot_gcvrl.envs import camera
-    from lerobot_gcvrl.envs.task_table import CAMERAS
+    from lerobot_gcvrl.task_table import CAMERAS
 
     assert camera.CAMERAS is CAMERAS
     assert set(CAMERAS) == set(camera.MODEL_CAMERAS) | {"free", camera.NAIL_VIEW}

@@ -141,12 +141,8 @@ class GCVRLTDMPCConfig(PreTrainedConfig):
             raise ValueError("Use frame_stack for observation history; n_obs_steps must stay 1.")
 
     # --- LeRobot hooks ---------------------------------------------------------------------------------------
+    # (lerobot-train's input checks run after TrainPipelineConfig.validate(), which calls this: lerobot_hooks.py)
     def get_optimizer_preset(self) -> FusedAdamConfig:
-        # lerobot-train's TrainPipelineConfig.validate() calls this before it opens the dataset: the one point where
-        # a plugin can check the local dataset and its features against --env before LeRobot falls back to the hub.
-        from lerobot_gcvrl.validation import hook_train_pipeline_checks
-
-        hook_train_pipeline_checks(self)
         return FusedAdamConfig(lr=self.optimizer_lr, grad_clip_norm=self.optimizer_grad_clip_norm,
                                fused=self.optimizer_fused)
 
