@@ -2,12 +2,14 @@
 
 from __future__ import annotations
 
+import argparse
 import json
 from pathlib import Path
 
 import numpy as np
 
-from lerobot_gcvrl.demos.features import GOAL_KEY, IMAGE_KEY, SIM_STATE_KEY, STATE_KEY
+from lerobot_gcvrl.demos.features import GOAL_KEY, IMAGE_KEY, META_FILE, SIM_STATE_KEY, STATE_KEY
+from lerobot_gcvrl.features import ACTION_KEY, EPISODE_INDEX_KEY, INDEX_KEY, SUCCESS_KEY
 
 TAGS = ["LeRobot", "adroit", "dexterous-manipulation", "goal-conditioned", "gcvrl", "mujoco"]
 
@@ -67,15 +69,15 @@ def demo_stats(actions, success, episode_index) -> list[dict]:
 
 def read_demo_stats(root) -> list[dict]:
     """demo_stats of the LeRobotDataset at `root`, read from its parquet files."""
-    import pandas as pd
+    import pandas as pd  # lazy: pandas takes ~0.5 s to import, and only refresh_card reads the parquet files
 
     files = sorted((Path(root) / "data").glob("*/*.parquet"))
     if not files:
         raise FileNotFoundError(f"No parquet files under {Path(root) / 'data'}.")
-    df = pd.concat([pd.read_parquet(f, columns=["index", "episode_index", "action", "next.success"]) for f in files])
-    df = df.sort_values("index")
-    success = np.array([bool(np.asarray(x).reshape(-1)[0]) for x in df["next.success"]])
-    return demo_stats(np.stack(df["action"].to_numpy()), success, df["episode_index"].to_numpy())
+    columns = [INDEX_KEY, EPISODE_INDEX_KEY, ACTION_KEY, SUCCESS_KEY]
+    df = pd.concat([pd.read_parquet(f, columns=columns) for f in files]).sort_values(INDEX_KEY)
+    success = np.array([bool(np.asarray(x).reshape(-1)[0]) for x in df[SUCCESS_KEY]])
+    return demo_stats(np.stack(df[ACTION_KEY].to_numpy()), success, df[EPISODE_INDEX_KEY].to_numpy())
 
 
 def _character_text(task: str, eps: list[dict]) -> list[str]:
@@ -106,7 +108,7 @@ def pen_target_angle(initial_dot: float) -> float:
 
 def _pen_cost_text(cost: dict) -> str:
     """The pen planning reward in words, from the expert's cost weights (experts.costs.PEN_COST_DEFAULTS keys)."""
-    from lerobot_gcvrl.experts.costs import PEN_COST_DEFAULTS
+    from lerobot_gcvrl.experts.costs import PEN_COST_DEFAULTS  # lazy: experts/ imports MuJoCo; a card needs no sim
 
     w = {**PEN_COST_DEFAULTS, **(cost or {})}
     terms = [f"-{w['dist']:g} dist", f"- {w['dist_hinge']:g} max(dist - {w['hinge_at']:g}, 0)"]
@@ -410,7 +412,7 @@ def dataset_description(meta: dict, stats: list[dict] | None = None) -> str:
 
 def dataset_card(repo_id: str, meta: dict, info: dict | None = None, stats: list[dict] | None = None) -> str:
     """The full README.md: hub card metadata + LeRobot's card template with our description."""
-    from lerobot.datasets.utils import create_lerobot_dataset_card
+    from lerobot.datasets.utils import create_lerobot_dataset_card  # lazy: lerobot.datasets takes ~0.7 s to import
 
     description = dataset_description({**meta, "repo_id": repo_id}, stats)
     card = create_lerobot_dataset_card(tags=TAGS[1:], dataset_info=None, license=meta.get("license", "apache-2.0"),
@@ -427,8 +429,6 @@ def dataset_card(repo_id: str, meta: dict, info: dict | None = None, stats: list
 def refresh_card(root) -> None:
     """Rewrite a dataset's README.md from its meta/gcvrl_demos.json, meta/info.json and the per-episode first
     success and action smoothness measured from its parquet files (nothing else is touched, no re-encoding)."""
-    from lerobot_gcvrl.demos.features import META_FILE
-
     root = Path(root)
     meta = json.loads((root / META_FILE).read_text())
     info = json.loads((root / "meta" / "info.json").read_text())
@@ -439,8 +439,6 @@ def refresh_card(root) -> None:
 def main(argv: list[str] | None = None) -> None:
     """`python -m lerobot_gcvrl.demos.card datasets/gcvrl_adroit_*`: rewrite the cards of recorded datasets after
     card.py changed (no re-recording, no re-encoding)."""
-    import argparse
-
     p = argparse.ArgumentParser(description=main.__doc__)
     p.add_argument("roots", nargs="+", type=Path, help="LeRobotDataset root folders made by lerobot-gcvrl-record-demos")
     for root in p.parse_args(argv).roots:

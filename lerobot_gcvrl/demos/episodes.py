@@ -11,6 +11,12 @@ import shutil
 from pathlib import Path
 
 import numpy as np
+import pyarrow.parquet as pq
+
+try:  # 0.6.1: RGBEncoderConfig picks the codec
+    from lerobot.configs.video import RGBEncoderConfig
+except ImportError:  # pragma: no cover
+    RGBEncoderConfig = None
 
 from lerobot_gcvrl.demos.card import dataset_card
 from lerobot_gcvrl.demos.features import (
@@ -24,6 +30,7 @@ from lerobot_gcvrl.demos.features import (
     demo_features,
 )
 from lerobot_gcvrl.envs.rollout import Episode
+from lerobot_gcvrl.features import ACTION_KEY, DONE_KEY, EPISODE_INDEX_KEY, INDEX_KEY, REWARD_KEY, SUCCESS_KEY
 
 
 # The staging file's array names (one frame per action, as the dataset stores it) and the Episode fields they hold.
@@ -55,12 +62,7 @@ def write_dataset(
     fps: int = FPS,
 ):
     """Write `episodes` as a LeRobotDataset v3 at `root` (replaced if it exists, only once the new one is complete)."""
-    from lerobot.datasets.lerobot_dataset import LeRobotDataset
-
-    try:  # 0.6.1: RGBEncoderConfig picks the codec
-        from lerobot.configs.video import RGBEncoderConfig
-    except ImportError:  # pragma: no cover
-        RGBEncoderConfig = None
+    from lerobot.datasets.lerobot_dataset import LeRobotDataset  # lazy: lerobot.datasets takes ~0.7 s to import
 
     if not episodes:
         raise ValueError("No episodes to write.")
@@ -85,10 +87,10 @@ def write_dataset(
                     IMAGE_KEY: ep.frames[t],
                     GOAL_KEY: ep.goal,
                     STATE_KEY: ep.states[t].astype(np.float32),
-                    "action": ep.actions[t].astype(np.float32),
-                    "next.reward": np.array([ep.sparse_rewards[t]], np.float32),
-                    "next.success": np.array([bool(ep.successes[t])]),
-                    "next.done": np.array([t == n - 1]),
+                    ACTION_KEY: ep.actions[t].astype(np.float32),
+                    REWARD_KEY: np.array([ep.sparse_rewards[t]], np.float32),
+                    SUCCESS_KEY: np.array([bool(ep.successes[t])]),
+                    DONE_KEY: np.array([t == n - 1]),
                     SIM_STATE_KEY: ep.sim_states[t].astype(np.float64),
                     "task": task_description,
                 }
@@ -112,12 +114,10 @@ def read_sim_states(root: str | Path) -> tuple[np.ndarray, np.ndarray]:
 
     LeRobotDataset items (and `hf_dataset`) return float features as float32; the parquet files keep float64.
     """
-    import pyarrow.parquet as pq
-
-    tables = [pq.read_table(p, columns=["index", "episode_index", SIM_STATE_KEY])
+    tables = [pq.read_table(p, columns=[INDEX_KEY, EPISODE_INDEX_KEY, SIM_STATE_KEY])
               for p in sorted(Path(root).glob("data/chunk-*/file-*.parquet"))]
-    index = np.concatenate([t.column("index").to_numpy() for t in tables])
-    episode = np.concatenate([t.column("episode_index").to_numpy() for t in tables])
+    index = np.concatenate([t.column(INDEX_KEY).to_numpy() for t in tables])
+    episode = np.concatenate([t.column(EPISODE_INDEX_KEY).to_numpy() for t in tables])
     states = np.concatenate([np.stack(t.column(SIM_STATE_KEY).to_numpy(zero_copy_only=False)) for t in tables])
     order = np.argsort(index)
     return states[order].astype(np.float64), episode[order]

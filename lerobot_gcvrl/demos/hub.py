@@ -10,6 +10,9 @@ from __future__ import annotations
 import json
 from pathlib import Path
 
+from huggingface_hub import HfApi, constants
+from huggingface_hub.errors import HfHubHTTPError, LocalTokenNotFoundError, OfflineModeIsEnabled
+
 from lerobot_gcvrl.demos.card import TAGS, dataset_description
 from lerobot_gcvrl.demos.features import META_FILE
 from lerobot_gcvrl.errors import HubPushError
@@ -17,9 +20,6 @@ from lerobot_gcvrl.errors import HubPushError
 
 def _check_hub_access(repo_id: str) -> str:
     """Who we are on the hub; raises HubPushError when offline, logged out, or the hub cannot be reached."""
-    from huggingface_hub import HfApi, constants
-    from huggingface_hub.errors import HfHubHTTPError, LocalTokenNotFoundError, OfflineModeIsEnabled
-
     if constants.HF_HUB_OFFLINE:
         raise HubPushError(f"Cannot push {repo_id}: HF_HUB_OFFLINE is set. Unset it and retry when online.")
     try:
@@ -43,8 +43,7 @@ def _check_hub_access(repo_id: str) -> str:
 def push_dataset(root: str | Path, repo_id: str, private: bool = False, branch: str | None = None,
                  push_videos: bool = True) -> str:
     """Push the LeRobotDataset at `root` as `repo_id`; returns the dataset's hub URL."""
-    from huggingface_hub import constants
-    from lerobot.datasets.lerobot_dataset import LeRobotDataset
+    from lerobot.datasets.lerobot_dataset import LeRobotDataset  # lazy: lerobot.datasets takes ~0.7 s to import
 
     root = Path(root)
     if not (root / "meta" / "info.json").is_file():

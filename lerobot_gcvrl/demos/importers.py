@@ -26,6 +26,8 @@ Minari's rewards and success flags are recomputed from the restored states with 
 from __future__ import annotations
 
 import logging
+import pickle
+import pickletools
 import re
 import warnings
 import zipfile
@@ -33,10 +35,19 @@ from dataclasses import asdict, dataclass
 from pathlib import Path
 
 import numpy as np
+import torch
+
+try:
+    from numpy._core import multiarray
+except ImportError:  # numpy < 2
+    from numpy.core import multiarray
 
 from lerobot_gcvrl.demos.episodes import write_dataset
 from lerobot_gcvrl.demos.features import FPS, default_repo_id
+from lerobot_gcvrl.envs.adroit import GoalImageAdroitEnv
+from lerobot_gcvrl.envs.camera import OffscreenCamera
 from lerobot_gcvrl.envs.rollout import Episode
+from lerobot_gcvrl.envs.tasks import SUCCESS_THRESHOLDS
 from lerobot_gcvrl.errors import GCVRLInputError, ModemAlignmentError, UnsafeDemoFileError
 
 log = logging.getLogger(__name__)
@@ -83,11 +94,6 @@ class _Renderer:
     """Restores env_state dicts into a GoalImageAdroitEnv and renders them with our camera."""
 
     def __init__(self, cfg: ImportConfig):
-        import lerobot_gcvrl  # noqa: F401  (MUJOCO_GL before mujoco)
-        from lerobot_gcvrl.envs.adroit import GoalImageAdroitEnv
-        from lerobot_gcvrl.envs.camera import OffscreenCamera
-        from lerobot_gcvrl.envs.tasks import SUCCESS_THRESHOLDS
-
         self.task = cfg.task
         self.env = GoalImageAdroitEnv(task=cfg.task, image_size=cfg.image_size, camera=cfg.camera,
                                       success_threshold=cfg.success_threshold)
@@ -180,10 +186,6 @@ _NUMPY_DTYPES = (np.bool_, np.int8, np.int16, np.int32, np.int64, np.uint8, np.u
 def _numpy_safe_globals() -> list:
     """Exactly what unpickling numeric numpy arrays and scalars needs: the array and scalar reconstructors (under
     numpy 1.x's and 2.x's module names), ndarray, dtype and the numeric dtype classes."""
-    try:
-        from numpy._core import multiarray
-    except ImportError:  # numpy < 2
-        from numpy.core import multiarray
     out: list = [np.ndarray, np.dtype, *(type(np.dtype(t)) for t in _NUMPY_DTYPES)]
     for module in _NUMPY_CORE_MODULES:
         out += [(multiarray._reconstruct, f"{module}._reconstruct"), (multiarray.scalar, f"{module}.scalar")]
@@ -202,8 +204,6 @@ def _pickle_globals(path: Path) -> list[str]:
 
     STACK_GLOBAL (protocol >= 4) takes module and name from the stack, often fetched from the memo, so the last
     pushed values and the memo are followed (other pushes count as non-strings)."""
-    import pickletools
-
     names, pushed, memo = [], [], {}
     with open(path, "rb") as f:
         while f.peek(1):  # a legacy torch file is several pickles in a row
@@ -226,8 +226,6 @@ def _pickle_globals(path: Path) -> list[str]:
 def _unsafe_globals(path: Path) -> list[str]:
     """Globals the file needs (zip torch files through torch's scanner, plain pickles through their opcodes);
     ValueError when it is neither."""
-    import torch
-
     try:
         return torch.serialization.get_unsafe_globals_in_checkpoint(path)  # scans the pickle, runs nothing
     except Exception:  # noqa: BLE001 - not a zip torch file: maybe a plain pickle
@@ -244,8 +242,6 @@ class _PlainDataUnpickler:
 
     @staticmethod
     def load(path: Path):
-        import pickle
-
         allowed = {}
         for g in _numpy_safe_globals():
             obj, name = g if isinstance(g, tuple) else (g, f"{g.__module__}.{g.__qualname__}")
@@ -297,10 +293,6 @@ def load_modem_file(path) -> dict:
     A file that needs any other class or function (which an ordinary pickle would import and call) is refused with
     UnsafeDemoFileError before any of it runs, whether a torch file or a plain pickle.
     """
-    import pickle
-
-    import torch
-
     if not hasattr(torch.serialization, "safe_globals"):
         raise RuntimeError("Loading MoDem demos safely needs torch >= 2.5 (torch.serialization.safe_globals).")
     path = Path(path)

@@ -17,10 +17,14 @@ from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
+from tqdm import tqdm
 
 from lerobot_gcvrl.demos.episodes import load_episode, save_episode, write_dataset
 from lerobot_gcvrl.demos.features import FPS, default_repo_id
+from lerobot_gcvrl.envs.adroit import GoalImageAdroitEnv
 from lerobot_gcvrl.envs.rollout import Episode, Keep, rollout
+from lerobot_gcvrl.experts.costs import pen_dropped
+from lerobot_gcvrl.experts.mppi import MPPIConfig, MPPIExpert
 
 log = logging.getLogger(__name__)
 RECORD = Keep(frames=True, states=True, sim_states=True)  # a demo frame is re-rendered from its sim state
@@ -110,7 +114,6 @@ def expert_episode(env, expert, seed: int, abort_on_drop: bool = True, expert_se
     """One full-length expert episode from `env.reset(seed=seed)`, one frame per action (pen: stops early once the
     pen is dropped unless not `abort_on_drop`). The planner's RNG is seeded with `expert_seed` (default: `seed`);
     `execution_noise`: RecordConfig.execution_noise."""
-    from lerobot_gcvrl.experts.costs import pen_dropped
 
     def dropped(e, info) -> bool:  # no planner recovers a dropped pen
         return abort_on_drop and e.task == "pen" and pen_dropped(e.model, e.data) and not info["success_sticky"]
@@ -137,8 +140,6 @@ def _staged(staging: Path) -> dict[int, Path]:
 def _record_seed(env, expert, cfg: RecordConfig, seed: int) -> Episode:
     """One seed's episode: up to cfg.expert_tries planner seeds, the first success (else the last try) returned,
     with what the failed tries did."""
-    from lerobot_gcvrl.experts.costs import pen_dropped
-
     failed_tries = []
     for k in range(cfg.expert_tries):
         ep = expert_episode(env, expert, seed, abort_on_drop=not cfg.consecutive, expert_seed=seed + 100000 * k,
@@ -181,8 +182,6 @@ def _seeds_to_try(cfg: RecordConfig):
 
 def _stage_episodes(env, expert, cfg: RecordConfig) -> list[int]:
     """Run seeds until cfg.num_episodes episodes are staged; returns the staged seeds kept so far."""
-    from tqdm import tqdm
-
     staged = _staged(cfg.staging_dir)
     wanted = set(cfg.seeds) if cfg.seeds is not None else None
     successes = [s for s, p in staged.items() if p.suffix == ".npz" and s >= cfg.start_seed  # not earlier seeds
@@ -217,10 +216,6 @@ def _stage_episodes(env, expert, cfg: RecordConfig) -> list[int]:
 
 def record_demos(cfg: RecordConfig) -> Path:
     """Record until `cfg.num_episodes` successful episodes are staged, then write the dataset at `cfg.root`."""
-    import lerobot_gcvrl  # noqa: F401  (MUJOCO_GL before mujoco)
-    from lerobot_gcvrl.envs.adroit import GoalImageAdroitEnv
-    from lerobot_gcvrl.experts.mppi import MPPIConfig, MPPIExpert
-
     cfg = cfg.resolved()
     cfg.staging_dir.mkdir(parents=True, exist_ok=True)
     env = GoalImageAdroitEnv(task=cfg.task, image_size=cfg.image_size, camera=cfg.camera,

@@ -13,6 +13,7 @@ that sign corrected (mj_envs' reward), which only the `oracle_dense_reward` diag
 
 from __future__ import annotations
 
+import logging
 from contextlib import contextmanager
 from pathlib import Path
 from typing import Any
@@ -21,9 +22,11 @@ import gymnasium as gym
 import mujoco
 import numpy as np
 from gymnasium import spaces
+from PIL import Image, UnidentifiedImageError
 
 from lerobot_gcvrl.envs.camera import OffscreenCamera, load_model_with_cameras
 from lerobot_gcvrl.envs.tasks import SUCCESS_THRESHOLDS, TASKS, TaskSpec
+from lerobot_gcvrl.errors import GoalImageError  # a ValueError: the CLIs print its message alone
 
 CONTROL_DT = 0.01  # frame_skip 5 x timestep 0.002 s of every Adroit model
 _ACTION_TOL = 1e-5  # float32 round-off of policies that clamp to [-1, 1]
@@ -47,12 +50,6 @@ def load_goal_image(goal: str | Path | np.ndarray, size: int) -> np.ndarray:
     non-square image is centre-cropped to a square (with a warning) before resizing.
     Images under 8 px a side, files PIL cannot read and files over PIL's decompression-bomb limit are refused.
     """
-    import logging
-
-    from PIL import Image, UnidentifiedImageError
-
-    from lerobot_gcvrl.errors import GoalImageError  # a ValueError: the CLIs print its message alone
-
     min_side = 8  # px; smaller goal images are refused (the env's image_size is >= 8 too)
     what = "Goal image"
     if isinstance(goal, (str, Path)):

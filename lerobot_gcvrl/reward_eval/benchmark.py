@@ -26,9 +26,15 @@ import re
 from pathlib import Path
 
 import numpy as np
+import pyarrow.parquet as pq
+import torch
 
-from lerobot_gcvrl.reward_eval.heldout import KINDS, HeldoutEpisode
+from lerobot_gcvrl.envs.adroit import GoalImageAdroitEnv
+from lerobot_gcvrl.features import EPISODE_INDEX_KEY, FRAME_INDEX_KEY, SIM_STATE_KEY
+from lerobot_gcvrl.reward_eval.heldout import KINDS, HeldoutEpisode, env_goal_image, render_episode
 from lerobot_gcvrl.reward_eval.reward_quality import rankdata, spearman_rho
+from lerobot_gcvrl.rewards.vip_model import load_vip_encoder
+from lerobot_gcvrl.rewards.vip_reward import VIPReward, vip_value
 
 GOALS = ("env", "demo_final", "seed_final")
 SUMMARY_KEYS = ("rho_progress", "pair_accuracy", "auc_value_return", "auc_delta_return")
@@ -135,10 +141,6 @@ def render_heldout(task: str, episodes: list[HeldoutEpisode], image_size: int, g
                    dataset_root: str | Path | None = None,
                    camera: str = "view_1") -> tuple[list[np.ndarray], dict[str, list[np.ndarray]]]:
     """Frames of every episode and, per goal kind, each episode's goal image, all at image_size through camera."""
-    import lerobot_gcvrl  # noqa: F401  (MUJOCO_GL before mujoco)
-    from lerobot_gcvrl.envs.adroit import GoalImageAdroitEnv
-    from lerobot_gcvrl.reward_eval.heldout import env_goal_image, render_episode
-
     env = GoalImageAdroitEnv(task=task, image_size=image_size, camera=camera)
     try:
         frames = [render_episode(env, ep) for ep in episodes]
@@ -177,21 +179,19 @@ def final_goal_frame(expert: HeldoutEpisode, frames: np.ndarray) -> np.ndarray:
 
 def demo_final_frame(env, dataset_root: str | Path | None, episode: int = 0) -> np.ndarray:
     """The final frame of a demo episode, re-rendered from its stored sim state through env's camera."""
-    import pyarrow.parquet as pq
-
     if dataset_root is None:
         raise ValueError("demo_final goals need the demo dataset (--dataset).")
     files = sorted(Path(dataset_root, "data").rglob("*.parquet"))
     if not files:
         raise FileNotFoundError(f"No parquet files under {dataset_root}/data.")
     for f in files:
-        table = pq.read_table(f, columns=["episode_index", "frame_index", "sim_state"])
-        ep = table["episode_index"].to_numpy()
+        table = pq.read_table(f, columns=[EPISODE_INDEX_KEY, FRAME_INDEX_KEY, SIM_STATE_KEY])
+        ep = table[EPISODE_INDEX_KEY].to_numpy()
         if (ep == episode).any():
             rows = np.flatnonzero(ep == episode)
-            last = rows[np.argmax(table["frame_index"].to_numpy()[rows])]
+            last = rows[np.argmax(table[FRAME_INDEX_KEY].to_numpy()[rows])]
             env.reset(seed=0)
-            env.set_sim_state(np.asarray(table["sim_state"][int(last)].as_py()))
+            env.set_sim_state(np.asarray(table[SIM_STATE_KEY][int(last)].as_py()))
             return env.camera_frame()
     raise ValueError(f"Episode {episode} not found in {dataset_root}.")
 
@@ -200,11 +200,6 @@ def demo_final_frame(env, dataset_root: str | Path | None, episode: int = 0) -> 
 def evaluate_model(sources: list[tuple[str, int]], episodes: list[HeldoutEpisode], frames: list[np.ndarray],
                    goals: dict[str, list[np.ndarray]], device: str = "cpu", batch_size: int = 64) -> tuple[dict, dict]:
     """Per goal kind: per-seed metrics and their aggregate; also the first seed's value curves (for plots)."""
-    import torch
-
-    from lerobot_gcvrl.rewards.vip_model import load_vip_encoder
-    from lerobot_gcvrl.rewards.vip_reward import VIPReward, vip_value
-
     per_goal: dict[str, list[dict]] = {g: [] for g in goals}
     curves: dict[str, list[np.ndarray]] = {}
     for i, (src, torch_seed) in enumerate(sources):
@@ -225,7 +220,7 @@ def plot_value_vs_progress(task: str, episodes: list[HeldoutEpisode], curves: di
                            results: dict[str, dict], path: str | Path, progress_label: str = "true progress") -> Path:
     """One panel per (reward model, goal): V(s; g) of the first training seed against true progress, coloured by
     episode kind."""
-    import matplotlib
+    import matplotlib  # lazy: matplotlib takes ~1 s to import, for plots only; Agg before pyplot
 
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt

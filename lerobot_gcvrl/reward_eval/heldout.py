@@ -29,10 +29,16 @@ import time
 from dataclasses import dataclass, field
 from pathlib import Path
 
+import mujoco
 import numpy as np
+import pyarrow as pa
+import pyarrow.parquet as pq
+import torch
 
+from lerobot_gcvrl.envs.adroit import GoalImageAdroitEnv
 from lerobot_gcvrl.envs.rollout import Keep, rollout
-from lerobot_gcvrl.features import ACTION_KEY, SIM_STATE_KEY
+from lerobot_gcvrl.experts.mppi import MPPIConfig, MPPIExpert
+from lerobot_gcvrl.features import ACTION_KEY, EPISODE_INDEX_KEY, SIM_STATE_KEY
 
 log = logging.getLogger(__name__)
 
@@ -95,8 +101,6 @@ def _snapshot(env) -> tuple[np.ndarray, np.ndarray]:
 
 def set_render_state(env, qpos: np.ndarray, mocap: np.ndarray, fields: np.ndarray) -> None:
     """Put env's sim in a stored state (positions only: velocities zero) and recompute kinematics."""
-    import mujoco
-
     n = 0
     for attr, body in env.spec_task.randomised:
         arr = getattr(env.model, attr)
@@ -145,8 +149,6 @@ def heldout_episode(env, seed: int, actor, kind: str, info: dict | None = None) 
 
 
 def expert_episode(env, seed: int) -> HeldoutEpisode:
-    from lerobot_gcvrl.experts.mppi import MPPIConfig, MPPIExpert
-
     expert = MPPIExpert(env.task, MPPIConfig.for_task(env.task))
 
     def actor(e, t):
@@ -190,14 +192,11 @@ def partial_episode(env, expert: HeldoutEpisode, then: str) -> HeldoutEpisode:
 def demo_observations(env, dataset_root: str | Path) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """(sim obs, action, episode index) of every demo frame: sim obs = the inner env's own observation vector,
     recomputed from the stored sim state."""
-    import pyarrow.parquet as pq
-
     files = sorted(Path(dataset_root, "data").rglob("*.parquet"))
-    table = pq.read_table(files[0]) if len(files) == 1 else __import__("pyarrow").concat_tables(
-        [pq.read_table(f) for f in files])
+    table = pq.read_table(files[0]) if len(files) == 1 else pa.concat_tables([pq.read_table(f) for f in files])
     states = np.stack(table[SIM_STATE_KEY].to_numpy(zero_copy_only=False))
     actions = np.stack(table[ACTION_KEY].to_numpy(zero_copy_only=False)).astype(np.float32)
-    episodes = table["episode_index"].to_numpy()
+    episodes = table[EPISODE_INDEX_KEY].to_numpy()
     env.reset(seed=0)
     obs = []
     for s in states:
@@ -208,8 +207,6 @@ def demo_observations(env, dataset_root: str | Path) -> tuple[np.ndarray, np.nda
 
 def train_bc(obs: np.ndarray, actions: np.ndarray, seed: int = 0, steps: int = 3000, hidden: int = 256):
     """A small MLP policy obs -> action (tanh), MSE, Adam 1e-3, inputs standardised; returns a numpy callable."""
-    import torch
-
     torch.manual_seed(seed)
     mean, std = obs.mean(0), obs.std(0) + 1e-6
     x = torch.as_tensor((obs - mean) / std)
@@ -289,9 +286,6 @@ def make_heldout(task: str, seeds: list[int], staging: str | Path, dataset_root:
                  kinds: tuple[str, ...] = KINDS, image_size: int = 64,
                  episode_length: int | None = None) -> list[HeldoutEpisode]:
     """Record (or load from `staging`, one npz per episode, so an interrupted run resumes) the held-out episodes."""
-    import lerobot_gcvrl  # noqa: F401  (MUJOCO_GL before mujoco)
-    from lerobot_gcvrl.envs.adroit import GoalImageAdroitEnv
-
     staging = Path(staging)
     staging.mkdir(parents=True, exist_ok=True)
     env = GoalImageAdroitEnv(task=task, image_size=image_size, episode_length=episode_length)

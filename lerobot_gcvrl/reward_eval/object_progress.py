@@ -21,7 +21,8 @@ from __future__ import annotations
 import mujoco
 import numpy as np
 
-from lerobot_gcvrl.envs.tasks import qpos_address
+from lerobot_gcvrl.envs.tasks import SUCCESS_THRESHOLDS, _intrinsic_xyz_angles, qpos_address
+from lerobot_gcvrl.features import SIM_STATE_KEY
 from lerobot_gcvrl.reward_eval.reward_quality import Clip
 
 PEN_ROT = ("OBJRx", "OBJRy", "OBJRz")  # the pen's orientation joints: its progress (all else is drawn from demos)
@@ -30,9 +31,9 @@ PEN_ROT = ("OBJRx", "OBJRy", "OBJRz")  # the pen's orientation joints: its progr
 def demo_qpos(dataset, env) -> np.ndarray:
     """qpos of every frame of a demo LeRobotDataset (its `sim_state` column), as an (N, nq) array."""
     table = dataset.hf_dataset.with_format(None)
-    if "sim_state" not in table.column_names:
+    if SIM_STATE_KEY not in table.column_names:
         raise ValueError(f"{dataset.repo_id} has no sim_state column: object-progress videos need the demos' states.")
-    states = np.asarray(table["sim_state"], dtype=np.float64)
+    states = np.asarray(table[SIM_STATE_KEY], dtype=np.float64)
     if states.shape[1] != env.sim_state_size:
         raise ValueError(f"{dataset.repo_id}: sim_state has {states.shape[1]} values, the {env.task} env "
                          f"{env.sim_state_size}: the dataset was recorded for another task.")
@@ -72,8 +73,6 @@ def _euler_to_quat(angles: np.ndarray) -> np.ndarray:
 
 
 def _quat_to_euler(q: np.ndarray) -> np.ndarray:
-    from lerobot_gcvrl.envs.tasks import _intrinsic_xyz_angles
-
     mat = np.zeros(9)
     mujoco.mju_quat2Mat(mat, q)
     return _intrinsic_xyz_angles(mat.reshape(3, 3))
@@ -148,8 +147,6 @@ def object_progress_episode(env, poses: np.ndarray, seed: int, length: int | Non
                             max_start: float = 0.6) -> Clip:
     """One object-progress video (see the module docstring and `object_progress_qpos`), rendered by the env's
     camera at its image size, with the episode's goal image and per-frame success."""
-    from lerobot_gcvrl.envs.tasks import SUCCESS_THRESHOLDS
-
     qpos = object_progress_qpos(env, poses, seed, length, redraw, max_start)
     goal = env.goal_image.copy()
     model, data = env.model, env.data

@@ -120,7 +120,7 @@ def plot_value_curves(
     title: str = "V(s_t; g) along one held-out episode",
 ) -> Path:
     """One panel per reward model: V(s_t; g) against t (each model has its own scale); success frames shaded."""
-    import matplotlib
+    import matplotlib  # lazy: matplotlib takes ~1 s to import, for plots only; Agg before pyplot
 
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt

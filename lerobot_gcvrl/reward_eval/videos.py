@@ -9,7 +9,9 @@ from collections.abc import Sequence
 from pathlib import Path
 
 import numpy as np
+from tqdm import tqdm
 
+from lerobot_gcvrl.envs.adroit import GoalImageAdroitEnv
 from lerobot_gcvrl.errors import VideoSourceError
 from lerobot_gcvrl.features import IMAGE_KEY
 from lerobot_gcvrl.reward_eval.eval_episodes import dataset_episodes, interpolated_door_episode, random_policy_episode
@@ -42,16 +44,13 @@ def until_first_success(ep, min_frames: int = 3):
 
 
 def _env(task: str, image_size: int, camera: str | None):
-    import lerobot_gcvrl  # noqa: F401  (sets MUJOCO_GL before mujoco loads)
-    from lerobot_gcvrl.envs.adroit import GoalImageAdroitEnv  # lazy: MuJoCo only for env-made or re-rendered clips
-
     return GoalImageAdroitEnv(task=task, image_size=image_size, camera=camera or "view_1")
 
 
 def dataset_videos(roots: Sequence[str | Path], repo_id: str | None, episodes: list[int] | None, image_key: str,
                    camera_env_of, until_success: bool, append_goal: int, append_goal_source: str):
     """Every picked episode of each dataset root (re-rendered through `camera_env_of()` when it gives an env)."""
-    from lerobot.datasets.lerobot_dataset import LeRobotDataset  # lazy: LeRobot's datasets load torch
+    from lerobot.datasets.lerobot_dataset import LeRobotDataset  # lazy: lerobot.datasets takes ~0.7 s to import
 
     videos, sources, datasets = [], [], []
     for root in roots:
@@ -122,8 +121,6 @@ def object_progress_videos(dataset, n: int, task: str, image_size: int, camera: 
                            append_goal_source: str) -> tuple[list, list[str]]:
     """`n` object-progress videos on env seeds SYNTH_TRAIN_SEED0.. with the hand poses of `dataset`'s demos, each
     ending with `append_goal` goal images."""
-    from tqdm import tqdm
-
     env = _env(task, image_size, camera)
     videos, sources = [], []
     try:

@@ -26,6 +26,10 @@ from pathlib import Path
 import numpy as np
 import torch
 import torchvision
+import yaml
+from huggingface_hub import hf_hub_download
+from safetensors import SafetensorError
+from safetensors.torch import load_file, save_file
 from torch import nn
 
 from lerobot_gcvrl.errors import VIPWeightsError, VIPWeightsUnavailableError
@@ -155,8 +159,6 @@ def official_state_dict(encoder: VIPEncoder) -> dict[str, torch.Tensor]:
 
 def save_official_format(encoder: VIPEncoder, folder: str | Path) -> Path:
     """Write `model.pt` ({'vip': DataParallel state dict}) + `config.yaml` as VIP's release does (used by tests)."""
-    import yaml
-
     if encoder.config.backbone != "resnet":
         raise ValueError(f"VIP's release format holds ResNets only; save a {encoder.name} encoder with "
                          "save_vip_encoder.")
@@ -170,8 +172,6 @@ def save_official_format(encoder: VIPEncoder, folder: str | Path) -> Path:
 
 def save_vip_encoder(encoder: VIPEncoder, folder: str | Path) -> Path:
     """Write an in-domain checkpoint: `model.safetensors` + `config.json` (read back by load_vip_encoder)."""
-    from safetensors.torch import save_file
-
     folder = Path(folder)
     folder.mkdir(parents=True, exist_ok=True)
     state = {k: v.detach().cpu().contiguous() for k, v in encoder.state_dict().items()}
@@ -217,8 +217,6 @@ def _strip_prefix(state: dict[str, torch.Tensor]) -> dict[str, torch.Tensor]:
 def _read_official_config(path: Path | None) -> VIPEncoderConfig:
     if path is None or not path.is_file():
         return VIPEncoderConfig()  # the released model: ResNet-50, 1024-d
-    import yaml
-
     cfg = yaml.safe_load(path.read_text()) or {}
     agent = cfg.get("agent", cfg) if isinstance(cfg, dict) else {}
     return VIPEncoderConfig(size=int(agent.get("size", 50)), hidden_dim=int(agent.get("hidden_dim", 1024)))
@@ -248,8 +246,6 @@ def _load_official_file(model_path: Path, config_path: Path | None, device) -> V
 
 
 def _load_safetensors_file(model_path: Path, device) -> VIPEncoder:
-    from safetensors.torch import load_file
-
     config_path = model_path.with_name("config.json")
     if not config_path.is_file():
         raise FileNotFoundError(f"{model_path} needs its config.json beside it.")
@@ -258,8 +254,6 @@ def _load_safetensors_file(model_path: Path, device) -> VIPEncoder:
         raise VIPWeightsError(f"{config_path} is not a {FORMAT_NAME} config (format={raw.get('format')!r}).")
     names = {"size", "backbone", "hidden_dim", "input_size", "resize_ratio", "extra"}
     encoder = VIPEncoder(VIPEncoderConfig(**{k: v for k, v in raw.items() if k in names}))
-    from safetensors import SafetensorError
-
     try:
         state = load_file(model_path)
     except (SafetensorError, OSError) as exc:
@@ -364,8 +358,6 @@ def _load_official_url(url: str, config_url: str | None, device, timeout_s: floa
 
 
 def _load_hub(repo_id: str, revision: str | None, device) -> VIPEncoder:
-    from huggingface_hub import hf_hub_download
-
     offline = _offline()
     errors = []
     for weights, config in (("model.safetensors", "config.json"), ("model.pt", "config.yaml")):

@@ -19,6 +19,7 @@ from typing import Literal
 import numpy as np
 import torch
 
+from lerobot_gcvrl.features import EPISODE_INDEX_KEY, GOAL_KEY, IMAGE_KEY
 from lerobot_gcvrl.rewards.preprocessing import Layout, as_uint8_nchw
 from lerobot_gcvrl.rewards.vip_model import VIPEncoder
 
@@ -111,7 +112,7 @@ def episode_frames(dataset, episode_index: int, key: str) -> torch.Tensor:
     ep = meta.episodes[episode_index]
     start, stop = int(ep["dataset_from_index"]), int(ep["dataset_to_index"])
     if key in meta.video_keys:
-        from lerobot.datasets.video_utils import decode_video_frames
+        from lerobot.datasets.video_utils import decode_video_frames  # lazy: lerobot.datasets takes ~0.7 s to import
 
         timestamps = [float(ep[f"videos/{key}/from_timestamp"]) + i / meta.fps for i in range(stop - start)]
         frames = decode_video_frames(
@@ -131,7 +132,7 @@ def episode_frames(dataset, episode_index: int, key: str) -> torch.Tensor:
 
 
 def _rows_of_episode(dataset, episode_index: int) -> np.ndarray:
-    episode_col = np.asarray(dataset.hf_dataset.with_format(None)["episode_index"])
+    episode_col = np.asarray(dataset.hf_dataset.with_format(None)[EPISODE_INDEX_KEY])
     return np.flatnonzero(episode_col == episode_index)
 
 
@@ -152,8 +153,8 @@ def relabel_dataset(
     dataset,
     reward: VIPReward,
     goal: np.ndarray | str = "dataset",
-    image_key: str = "observation.images.image",
-    goal_key: str = "observation.images.goal",
+    image_key: str = IMAGE_KEY,
+    goal_key: str = GOAL_KEY,
     episodes: list[int] | None = None,
 ) -> RelabelResult:
     """VIP reward of every transition of a LeRobotDataset for a chosen goal.

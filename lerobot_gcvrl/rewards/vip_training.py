@@ -16,6 +16,7 @@ recipe (use a GPU).
 
 from __future__ import annotations
 
+import copy
 import json
 import math
 import time
@@ -26,6 +27,7 @@ from typing import Callable, Sequence
 import numpy as np
 import torch
 import torch.nn.functional as F
+from tqdm.auto import tqdm
 
 from lerobot_gcvrl.rewards.preprocessing import Layout, imagenet_normalize, resize_uint8
 from lerobot_gcvrl.rewards.vip_model import VIPEncoder, VIPEncoderConfig, save_vip_encoder
@@ -186,8 +188,6 @@ class WeightAverage:
     """Exponential moving average of a module's floating-point parameters and buffers (integer buffers copied)."""
 
     def __init__(self, module: torch.nn.Module, decay: float):
-        import copy
-
         self.decay = decay
         self.module = copy.deepcopy(module).eval()
         for p in self.module.parameters():
@@ -226,8 +226,6 @@ def train_vip(
 ) -> VIPTrainingResult:
     """Train an encoder with the VIP objective on uint8 videos (each one episode, frames in time order); videos are
     sampled uniformly or in proportion to `video_weights`."""
-    from tqdm.auto import tqdm
-
     config = config or VIPTrainingConfig()
     if config.num_threads:
         torch.set_num_threads(config.num_threads)
@@ -294,7 +292,7 @@ def save_training_run(result: VIPTrainingResult, config: VIPTrainingConfig, fold
 
 
 def plot_loss_curve(history: dict[str, list[float]], path: str | Path, title: str = "VIP training loss") -> Path:
-    import matplotlib
+    import matplotlib  # lazy: matplotlib takes ~1 s to import, for plots only; Agg before pyplot
 
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt

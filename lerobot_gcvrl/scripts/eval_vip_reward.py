@@ -16,9 +16,10 @@ import argparse
 import json
 from pathlib import Path
 
-import numpy as np
 import torch
 
+from lerobot_gcvrl.envs.adroit import GoalImageAdroitEnv
+from lerobot_gcvrl.reward_eval.eval_episodes import dataset_episodes, interpolated_door_episode, random_policy_episode
 from lerobot_gcvrl.reward_eval.reward_quality import evaluate_reward_quality, format_table, plot_value_curves
 from lerobot_gcvrl.rewards.vip_model import load_vip_encoder
 from lerobot_gcvrl.rewards.vip_reward import VIPReward
@@ -51,19 +52,13 @@ def build_parser() -> argparse.ArgumentParser:
 def collect_episodes(args):
     successful, random_policy, sources = [], [], []
     if args.dataset:
-        from lerobot.datasets.lerobot_dataset import LeRobotDataset
-
-        from lerobot_gcvrl.reward_eval.eval_episodes import dataset_episodes
+        from lerobot.datasets.lerobot_dataset import LeRobotDataset  # lazy: lerobot.datasets takes ~0.7 s to import
 
         root = Path(args.dataset)
         ds = LeRobotDataset(args.repo_id or f"local/{root.name}", root=root)
         successful += dataset_episodes(ds, args.eval_episodes)
         sources.append(f"{root.name} episodes {args.eval_episodes or 'all'}")
     if args.synthetic_door or args.random_episodes:
-        import lerobot_gcvrl  # noqa: F401  (sets MUJOCO_GL before mujoco loads)
-        from lerobot_gcvrl.envs.adroit import GoalImageAdroitEnv
-        from lerobot_gcvrl.reward_eval.eval_episodes import interpolated_door_episode, random_policy_episode
-
         if args.synthetic_door:
             env = GoalImageAdroitEnv(task="door", image_size=args.env_image_size)
             successful += [interpolated_door_episode(env, HELD_OUT_SEED0 + i, args.episode_length) for i in range(args.synthetic_door)]

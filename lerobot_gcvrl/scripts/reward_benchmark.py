@@ -21,18 +21,22 @@ from __future__ import annotations
 import argparse
 import json
 import logging
+import os
 from pathlib import Path
 
-from lerobot_gcvrl.envs.configs import CAMERAS
-from lerobot_gcvrl.task_table import TASK_TABLE
+import numpy as np
+
+from lerobot_gcvrl.reward_eval.benchmark import (GOALS, evaluate_model, expand_model_spec, plot_value_vs_progress,
+                                                 render_heldout)
+from lerobot_gcvrl.reward_eval.heldout import (HELDOUT_SEED0, KINDS, PROGRESS_DEFINITION, load_episodes, make_heldout,
+                                               save_episodes, summary)
+from lerobot_gcvrl.reward_eval.report import merge_results, update_readme_table
+from lerobot_gcvrl.task_table import CAMERAS, TASK_TABLE
 
 RESULTS = Path("results/rewards")
 
 
 def build_parser() -> argparse.ArgumentParser:
-    from lerobot_gcvrl.reward_eval.benchmark import GOALS
-    from lerobot_gcvrl.reward_eval.heldout import HELDOUT_SEED0, KINDS
-
     p = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     sub = p.add_subparsers(dest="command", required=True)
 
@@ -72,10 +76,6 @@ def build_parser() -> argparse.ArgumentParser:
 
 
 def make_heldout_cmd(args) -> None:
-    import os
-
-    from lerobot_gcvrl.reward_eval.heldout import make_heldout, save_episodes, summary
-
     dataset = args.dataset or Path("datasets") / f"gcvrl_adroit_{args.task}"
     staging = args.staging or Path(os.environ.get("XDG_CACHE_HOME", Path.home() / ".cache")) / "lerobot_gcvrl" / "heldout" / args.task
     output = args.output or RESULTS / "heldout" / f"{args.task}.npz"
@@ -89,13 +89,6 @@ def make_heldout_cmd(args) -> None:
 
 
 def run_cmd(args) -> None:
-    import numpy as np
-
-    from lerobot_gcvrl.reward_eval.benchmark import (evaluate_model, expand_model_spec, plot_value_vs_progress,
-                                                     render_heldout)
-    from lerobot_gcvrl.reward_eval.heldout import PROGRESS_DEFINITION, load_episodes, summary
-    from lerobot_gcvrl.reward_eval.report import merge_results, update_readme_table
-
     heldout = args.heldout or args.output_dir / "heldout" / f"{args.task}.npz"
     if not heldout.exists():
         raise SystemExit(f"No held-out set at {heldout}: run `lerobot-gcvrl-reward-benchmark make-heldout --task "
@@ -138,8 +131,6 @@ def main(argv: list[str] | None = None) -> None:
     elif args.command == "run":
         run_cmd(args)
     else:
-        from lerobot_gcvrl.reward_eval.report import update_readme_table
-
         update_readme_table(args.output_dir / "README.md", args.output_dir)
         print((args.output_dir / "README.md").read_text())
 

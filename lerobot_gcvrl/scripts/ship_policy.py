@@ -32,6 +32,9 @@ import os
 import sys
 from pathlib import Path
 
+import torch
+from lerobot.utils.utils import init_logging
+
 from lerobot_gcvrl.errors import GCVRLInputError, ShipError
 from lerobot_gcvrl.shipping import HELD_OUT_SEED, check_push, push, ship
 
@@ -83,14 +86,10 @@ def main(argv: list[str] | None = None) -> int:
 
 
 def torch_threads() -> None:
-    import torch
-
     torch.set_num_threads(int(os.environ.get("OMP_NUM_THREADS", "1") or 1))
 
 
 def cli() -> None:
-    from lerobot.utils.utils import init_logging
-
     init_logging()
     sys.exit(main())
 

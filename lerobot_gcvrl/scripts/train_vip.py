@@ -13,14 +13,21 @@ Writes model.safetensors + config.json (load with load_vip_encoder(output_dir)),
 from __future__ import annotations
 
 import argparse
+import copy
 import json
+from dataclasses import replace
 from pathlib import Path
 
-from lerobot_gcvrl.envs.configs import CAMERAS
+import numpy as np
+
 from lerobot_gcvrl.errors import VideoSourceError
 from lerobot_gcvrl.features import IMAGE_KEY
+from lerobot_gcvrl.reward_eval.eval_episodes import dataset_episodes
+from lerobot_gcvrl.reward_eval.reward_quality import value_order_rho
 from lerobot_gcvrl.reward_eval.videos import collect_videos, video_weights
-from lerobot_gcvrl.rewards.vip_model import BACKBONES
+from lerobot_gcvrl.rewards.vip_model import BACKBONES, save_vip_ensemble
+from lerobot_gcvrl.rewards.vip_reward import VIPReward
+from lerobot_gcvrl.task_table import CAMERAS
 from lerobot_gcvrl.rewards.vip_training import VIPTrainingConfig, save_training_run, train_vip
 
 
@@ -99,14 +106,7 @@ def _validation(args, config):
     """eval_fn that scores the encoder on held-out validation demos and remembers the best weights."""
     if not args.val_episodes:
         return None, None
-    import copy
-
-    import numpy as np
-    from lerobot.datasets.lerobot_dataset import LeRobotDataset
-
-    from lerobot_gcvrl.reward_eval.eval_episodes import dataset_episodes
-    from lerobot_gcvrl.reward_eval.reward_quality import value_order_rho
-    from lerobot_gcvrl.rewards.vip_reward import VIPReward
+    from lerobot.datasets.lerobot_dataset import LeRobotDataset  # lazy: lerobot.datasets takes ~0.7 s to import
 
     if not args.dataset or args.train_episodes is None or set(args.val_episodes) & set(args.train_episodes):
         raise SystemExit("--val-episodes needs --dataset and --train-episodes, and must not overlap them.")
@@ -152,10 +152,6 @@ def main(argv: list[str] | None = None) -> None:
     if args.ensemble_seeds:
         if args.val_episodes:
             raise SystemExit("--ensemble-seeds and --val-episodes do not combine: an ensemble keeps every member.")
-        from dataclasses import replace
-
-        from lerobot_gcvrl.rewards.vip_model import save_vip_ensemble
-
         members = []
         for seed in args.ensemble_seeds:
             result = train_vip(videos, replace(config, seed=seed), video_weights=weights)

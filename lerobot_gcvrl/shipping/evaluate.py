@@ -4,6 +4,11 @@ from __future__ import annotations
 
 from pathlib import Path
 
+import gymnasium as gym
+import torch
+from lerobot.configs.policies import PreTrainedConfig
+
+from lerobot_gcvrl.online.rollout import PolicyActor, evaluate
 from lerobot_gcvrl.shipping.source import env_config
 
 # Held-out eval seeds 200000 + i: training episodes use seeds seed * 1000003 + i and the training loop's evals
@@ -15,14 +20,8 @@ def evaluate_folder(folder: Path, train_cfg: dict, episodes: int, seed: int, eva
                     video_size: int, batch: int, device: str | None = None) -> dict:
     """lerobot-gcvrl-eval's evaluation of the policy in `folder` (same loading, same rollout code), with episodes
     planned `batch` at a time and torch seeded, so the same call gives the same numbers."""
-    # Lazy: torch, gymnasium and LeRobot load only once the inputs are checked and the folder copied.
-    import gymnasium as gym
-    import torch
-    from lerobot.configs.policies import PreTrainedConfig
+    # lazy: lerobot.policies (every LeRobot policy) takes ~0.5 s to import; needed once the folder is copied
     from lerobot.policies import make_policy, make_pre_post_processors
-
-    import lerobot_gcvrl  # noqa: F401
-    from lerobot_gcvrl.online.rollout import PolicyActor, evaluate
 
     overrides = [f"--device={device}"] if device else []
     policy_cfg = PreTrainedConfig.from_pretrained(folder, cli_overrides=overrides)

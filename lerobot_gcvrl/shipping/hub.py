@@ -8,19 +8,20 @@ from __future__ import annotations
 
 from pathlib import Path
 
-from lerobot_gcvrl.errors import ShipError
+from huggingface_hub import ModelCard, constants
+from lerobot.configs.policies import PreTrainedConfig
+
+from lerobot_gcvrl.demos.hub import _check_hub_access
+from lerobot_gcvrl.errors import HubPushError, ShipError
 from lerobot_gcvrl.shipping.card import CARD, SHIP_INFO
 
 
 def push(folder: Path, repo_id: str, private: bool = False) -> str:
     """Push a shipped folder with LeRobot's policy push (what lerobot-train does with --policy.push_to_hub=true)."""
-    # Lazy: LeRobot and torch load only for a push, after check_push found the hub.
-    from huggingface_hub import ModelCard, constants
-    from lerobot.configs.policies import PreTrainedConfig
+    # lazy: lerobot.policies and the train config (LeRobot's datasets) take ~2 s to import, for a push only
     from lerobot.policies import make_pre_post_processors
     from lerobot.policies.factory import get_policy_class
 
-    import lerobot_gcvrl  # noqa: F401
     from lerobot_gcvrl.online.configuration import GCVRLTrainConfig
 
     folder = Path(folder)
@@ -54,9 +55,6 @@ def push(folder: Path, repo_id: str, private: bool = False) -> str:
 
 def check_push(repo_id: str | None) -> None:
     """A well-formed repo id and a reachable hub we may write to (the dataset push's check), before any work."""
-    from lerobot_gcvrl.demos.hub import _check_hub_access  # lazy: huggingface_hub, for pushes only
-    from lerobot_gcvrl.errors import HubPushError
-
     if not repo_id or repo_id.count("/") != 1 or not all(repo_id.split("/")):
         raise ShipError(f"--push-to-hub needs --repo-id <user or org>/<name>, got {repo_id!r}.")
     try:

@@ -8,9 +8,12 @@ import json
 import re
 from pathlib import Path
 
+from safetensors import SafetensorError, safe_open
+
 from lerobot_gcvrl.configurations import FLAG_NAMES, recognise
-from lerobot_gcvrl.task_table import SUCCESS_THRESHOLDS
+from lerobot_gcvrl.envs.configs import GCVRLAdroitEnvConfig
 from lerobot_gcvrl.errors import ShipError
+from lerobot_gcvrl.task_table import SUCCESS_THRESHOLDS
 from lerobot_gcvrl.validation import _read_json
 
 REPO_ROOT = Path(__file__).resolve().parents[2]
@@ -43,8 +46,6 @@ def check_source(src: Path) -> dict:
 
 
 def check_finite_weights(src: Path) -> None:
-    from safetensors import SafetensorError, safe_open  # lazy: the CLI refuses bad inputs before loading torch
-
     for path in sorted(src.glob("*.safetensors")):
         try:
             with safe_open(str(path), framework="pt") as f:
@@ -121,8 +122,6 @@ def train_command(src: Path, train_cfg: dict) -> str:
 
 
 def env_config(train_cfg: dict, render_size: int | None = None):
-    from lerobot_gcvrl.envs.configs import GCVRLAdroitEnvConfig  # lazy: LeRobot's configs load torch
-
     env = train_cfg["env"]
     return GCVRLAdroitEnvConfig(**{k: env[k] for k in ENV_FIELDS if k in env}, render_size=render_size)
 
@@ -130,8 +129,6 @@ def env_config(train_cfg: dict, render_size: int | None = None):
 def env_flags(train_cfg: dict) -> list[str]:
     """--env.* flags that rebuild the training env in both eval CLIs (task and image size always, the rest when
     they differ from the defaults)."""
-    from lerobot_gcvrl.envs.configs import GCVRLAdroitEnvConfig
-
     env = env_config(train_cfg)
     default = GCVRLAdroitEnvConfig(task=env.task)
     flags = [f"--env.task={env.task}", f"--env.image_size={env.image_size}"]

@@ -5,14 +5,14 @@ from __future__ import annotations
 import os
 from pathlib import Path
 
+import av
+import numpy as np
+from PIL import Image, ImageDraw
+
 
 def success_strip(video: Path, out: Path, n_frames: int = 6, height: int = 160) -> Path | None:
     """A JPEG strip of `n_frames` frames (policy view, the last one at the first success) of a success video,
     followed by the goal image, labelled with the agent step."""
-    import av  # lazy: only a shipment with a successful episode draws a strip
-    import numpy as np
-    from PIL import Image, ImageDraw
-
     with av.open(str(video)) as container:
         frames = [f.to_ndarray(format="rgb24") for f in container.decode(video=0)]
     if not frames:

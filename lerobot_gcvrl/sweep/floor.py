@@ -15,12 +15,14 @@ from __future__ import annotations
 import json
 import time
 from pathlib import Path
-from typing import TYPE_CHECKING
 
+import gymnasium as gym
+import numpy as np
+from tqdm import tqdm
+
+from lerobot_gcvrl.envs.configs import GCVRLAdroitEnvConfig
+from lerobot_gcvrl.envs.rollout import Keep, rollout
 from lerobot_gcvrl.sweep.grid import CONFIG_DIR, Cell, read_config
-
-if TYPE_CHECKING:
-    from lerobot_gcvrl.envs.configs import GCVRLAdroitEnvConfig
 
 FLOOR_FILE = "floor.json"
 # Env settings are the same across a task's five configurations (configs/make_configs.py); any one of them will do.
@@ -28,25 +30,17 @@ REFERENCE_CONFIG = "d_balanced"
 
 
 def eval_settings(task: str, scale: str = "cpu",
-                  config_dir: Path = CONFIG_DIR) -> tuple["GCVRLAdroitEnvConfig", int, int]:
+                  config_dir: Path = CONFIG_DIR) -> tuple[GCVRLAdroitEnvConfig, int, int]:
     """(env config, first eval seed, eval episodes) of the task's Fig. 3 runs."""
-    from lerobot_gcvrl.envs.configs import GCVRLAdroitEnvConfig  # here: lerobot's import cost only when measuring
-
     cfg = read_config(Cell(task, REFERENCE_CONFIG, 1), scale, config_dir)
     env = GCVRLAdroitEnvConfig(**{k: v for k, v in cfg["env"].items() if k != "type"})
     online = cfg.get("online", {})
     return env, int(online.get("eval_seed", 100_000)), int(online.get("eval_episodes", 10))
 
 
-def zero_action_successes(env_cfg: "GCVRLAdroitEnvConfig", seed: int, episodes: int) -> list[bool]:
+def zero_action_successes(env_cfg: GCVRLAdroitEnvConfig, seed: int, episodes: int) -> list[bool]:
     """Episode success (sticky, as every eval counts it) of the all-zeros action on seeds seed ..
     seed + episodes - 1."""
-    import gymnasium as gym
-    import numpy as np
-    from tqdm import tqdm
-
-    from lerobot_gcvrl.envs.rollout import Keep, rollout
-
     env = gym.make(env_cfg.gym_id, disable_env_checker=True, **env_cfg.gym_kwargs)
     zero = np.zeros(env.action_space.shape, np.float32)
     keep = Keep(frames=False, states=False)

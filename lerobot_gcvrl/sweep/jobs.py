@@ -32,7 +32,8 @@ def prune_buffers(run_dir: Path) -> int:
     """Once a job has stopped: delete the online buffer of every checkpoint but the newest (the loop keeps
     online.keep_buffers = 2 while it runs, one spare in case the newest is damaged); their weights stay, and each
     pruned checkpoint says so (online/checkpoint.py). Returns the bytes freed."""
-    from lerobot_gcvrl.online.checkpoint import BUFFER_FILE, prune_old_buffers  # torch: only when a job ends
+    # lazy: online.checkpoint imports LeRobot's train utils (~1.5 s), which only a finished job needs
+    from lerobot_gcvrl.online.checkpoint import BUFFER_FILE, prune_old_buffers
 
     ckpts = Path(run_dir) / "checkpoints"
     if not (ckpts / "last").exists():

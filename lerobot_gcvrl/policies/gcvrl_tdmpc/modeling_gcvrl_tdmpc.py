@@ -16,12 +16,13 @@ from __future__ import annotations
 from collections import deque
 
 import torch
+from safetensors import SafetensorError
 from torch import Tensor
 
 from lerobot.policies.pretrained import PreTrainedPolicy
 from lerobot.utils.constants import ACTION, OBS_STATE, REWARD
 
-from lerobot_gcvrl.errors import NonFiniteLossError
+from lerobot_gcvrl.errors import DamagedCheckpointError, FeatureMismatchError, NonFiniteLossError
 from lerobot_gcvrl.features import PER_WEIGHT_KEY
 from lerobot_gcvrl.policies.gcvrl_tdmpc import losses
 from lerobot_gcvrl.policies.gcvrl_tdmpc.configuration_gcvrl_tdmpc import PHASES, GCVRLTDMPCConfig
@@ -69,10 +70,6 @@ class GCVRLTDMPCPolicy(PreTrainedPolicy):
     def _load_as_safetensor(cls, model, model_file: str, map_location: str, strict: bool):
         """LeRobot's loader, with errors that name the file: a damaged file ("header too large", "incomplete
         metadata") or weights of another shape (a policy trained on another task or image size)."""
-        from safetensors import SafetensorError
-
-        from lerobot_gcvrl.errors import DamagedCheckpointError, FeatureMismatchError
-
         try:
             loaded = super()._load_as_safetensor(model, model_file, map_location, strict)
         except SafetensorError as exc:
