@@ -11,7 +11,15 @@ from lerobot.envs.configs import EnvConfig
 
 from lerobot_gcvrl.envs import dmc
 from lerobot_gcvrl.errors import EnvConfigError, GCVRLInputError
-from lerobot_gcvrl.features import ACTION_KEY, ENV_GOAL_KEY, ENV_IMAGE_KEY, ENV_STATE_KEY, GOAL_KEY, IMAGE_KEY, STATE_KEY
+from lerobot_gcvrl.features import (
+    ACTION_KEY,
+    ENV_GOAL_KEY,
+    ENV_IMAGE_KEY,
+    ENV_STATE_KEY,
+    GOAL_KEY,
+    IMAGE_KEY,
+    STATE_KEY,
+)
 from lerobot_gcvrl.task_table import CAMERAS, SUCCESS_THRESHOLDS, TASK_TABLE
 from lerobot_gcvrl.validation import check_made_policy_matches_env
 

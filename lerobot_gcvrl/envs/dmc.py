@@ -41,7 +41,7 @@ def check_task(name: str) -> tuple[str, str]:
     """The (domain, task) of a suite task name, or one ValueError that lists the suite's tasks."""
     domain, task = split_task(name)
     try:
-        from dm_control import suite
+        from dm_control import suite  # lazy: the optional [dmc] extra
     except ImportError as exc:
         raise ImportError(INSTALL_HINT) from exc
     if (domain, task) not in suite.ALL_TASKS:
@@ -60,7 +60,7 @@ class DMCStateEnv(gym.Env):
                  episode_length: int | None = None, render_mode: str | None = "rgb_array",
                  render_size: int | None = None, max_episode_steps: int | None = None):
         domain, name = check_task(task)
-        from dm_control import suite
+        from dm_control import suite  # lazy: the optional [dmc] extra (check_task said how to install it)
 
         self.task, self.domain = task, domain
         self.task_description = f"DeepMind Control Suite {domain} {name} from state"  # lerobot-eval reads both

@@ -23,7 +23,7 @@ def _ninja_on_path() -> None:
     """cpp_extension runs `ninja` from PATH; the pip package puts it beside the venv's python, which is not on PATH
     when the venv's python is run without activating the venv (make, CI)."""
     try:
-        import ninja
+        import ninja  # lazy: only a build needs it, and a missing one is fine (ninja may be on PATH already)
     except ImportError:
         return
     path = os.environ.get("PATH", "")
@@ -35,7 +35,7 @@ def _clear_stale_lock(name: str, max_age_s: float = 600.0) -> None:
     """cpp_extension guards a build with a lock file and waits for it forever: a process killed mid-build (a sweep
     job, Ctrl-C) would hang every later one. A build takes < 1 min, so a lock older than max_age_s is stale."""
     try:
-        from torch.utils.cpp_extension import _get_build_directory
+        from torch.utils.cpp_extension import _get_build_directory  # lazy: cpp_extension (setuptools) to build only
 
         lock = Path(_get_build_directory(name, verbose=False)) / "lock"
         if lock.exists() and time.time() - lock.stat().st_mtime > max_age_s:
@@ -55,7 +55,7 @@ def load():
         return None
     if "module" not in _STATE:
         try:
-            from torch.utils.cpp_extension import load as load_extension
+            from torch.utils.cpp_extension import load as load_extension  # lazy: setuptools etc., to build only
 
             _ninja_on_path()
             _clear_stale_lock(NAME)
