@@ -61,14 +61,14 @@ def bc_table(task: str, bc_steps: int, seeds: list[int], root: Path, repo_id: st
     from lerobot_gcvrl.online import loop
     from lerobot_gcvrl.online.configuration import GCVRLTrainConfig
     from lerobot_gcvrl.online.rollout import PolicyActor
+    from lerobot_gcvrl.online.run import check_inputs, make_run
 
     out = Path(tempfile.mkdtemp(prefix=f"diag_bc_{task}_")) / "run"
     cfg = draccus.parse(GCVRLTrainConfig, config_path=f"configs/{task}/b_bc_cpu.json",
                         args=[f"--output_dir={out}", f"--online.bc_steps={bc_steps}", "--online.eval_episodes=1",
                               f"--dataset.root={root}", f"--dataset.repo_id={repo_id}",
                               "--online.eval_videos=0"])
-    run = loop.make_run(cfg, loop.check_inputs(cfg))
-    loop.start(run)
+    run = make_run(cfg, check_inputs(cfg))
     loop.bc_pretrain(run)
     env = run.env.unwrapped
     actor = PolicyActor(run.policy, run.pre, run.post, use_prior=True, std=0.0)
@@ -121,7 +121,7 @@ def main() -> None:
     from lerobot.datasets.lerobot_dataset import LeRobotDataset
 
     from lerobot_gcvrl.envs.adroit import GoalImageAdroitEnv
-    from lerobot_gcvrl.online.demos import load_demo_episodes
+    from lerobot_gcvrl.demos.loading import load_demo_episodes
 
     root = args.dataset or Path(f"datasets/gcvrl_adroit_{args.task}")
     repo_id = args.repo_id or f"lerobot_gcvrl/gcvrl_adroit_{args.task}"

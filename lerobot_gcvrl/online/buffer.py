@@ -27,6 +27,11 @@ from lerobot_gcvrl.policies.gcvrl_tdmpc.windows import WindowSpec
 PRIORITY_EPS = 1e-6  # TD-MPC / MoDem: a priority never reaches 0 once the frame has been trained on
 
 
+def to_chw(frames: np.ndarray) -> np.ndarray:
+    """(N, H, W, 3) frames, as envs render them, in the buffer's (N, 3, H, W) layout."""
+    return np.ascontiguousarray(frames.transpose(0, 3, 1, 2))
+
+
 @dataclass(frozen=True)
 class Prioritized:
     """Prioritized replay as TD-MPC and MoDem use it (`per: true`): a window starts at frame i with probability

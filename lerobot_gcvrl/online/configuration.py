@@ -187,7 +187,7 @@ class GCVRLTrainConfig(TrainPipelineConfig):
                 f"{out}/checkpoints/last/pretrained_model/train_config.json --resume=true, or give another "
                 "--output_dir.")
         # A folder without checkpoints (empty, a mount point or a symlink, or left by a run killed before its first
-        # checkpoint) is used as it is (loop.check_inputs sets old files aside): LeRobot's validate() would refuse
+        # checkpoint) is used as it is (loop.train sets its old files aside): LeRobot's validate() would refuse
         # any existing folder, so it does not see this one. It also reads dataset.repo_id / eval_split: a stand-in.
         reuse = not self.resume and out is not None and out.is_dir()
         saved = self.dataset, self.output_dir

@@ -6,6 +6,7 @@ share follows a schedule of the agent step:
 - "fixed":  a constant share (0.5, as RLPD),
 - "linear": start -> end over `steps` agent steps, then constant (MoDem on Adroit: 0.75 -> 0.25 over 50K).
 Inside each buffer windows are drawn uniformly, or by priority (`prioritized`, MoDem's PER on both buffers).
+Phase 1 (BC pre-training) samples the demos alone (`DemoSampler`).
 """
 
 from __future__ import annotations
@@ -95,3 +96,17 @@ class BalancedMixer(DataMixer):
             self.demo.update_priorities(index[is_demo], priorities[is_demo])
         if (~is_demo).any():
             self.online.update_priorities(index[~is_demo], priorities[~is_demo])
+
+
+class DemoSampler(DataMixer):
+    """Phase 1's batches: D_demo alone, windows starting at uniformly drawn frames (as a BalancedMixer with an empty
+    online buffer draws them: the same windows for the same seed)."""
+
+    def __init__(self, demo: SequenceBuffer, spec: WindowSpec, seed: int = 0):
+        self.demo, self.spec = demo, spec
+        self.rng = np.random.default_rng(seed)
+
+    def sample(self, batch_size: int) -> dict[str, torch.Tensor]:
+        batch = self.demo.sample(batch_size, self.spec, self.rng)
+        batch["is_demo"] = torch.ones(batch_size, dtype=torch.bool)
+        return batch

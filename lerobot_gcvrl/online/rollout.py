@@ -1,4 +1,5 @@
-"""Online episodes: acting through LeRobot's processors, batched evaluation episodes, success rates and videos."""
+"""Online episodes: acting through LeRobot's processors (or at random, for seeding), batched evaluation episodes,
+success rates and videos."""
 
 from __future__ import annotations
 
@@ -24,6 +25,16 @@ def observation_batch(obs: dict) -> dict:
     if "pixels" in obs:
         batched["pixels"] = {k: v[None] for k, v in obs["pixels"].items()}
     return preprocess_observation(batched)
+
+
+class RandomActor:
+    """TD-MPC's seeding without demos: uniform random actions."""
+
+    def __init__(self, action_dim: int, seed: int):
+        self.rng, self.action_dim = np.random.default_rng(seed), action_dim
+
+    def __call__(self, obs):
+        return self.rng.uniform(-1, 1, self.action_dim).astype(np.float32)
 
 
 class PolicyActor:

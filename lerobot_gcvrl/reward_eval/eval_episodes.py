@@ -13,6 +13,7 @@ from __future__ import annotations
 import mujoco
 import numpy as np
 
+from lerobot_gcvrl.demos.loading import load_demo_episodes
 from lerobot_gcvrl.envs.rollout import Keep, rollout
 from lerobot_gcvrl.envs.tasks import qpos_address
 from lerobot_gcvrl.features import GOAL_KEY, IMAGE_KEY, SIM_STATE_KEY, SUCCESS_KEY
@@ -95,8 +96,6 @@ def dataset_episodes(
     from lerobot_gcvrl.rewards.vip_reward import episode_frames
 
     if env is not None:
-        from lerobot_gcvrl.online.demos import load_demo_episodes
-
         if SIM_STATE_KEY not in dataset.meta.features:
             raise ValueError(f"Dataset {dataset.repo_id} stores no {SIM_STATE_KEY!r}: its episodes cannot be "
                              f"re-rendered through camera {env.camera_name!r} (only its videos can be used).")

@@ -13,7 +13,8 @@ from lerobot_gcvrl.errors import NonFiniteLossError
 from lerobot_gcvrl.online.algorithm import TDMPCAlgorithm, TDMPCAlgorithmConfig
 from lerobot_gcvrl.online.buffer import SequenceBuffer
 from lerobot_gcvrl.online.configuration import OnlineConfig
-from lerobot_gcvrl.online.loop import LoopState, updates_due
+from lerobot_gcvrl.online.loop import updates_due
+from lerobot_gcvrl.online.loop_state import LoopState
 from lerobot_gcvrl.online.mixer import BalancedMixer, DemoShareSchedule
 from lerobot_gcvrl.policies.gcvrl_tdmpc.windows import WindowSpec
 

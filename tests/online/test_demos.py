@@ -1,10 +1,10 @@
-"""online/demos.py: the demos as the learner sees them (re-rendered from stored sim states through its camera)."""
+"""demos/loading.py: the demos as the learner sees them (re-rendered from stored sim states through its camera)."""
 
 import numpy as np
 import pytest
 
 from lerobot_gcvrl.envs.adroit import GoalImageAdroitEnv
-from lerobot_gcvrl.online.demos import load_demo_episodes
+from lerobot_gcvrl.demos.loading import load_demo_episodes
 from tests.online.conftest import EPISODE_LENGTH, IMAGE_SIZE
 
 

@@ -265,13 +265,13 @@ def test_wandb_offline_logging(tiny_door_dataset, tiny_vip, tmp_path):
 
 def test_logs_of_an_older_version_get_the_new_columns_on_resume(tmp_path):
     """A run resumed with a newer version keeps one consistent CSV: the old rows are rewritten under the new header."""
-    from lerobot_gcvrl.online.loop import EVAL_FIELDS, _append_csv, _migrate_csv
+    from lerobot_gcvrl.online.csv_log import EVAL_FIELDS, append_csv, migrate_csv
 
     path = tmp_path / "eval_log.csv"
     path.write_text("step,wall_s,phase,success_rate,avg_return,n_episodes\n0,1.0,bc,0.0,-100.0,10\n")
-    _migrate_csv(path, EVAL_FIELDS)  # what a resume does before appending
-    _append_csv(path, {"step": 5, "wall_s": 2, "phase": "step", "success_rate": 0.1, "avg_return": -90,
-                       "avg_dense_return": 3.5, "n_episodes": 10}, EVAL_FIELDS)
+    migrate_csv(path, EVAL_FIELDS)  # what a resume does before appending
+    append_csv(path, {"step": 5, "wall_s": 2, "phase": "step", "success_rate": 0.1, "avg_return": -90,
+                      "avg_dense_return": 3.5, "n_episodes": 10}, EVAL_FIELDS)
     rows = list(csv.DictReader(open(path)))
     assert list(rows[0]) == EVAL_FIELDS and [r["n_episodes"] for r in rows] == ["10", "10"]
     assert [r["avg_dense_return"] for r in rows] == ["", "3.5"]
@@ -304,7 +304,7 @@ def test_prioritized_replay_run_keeps_its_priorities_across_a_resume(tiny_door_d
         online_p = z["priorities"]
     assert online_p.shape == (3 * EPISODE_LENGTH,) and len(set(online_p.round(6))) > 3  # TD errors, not all equal
 
-    from lerobot_gcvrl.online.loop import LoopState
+    from lerobot_gcvrl.online.loop_state import LoopState
 
     assert LoopState.from_dict(state).demo_priorities == state["demo_priorities"]
     res = run_cli([f"--config_path={out}/checkpoints/last/pretrained_model/train_config.json", "--resume=true",

@@ -1,4 +1,5 @@
-"""The demonstrations as the online loop uses them: episodes re-rendered in the learner's own view.
+"""Loading demonstrations as the learner sees them: episodes re-rendered in its own view (the online loop's D_demo,
+the reward harness's clips).
 
 Demo datasets are recorded at 224 px; the policy sees e.g. 84 px frames from the env's camera. Down-sampling the
 videos would give frames that look different from what the env renders online (antialiasing, codec artefacts), so

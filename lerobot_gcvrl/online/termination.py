@@ -1,0 +1,27 @@
+"""Stopping a training run cleanly on SIGTERM (online/loop.py acts on the request at the next episode end)."""
+
+from __future__ import annotations
+
+import signal
+import threading
+
+
+class TerminationRequest:
+    """SIGTERM (what SLURM and the sweep send) while the loop runs: remembered, acted on at the next episode end
+    (a checkpoint, then exit 143 with the resume command), so no work since the last checkpoint is lost."""
+
+    def __init__(self):
+        self.received, self._previous = False, None
+
+    def __enter__(self) -> "TerminationRequest":
+        if threading.current_thread() is threading.main_thread():
+            self._previous = signal.signal(signal.SIGTERM, self._on_signal)
+        return self
+
+    def __exit__(self, *exc) -> None:
+        if self._previous is not None:
+            signal.signal(signal.SIGTERM, self._previous)
+
+    def _on_signal(self, signum, frame) -> None:
+        self.received = True
+        print("SIGTERM: stopping at the next episode end with a checkpoint", flush=True)
