@@ -14,6 +14,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+from tests.figures import probe_command, probe_env
 from tests.online.conftest import EPISODE_LENGTH, IMAGE_SIZE
 
 TINY_POLICY = [
@@ -40,15 +41,19 @@ def cli_args(dataset, out, vip, **online):
     return args
 
 
-def run_cli(args, timeout=600):
+def run_cli(args, timeout=600, figures=None):
+    """lerobot_gcvrl.scripts.train in a subprocess; with `figures` (a JSON path), what its figures draw is recorded
+    there (tests/figures.py)."""
     env = {**os.environ, "OMP_NUM_THREADS": "1", "HF_HUB_OFFLINE": "1"}
-    return subprocess.run([sys.executable, "-m", "lerobot_gcvrl.scripts.train", *args], capture_output=True,
-                          text=True, timeout=timeout, env=env)
+    cmd = [sys.executable, "-m", "lerobot_gcvrl.scripts.train", *args]
+    if figures is not None:
+        cmd, env = probe_command(figures, "lerobot_gcvrl.scripts.train", *args), probe_env(env)
+    return subprocess.run(cmd, capture_output=True, text=True, timeout=timeout, env=env)
 
 
 def test_end_to_end_run_through_the_cli(tiny_door_dataset, tiny_vip, tmp_path):
     out = tmp_path / "run"
-    res = run_cli(cli_args(tiny_door_dataset, out, tiny_vip))
+    res = run_cli(cli_args(tiny_door_dataset, out, tiny_vip), figures=tmp_path / "figures.json")
     assert res.returncode == 0, res.stderr[-4000:]
     summary = json.loads((out / "summary.json").read_text())
     assert summary["agent_steps"] == 4 * EPISODE_LENGTH and summary["buffer_frames"] == 4 * EPISODE_LENGTH
@@ -62,7 +67,25 @@ def test_end_to_end_run_through_the_cli(tiny_door_dataset, tiny_vip, tmp_path):
     assert summary["bc_success"] == float(evals[0]["success_rate"])
     assert summary["final_eval_success"] == float(evals[-1]["success_rate"])
     assert all(r["avg_dense_return"] not in ("", "nan") for r in evals)  # analysis-only progress measure
-    assert (out / "learning_curve.png").stat().st_size > 1000
+    assert (out / "learning_curve.png").is_file()
+    # The learning curve after the last eval: the eval log's success (%) against agent steps and wall clock, its
+    # dense return against steps, and the BC-only policy's success as a reference line.
+    figure = json.loads((tmp_path / "figures.json").read_text())["learning_curve.png"]
+    by_steps, by_time, dense = figure["axes"]
+    assert figure["suptitle"].startswith("door: ")
+    assert (by_steps["xlabel"], by_time["xlabel"], by_steps["ylabel"]) == ("agent steps", "wall clock (min)",
+                                                                           "eval success (%)")
+    success = [100 * float(r["success_rate"]) for r in evals]
+    bc_line = [100 * summary["bc_success"]] * 2
+    for ax, x in ((by_steps, [0, 12, 24]), (by_time, [float(r["wall_s"]) / 60 for r in evals])):
+        run_line, reference = ax["lines"]
+        assert run_line["x"] == pytest.approx(x) and run_line["y"] == pytest.approx(success)
+        assert reference["label"] == "BC-only policy" and reference["y"] == pytest.approx(bc_line)
+    assert by_steps["legend"] == [by_steps["lines"][0]["label"], "BC-only policy"]
+    ((dense_line,),) = [dense["lines"]]
+    assert dense_line["x"] == [0, 12, 24]
+    assert dense_line["y"] == pytest.approx([float(r["avg_dense_return"]) for r in evals])
+    assert dense["ylabel"] == "simulator dense return (analysis only)"
     (video,) = (out / "eval" / "step_000024" / "videos").glob("eval_episode_0_*.mp4")  # _success / _fail
     assert video.stat().st_size > 0
     import av

@@ -10,6 +10,7 @@ import torch
 import lerobot_gcvrl  # noqa: F401  (MUJOCO_GL before mujoco renders)
 from lerobot_gcvrl.reward_eval.benchmark import (
     GOALS,
+    SUMMARY_KEYS,
     aggregate,
     episode_metrics,
     expand_model_spec,
@@ -207,7 +208,7 @@ def test_expand_model_spec(tmp_path):
     assert set(GOALS) == {"env", "demo_final", "seed_final"}
 
 
-def test_cli_make_heldout_run_and_table(tmp_path):
+def test_cli_make_heldout_run_and_table(tmp_path, saved_figures):
     """The whole CLI on a tiny held-out set (3-step episodes): files, merge of a second model, README table."""
     from lerobot_gcvrl.scripts.reward_benchmark import main
 
@@ -219,6 +220,7 @@ def test_cli_make_heldout_run_and_table(tmp_path):
     assert all(len(e) == 4 for e in episodes)
     run = ["run", "--task", "door", "--goal", "env", "demo_final", "--image-size", "32", "--output-dir", str(out)]
     main(run + ["--model", "rand18=random18@64", "--random-seeds", "0", "1"])
+    first_figure = saved_figures["door.png"]
     main(run + ["--model", "rand18b=random18@64", "--random-seeds", "3"])
     data = json.loads((out / "door.json").read_text())
     assert set(data["models"]) == {"rand18", "rand18b"}
@@ -230,7 +232,24 @@ def test_cli_make_heldout_run_and_table(tmp_path):
     assert res["env"]["min"]["rho_progress"] == pytest.approx(min(s["rho_progress"] for s in seeds), abs=1e-4)
     assert res["env"]["mean"]["auc_value_return"] is None  # no successful episode in 3 steps: AUC undefined
     assert data["heldout"]["n_episodes"] == 3 and data["progress"].startswith("door hinge")
-    assert (out / "door.png").stat().st_size > 5000
+    assert (out / "door.png").is_file()
+    # One panel per (model, goal) of the run: V(s; g) of the first seed against true progress, a scatter per kind.
+    assert first_figure["suptitle"] == "door: VIP value against true progress on the held-out set"
+    panels = first_figure["axes"]
+    assert len(panels) == 2
+    for ax, goal in zip(panels, ("env", "demo_final")):
+        seed0 = {k: "nan" if v is None else f"{v:.2f}"  # (the JSON holds an undefined metric as null)
+                 for k, v in data["models"]["rand18"]["goals"][goal]["per_seed"][0].items() if k in SUMMARY_KEYS}
+        assert ax["title"] == (f"rand18\ngoal {goal}: rho {seed0['rho_progress']}, pairs {seed0['pair_accuracy']}, "
+                               f"AUC {seed0['auc_value_return']} (seed 1/2)")
+        assert ax["xlabel"] == "door hinge angle (rad)"
+        assert [c["label"] for c in ax["collections"]] == ["expert", "random", "partial_zero"]
+        for c, ep in zip(ax["collections"], episodes):
+            assert c["x"] == pytest.approx(np.asarray(ep.progress, float).tolist()) and len(c["y"]) == len(ep)
+    assert [ax["ylabel"] for ax in panels] == ["V(s; g)", ""]
+    assert panels[0]["legend"] == ["expert", "random", "partial_zero"]
+    (second,) = saved_figures["door.png"]["axes"][:1]  # the second run draws its own model only
+    assert second["title"].startswith("rand18b\ngoal env:") and len(saved_figures["door.png"]["axes"]) == 2
     table = (out / "README.md").read_text()
     assert "| door | rand18 | env | 2 |" in table and "| door | rand18b | demo_final | 1 |" in table
     # the table is replaced between its markers, not appended again

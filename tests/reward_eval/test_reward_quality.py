@@ -35,7 +35,7 @@ def test_spearman_matches_pearson_of_ranks_and_known_values():
         spearman_rho([1, 2], [1, 2, 3])
 
 
-def test_quality_of_a_reward_that_tracks_progress(tmp_path):
+def test_quality_of_a_reward_that_tracks_progress(tmp_path, saved_figures):
     goal = np.full((16, 16, 3), 255, np.uint8)
     successful = [Clip(_grey([0, 60, 120, 200, 250]), goal, np.array([0, 0, 0, 1, 1], bool))]
     random_policy = [Clip(_grey([10, 30, 20, 0]), goal)]
@@ -45,7 +45,17 @@ def test_quality_of_a_reward_that_tracks_progress(tmp_path):
     assert q.success_value_mean > q.random_value_mean
     table = format_table({"mean colour": q.row()}, "synthetic")
     assert "| mean colour | synthetic | 1.000" in table
-    path = plot_value_curves({"a": q.success_curves[0], "b": -q.success_curves[0]}, tmp_path / "v.png", successful[0].success)
-    assert path.stat().st_size > 1000
+    curve = q.success_curves[0]
+    path = plot_value_curves({"a": curve, "b": -curve}, tmp_path / "v.png", successful[0].success)
+    assert path.is_file()
+    panel_a, panel_b = saved_figures["v.png"]["axes"]  # one panel per model, V(s_t; g) against t
+    for ax, name, v, rho in ((panel_a, "a", curve, "1.00"), (panel_b, "b", -curve, "-1.00")):
+        (drawn,) = ax["lines"]
+        assert drawn["x"] == [0, 1, 2, 3, 4] and drawn["y"] == pytest.approx(v.tolist())
+        assert ax["title"] == f"{name}\nrho={rho}" and ax["xlabel"] == "t (agent step)"
+        (shade,) = ax["collections"]  # the success frames (t = 3, 4), over the curve's range
+        assert (shade["xmin"], shade["xmax"], shade["ymin"], shade["ymax"]) == pytest.approx((3, 4, v.min(), v.max()))
+    assert (panel_a["ylabel"], panel_b["ylabel"]) == ("V(s_t; g)", "")
+    assert saved_figures["v.png"]["suptitle"] == "V(s_t; g) along one held-out episode"
     with pytest.raises(ValueError, match="no success frame"):
         evaluate_reward_quality(VIPReward(MeanColourEncoder()), [Clip(_grey([0, 1]), goal, np.zeros(2, bool))], [])

@@ -1,11 +1,15 @@
 import json
 
+import numpy as np
+import pytest
+
 import lerobot_gcvrl  # noqa: F401  (MUJOCO_GL before mujoco)
+from lerobot_gcvrl.reward_eval.reward_quality import value_order_rho
 from lerobot_gcvrl.rewards.vip_model import load_vip_encoder
 from lerobot_gcvrl.scripts import eval_vip_reward, train_vip
 
 
-def test_train_then_eval_cli_on_env_made_door_episodes(tmp_path):
+def test_train_then_eval_cli_on_env_made_door_episodes(tmp_path, saved_figures):
     out = tmp_path / "vip"
     train_vip.main([
         "--synthetic-door", "2", "--random-episodes", "1", "--env-image-size", "32", "--episode-length", "12",
@@ -20,7 +24,17 @@ def test_train_then_eval_cli_on_env_made_door_episodes(tmp_path):
     ])
     report = json.loads((res / "reward_quality_t.json").read_text())
     assert set(report["models"]) == {"in-domain"} and "rho" in report["models"]["in-domain"]
-    assert (res / "value_curves_t.png").stat().st_size > 1000
+    assert (res / "value_curves_t.png").is_file()
+    # one panel per model: V(s_t; g) along the first successful episode, whose rho the report lists first
+    figure = saved_figures["value_curves_t.png"]
+    (ax,) = figure["axes"]
+    (curve,) = ax["lines"]
+    rho = report["models"]["in-domain"]["rho_per_episode"][0]
+    assert curve["x"] == list(range(len(curve["y"]))) and len(curve["y"]) >= 12
+    assert value_order_rho(np.array(curve["y"])) == pytest.approx(rho, abs=1e-6)
+    assert ax["title"] == f"in-domain\nrho={rho:.2f}"
+    assert (ax["xlabel"], ax["ylabel"]) == ("t (agent step)", "V(s_t; g)")
+    assert figure["suptitle"].startswith("V(s_t; g) along ")
     assert "| in-domain | t |" in (res / "reward_quality_t.md").read_text()
 
 

@@ -112,7 +112,7 @@ def _mean_rho(encoder, videos):
 
 
 @pytest.mark.parametrize("backbone", ["resnet", "conv"])
-def test_training_on_tiny_videos_lowers_loss_and_raises_rho(square_videos, tmp_path, backbone):
+def test_training_on_tiny_videos_lowers_loss_and_raises_rho(square_videos, tmp_path, backbone, saved_figures):
     train, held_out = square_videos[:6], square_videos[6:]
     steps = 60 if backbone == "resnet" else 150  # the small convnet takes more, ~15x cheaper, steps
     config = VIPTrainingConfig(
@@ -126,7 +126,15 @@ def test_training_on_tiny_videos_lowers_loss_and_raises_rho(square_videos, tmp_p
     print("rho", rho0, rho1, "loss", loss)
     assert rho1 > rho0 and rho1 > 0.8, (rho0, rho1)
     folder = save_training_run(result, config, tmp_path / "run")
-    assert (folder / "loss_curve.png").stat().st_size > 1000
+    assert (folder / "loss_curve.png").is_file()
+    loss_ax, terms_ax = saved_figures["loss_curve.png"]["axes"]  # the logged history, every term against its step
+    assert (loss_ax["title"], loss_ax["xlabel"], terms_ax["xlabel"]) == ("VIP training loss", "step", "step")
+    h = result.history
+    drawn = {ln["label"]: ln for ax in (loss_ax, terms_ax) for ln in ax["lines"]}
+    for label, key in [("total", "loss"), ("VIP (Eq. 3)", "vip_loss"), ("(1-γ)·E[-V(s0;g)]", "start_term"),
+                       ("log E exp(TD)", "td_term"), ("negatives", "negatives_term")]:
+        assert drawn[label]["x"] == h["step"] and drawn[label]["y"] == pytest.approx(h[key]), label
+    assert loss_ax["legend"] == ["total", "VIP (Eq. 3)"] and len(terms_ax["legend"]) == 3
     assert json.loads((folder / "history.json").read_text())["history"]["step"][-1] == steps
     loaded = load_vip_encoder(folder)
     assert loaded.config.extra["training"]["steps"] == steps and loaded.config.backbone == backbone

@@ -24,6 +24,7 @@ from lerobot_gcvrl.sweep.gather import Curve, auc, cell_stats, findings, load_re
 from lerobot_gcvrl.sweep.grid import (CONFIG_DIR, REPO_ROOT, Cell, cell_state, checkpoint_step, make_grid,
                                       task_datasets, train_command, write_marker)
 from lerobot_gcvrl.sweep.jobs import SlurmOptions, TrainJob, VIPJob, make_executor, submit_slurm
+from tests.figures import line as figure_line, probe_command, probe_env
 from tests.online.conftest import EPISODE_LENGTH, IMAGE_SIZE
 from tests.online.test_train_loop import TINY_POLICY
 
@@ -52,10 +53,17 @@ def _tiny_config_dir(tmp_path: Path, dataset: Path) -> Path:
     return tmp_path / "configs"
 
 
-def _sweep(args: list[str], **popen) -> subprocess.Popen:
+def _sweep(args: list[str], figures: Path | None = None, **popen) -> subprocess.Popen:
+    """The sweep CLI in a subprocess; with `figures`, what its figures draw is recorded there (tests/figures.py)."""
     env = {**os.environ, "OMP_NUM_THREADS": "1", "HF_HUB_OFFLINE": "1"}
-    return subprocess.Popen([sys.executable, "-m", "lerobot_gcvrl.scripts.sweep", *args], env=env,
-                            stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True, **popen)
+    cmd = [sys.executable, "-m", "lerobot_gcvrl.scripts.sweep", *args]
+    if figures is not None:
+        cmd, env = probe_command(figures, "lerobot_gcvrl.scripts.sweep", *args), probe_env(env)
+    return subprocess.Popen(cmd, env=env, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True, **popen)
+
+
+def _trailing(values: list[float], width: int) -> list[float]:
+    return [float(np.mean(values[max(0, i - width + 1) : i + 1])) for i in range(len(values))]
 
 
 def test_dry_run_prints_vip_jobs_first_and_starts_nothing(tmp_path, capsys):
@@ -152,7 +160,7 @@ def test_local_sweep_runs_the_grid_and_resumes_a_killed_job(tiny_door_dataset, t
 
     # 2. The whole grid: the victim resumes, the three others start fresh, two at a time.
     proc = _sweep(["run", *grid, "--seeds", "1", "2", "--nice", "0", "--max-parallel", "2",
-                   "--gather-to", str(tmp_path / "fig3")])
+                   "--gather-to", str(tmp_path / "fig3")], figures=tmp_path / "figures.json")
     out, _ = proc.communicate(timeout=900)
     assert proc.returncode == 0, out[-4000:]
     assert "resumable] " in out and out.count(" new] ") == 3
@@ -173,7 +181,29 @@ def test_local_sweep_runs_the_grid_and_resumes_a_killed_job(tiny_door_dataset, t
     # Gathered eval logs and the figure.
     gathered = sorted(p.relative_to(tmp_path / "fig3").as_posix() for p in (tmp_path / "fig3").rglob("seed_*.csv"))
     assert gathered == [f"door/{c}/seed_{s}.csv" for c in ("a_sparse", "b_bc") for s in (1, 2)]
-    assert (tmp_path / "fig3" / "fig3.png").stat().st_size > 5000
+    assert (tmp_path / "fig3" / "fig3.png").is_file()
+    # The figure as drawn after the last job: door's success (top) and dense return (below), each configuration the
+    # mean over its two finished seeds of the gathered evals, each seed a trailing mean over 3 evals; (b) starts at
+    # step 0 with its BC eval.
+    figure = json.loads((tmp_path / "figures.json").read_text())["fig3.png"]
+    assert "each seed a trailing mean over 3 evals" in " ".join(figure["suptitle"].split())  # (wrapped)
+    success_ax, dense_ax = figure["axes"]
+    assert success_ax["title"] == "door" and success_ax["xlim"] == [0, TINY_STEPS]
+    assert success_ax["legend"] == ["(a) sparse TD-MPC (n=2)", "(b) + BC pre-training (n=2)"]
+    for config, ax_line in (("a_sparse", figure_line(figure, 0, "(a)")), ("b_bc", figure_line(figure, 0, "(b)"))):
+        logs = [list(csv.DictReader(open(tmp_path / "fig3" / "door" / config / f"seed_{s}.csv"))) for s in (1, 2)]
+        steps = [int(r["step"]) for r in logs[0]]
+        assert steps == [int(r["step"]) for r in logs[1]] and steps[-1] == TINY_STEPS
+        per_seed = [_trailing([100 * float(r["success_rate"]) for r in log], 3) for log in logs]
+        if config == "b_bc":
+            bc = [100 * json.loads((tmp_path / "fig3" / "door" / config / f"seed_{s}.json").read_text())["bc_success"]
+                  for s in (1, 2)]
+            steps, per_seed = [0, *steps], [[b, *v] for b, v in zip(bc, per_seed)]
+        assert ax_line["x"] == steps and ax_line["ls"] == "-"
+        assert ax_line["y"] == pytest.approx(np.mean(per_seed, axis=0).tolist())
+        dense = [_trailing([float(r["avg_dense_return"]) for r in log], 3) for log in logs]
+        assert figure_line(figure, 1, config[0].join("()"))["y"] == pytest.approx(np.mean(dense, axis=0).tolist())
+    assert dense_ax["title"].startswith("door: dense return")
     assert "| door | (b) + BC pre-training | 2 (0) |" in (tmp_path / "fig3" / "README.md").read_text()
 
     # 3. Idempotent: nothing left to run, and status lists every cell as done.
@@ -217,7 +247,7 @@ def _curve(values, finished=True, every=1000):
     return Curve([every * (i + 1) for i in range(len(values))], list(values), finished)
 
 
-def test_statistics_of_the_figure_and_table(tmp_path):
+def test_statistics_of_the_figure_and_table(tmp_path, saved_figures):
     c1, c2, c3 = _curve([0, 10, 30, 40]), _curve([0, 20, 50, 60]), _curve([10, 20, 40, 50])
     m, h = mean_ci([40, 60, 50])
     assert m == pytest.approx(50) and h == pytest.approx(4.303 * 10 / np.sqrt(3))
@@ -252,7 +282,20 @@ def test_statistics_of_the_figure_and_table(tmp_path):
             w.writerows([(st, v / 100) for st, v in zip(curve.steps, curve.success)])
         (d / f"seed_{seed}.json").write_text(json.dumps({"status": "done" if cfg == "a_sparse" else "running"}))
     results = load_results(tmp_path)
-    assert plot_fig3(results, tmp_path / "fig3.png").stat().st_size > 5000
+    assert plot_fig3(results, tmp_path / "fig3.png").is_file()
+    figure = saved_figures["fig3.png"]
+    assert [ax["title"] for ax in figure["axes"]] == ["door", "hammer", "pen"]  # every Fig. 3 panel, one row
+    assert [ax["texts"] for ax in figure["axes"][1:]] == [["no runs yet"]] * 2
+    door = figure["axes"][0]
+    assert door["legend"] == ["(a) sparse TD-MPC (n=2)", "(d) + balanced sampling (n=1, unfinished)"]
+    a, d = figure_line(figure, 0, "(a)"), figure_line(figure, 0, "(d)")
+    assert a["x"] == d["x"] == [1000, 2000, 3000, 4000]
+    assert a["y"] == pytest.approx([0, 15, 40, 50]) and a["ls"] == "-"  # the mean of the two finished seeds
+    assert d["y"] == pytest.approx([10, 20, 40, 50]) and d["ls"] == "--"  # the one running seed, dashed
+    half = 12.706 * np.std([c1.success, c2.success], axis=0, ddof=1) / np.sqrt(2)  # Student-t, 1 dof
+    (ci,) = door["collections"]  # only (a) has two seeds to shade a CI from
+    assert (ci["ymin"], ci["ymax"]) == pytest.approx((min(np.array(a["y"]) - half), max(np.array(a["y"]) + half)))
+    assert door["ylabel"] == "eval success (%)" and door["xlabel"] == "agent steps"
     table = write_table(results, {"door": 4000}, tmp_path / "README.md").read_text()
     assert "| door | (a) sparse TD-MPC | 2 (0) | – | 50 ± " in table  # no BC eval: (a) starts from scratch
     assert "| door | (d) + balanced sampling | 0 (1) | – |" in table
@@ -306,7 +349,7 @@ def test_dense_return_and_bc_start_are_drawn_and_tabled_where_the_logs_have_them
     assert lines["(a) sparse TD-MPC"].get_xdata()[0] == 1000  # no BC phase: nothing at step 0
 
 
-def test_figure_smooths_each_seed_over_trailing_evals_and_keeps_the_bc_start(tmp_path, monkeypatch):
+def test_figure_smooths_each_seed_over_trailing_evals_and_keeps_the_bc_start(tmp_path, monkeypatch, saved_figures):
     """10-episode evals swing +-13 points by chance, so the figure draws each seed's trailing mean over 3 evals (what
     the table's 'at end' pools) before averaging seeds; the BC eval at step 0 stays as measured, and --smooth 1
     draws the raw evals."""
@@ -342,9 +385,14 @@ def test_figure_smooths_each_seed_over_trailing_evals_and_keeps_the_bc_start(tmp
     root = tmp_path / "sweep"
     assert sweep_main(["gather", "--root", str(root), "--out", str(out), "--tasks", "door"]) == 0
     assert drawn[-1]["smooth"] == 3 and "each seed a trailing mean over 3 evals" in drawn[-1]["title"]
-    assert (out / "fig3.png").stat().st_size > 5000
+    assert (out / "fig3.png").is_file()
+    (door,) = saved_figures["fig3.png"]["axes"]  # the folder's one task, its evals smoothed over 3 as above
+    assert door["title"] == "door" and door["legend"] == ["(b) + BC pre-training (n=2)"]
+    assert figure_line(saved_figures["fig3.png"], 0, "(b)")["y"] == pytest.approx([15, 0, 7.5, 10, 20])
+    assert "each seed a trailing mean over 3 evals" in " ".join(saved_figures["fig3.png"]["suptitle"].split())
     assert sweep_main(["gather", "--root", str(root), "--out", str(out), "--smooth", "1"]) == 0
     assert drawn[-1]["smooth"] == 1 and "raw evals" in drawn[-1]["title"]
+    assert figure_line(saved_figures["fig3.png"], 0, "(b)")["y"] == pytest.approx([15, 0, 15, 15, 30])
     with pytest.raises(SystemExit, match="--smooth must be at least 1"):
         sweep_main(["gather", "--root", str(root), "--out", str(out), "--smooth", "0"])
 
