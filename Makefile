@@ -74,12 +74,22 @@ outputs/vip/door/model.safetensors: | setup
 render: setup
 	$(PY) -m lerobot_gcvrl.scripts.render_episodes --output-dir outputs/render
 
+# pytest-xdist workers, each with one intra-op thread (OMP_NUM_THREADS above): 2 on a 2-core machine; loadgroup
+# hands tests out one by one, except that a module marked xdist_group stays on one worker (its module fixtures
+# are built once). `make test`: the fast suite, the slow-marked long CLI runs deselected (pyproject's addopts);
+# `make test-all`: every test.
+# PYTEST_ARGS: more pytest options, e.g. `make test PYTEST_ARGS=--durations=30`.
+PYTEST_WORKERS ?= 2
+PYTEST_ARGS ?=
+PYTEST = $(PY) -m pytest -q -n $(PYTEST_WORKERS) --dist loadgroup $(PYTEST_ARGS)
+# pytest's exit code 5 (no tests collected) fails the suite too.
+NO_TESTS_FAIL = rc=$$?; if [ $$rc -eq 5 ]; then echo "pytest collected no tests: failing the suite" >&2; exit 1; fi; exit $$rc
+
 test: setup
-	@$(PY) -m pytest -q; rc=$$?; \
-	if [ $$rc -eq 5 ]; then echo "pytest collected no tests: failing the suite" >&2; exit 1; fi; exit $$rc
+	@$(PYTEST); $(NO_TESTS_FAIL)
 
 test-all: setup
-	$(PY) -m pytest -q -m "slow or not slow"
+	@$(PYTEST) -m "slow or not slow"; $(NO_TESTS_FAIL)
 
 bench: setup
 	$(PY) benchmarks/bench_env.py

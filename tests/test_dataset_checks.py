@@ -14,10 +14,8 @@ import numpy as np
 import pytest
 
 from tests.online.conftest import EPISODE_LENGTH, IMAGE_SIZE
-from tests.test_errors import (  # noqa: F401  (door_data, finished_run: fixtures)
+from tests.test_errors import (
     BIN,
-    door_data,
-    finished_run,
     gcvrl_train,
     run,
     snapshot,

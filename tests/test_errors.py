@@ -21,7 +21,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from tests.online.conftest import EPISODE_LENGTH, IMAGE_SIZE, make_door_dataset
+from tests.online.conftest import EPISODE_LENGTH, IMAGE_SIZE
 from tests.online.test_train_loop import TINY_POLICY, cli_args
 
 REPO = Path(__file__).resolve().parents[1]
@@ -67,26 +67,11 @@ def csv_steps(path: Path) -> list[int]:
 
 
 @pytest.fixture(scope="module")
-def door_data(tmp_path_factory):
-    return make_door_dataset(tmp_path_factory.mktemp("data") / "tiny_door")
-
-
-@pytest.fixture(scope="module")
 def hammer_data(tmp_path_factory):
     """A copy of the shipped hammer demos (real 224 px LeRobotDataset)."""
     dst = tmp_path_factory.mktemp("data") / "gcvrl_adroit_hammer"
     shutil.copytree(REPO / "datasets" / "gcvrl_adroit_hammer", dst)
     return dst
-
-
-@pytest.fixture(scope="module")
-def finished_run(door_data, tmp_path_factory):
-    """A complete tiny run: checkpoints at 6 and 12 agent steps (last -> 12), an eval at 12, logs."""
-    out = tmp_path_factory.mktemp("runs") / "run"
-    res = gcvrl_train(train_args(door_data, out, agent_steps=2 * EPISODE_LENGTH, seed_steps=EPISODE_LENGTH,
-                                 save_freq=EPISODE_LENGTH, eval_freq=2 * EPISODE_LENGTH))
-    assert res.returncode == 0, res.stderr[-4000:]
-    return out
 
 
 @pytest.fixture
@@ -259,6 +244,7 @@ def test_5_damaged_buffer_without_an_earlier_checkpoint_names_the_file(run_copy)
     assert snapshot(run_copy) == before
 
 
+@pytest.mark.slow  # a long CLI run: `make test-all`
 def test_5_old_checkpoints_lose_their_buffer_and_say_so(run_copy):
     """online.keep_buffers (default 2): a third checkpoint deletes the oldest one's buffer (15 GB each at paper
     scale); that checkpoint still loads for evaluation, and resuming from it is one clear error, not a silent restart
@@ -282,6 +268,7 @@ def test_5_old_checkpoints_lose_their_buffer_and_say_so(run_copy):
 
 
 # ------------------------------------------------------------------------------------------------ 6. output dir
+@pytest.mark.slow  # a long CLI run: `make test-all`
 def test_6_a_failed_start_leaves_no_output_dir_and_an_empty_one_is_accepted(door_data, hammer_data, tmp_path):
     out = tmp_path / "run"
     bad = gcvrl_train(train_args(hammer_data, out, agent_steps=EPISODE_LENGTH))  # wrong dataset: fails early

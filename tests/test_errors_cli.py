@@ -18,12 +18,10 @@ import pytest
 
 from tests.online.conftest import EPISODE_LENGTH, IMAGE_SIZE
 from tests.online.test_train_loop import TINY_POLICY
-from tests.test_errors import (  # noqa: F401  (door_data, finished_run: fixtures)
+from tests.test_errors import (
     BIN,
     ENV,
     REPO,
-    door_data,
-    finished_run,
     gcvrl_train,
     resume_args,
     run,
@@ -58,6 +56,7 @@ def resume_in(out: Path) -> list[str]:
             not a.startswith("--output_dir")]
 
 
+@pytest.mark.slow  # a long CLI run: `make test-all`
 def test_8_a_non_utf8_run_folder_is_refused_and_a_renamed_one_resumes(door_data, finished_run, tmp_path):
     bad = Path(os.fsdecode(str(tmp_path).encode() + b"/run_\xff"))
     res = gcvrl_train(train_args(door_data, bad, agent_steps=EPISODE_LENGTH))
@@ -88,6 +87,7 @@ def test_10_every_console_script_runs_through_the_common_wrapper():
         assert callable(getattr(importlib.import_module(module), function))
 
 
+@pytest.mark.slow  # a long CLI run: `make test-all`
 def test_10_goal_image_errors_are_one_line(door_data, tmp_path):
     folder = tmp_path / "goals"
     folder.mkdir()
@@ -101,6 +101,7 @@ def test_10_goal_image_errors_are_one_line(door_data, tmp_path):
     assert not out.exists() and not (tmp_path / "eval").exists()
 
 
+@pytest.mark.slow  # a long CLI run: `make test-all`
 def test_10_vip_weights_errors_are_one_line(door_data, tmp_path):
     out = tmp_path / "run"
     args = train_args(door_data, out, agent_steps=EPISODE_LENGTH)
@@ -114,6 +115,7 @@ def test_10_vip_weights_errors_are_one_line(door_data, tmp_path):
     assert not (out / "checkpoints").exists()
 
 
+@pytest.mark.slow  # a long CLI run: `make test-all`
 def test_10_malformed_json_names_the_file(tmp_path):
     config = tmp_path / "d_balanced.json"
     config.write_text((REPO / "configs" / "door" / "d_balanced.json").read_text()[:300])

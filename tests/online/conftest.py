@@ -1,9 +1,9 @@
-"""Tiny real inputs for the online loop: a LeRobotDataset of real env episodes (with sim states) and VIP weights."""
+"""Tiny real inputs for the online loop: a LeRobotDataset of real env episodes (with sim states). The session
+fixtures tiny_door_dataset and tiny_vip are in tests/conftest.py."""
 
 from __future__ import annotations
 
 import numpy as np
-import pytest
 
 import lerobot_gcvrl  # noqa: F401
 
@@ -47,19 +47,3 @@ def make_door_dataset(root, n_episodes=2, image_size=IMAGE_SIZE, episode_length=
     ds.finalize()
     env.close()
     return root
-
-
-@pytest.fixture(scope="session")
-def tiny_door_dataset(tmp_path_factory):
-    return make_door_dataset(tmp_path_factory.mktemp("data") / "tiny_door")
-
-
-@pytest.fixture(scope="session")
-def tiny_vip(tmp_path_factory):
-    from lerobot_gcvrl.rewards.vip_model import VIPEncoder, VIPEncoderConfig, save_vip_encoder
-
-    import torch
-
-    torch.manual_seed(0)
-    enc = VIPEncoder(VIPEncoderConfig(size=18, hidden_dim=16, input_size=IMAGE_SIZE, resize_ratio=1.0))
-    return save_vip_encoder(enc, tmp_path_factory.mktemp("vip") / "tiny_vip")

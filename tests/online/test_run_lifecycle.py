@@ -51,6 +51,7 @@ def test_lock_refuses_a_live_owner_and_takes_over_a_stale_one(tmp_path):
         RunLock(out).acquire()
 
 
+@pytest.mark.slow  # a long CLI run: `make test-all`
 def test_second_run_refused_sigterm_checkpoints_and_resume_continues(tmp_path):
     out = tmp_path / "run"
     first = subprocess.Popen([sys.executable, "-m", "lerobot_gcvrl.scripts.train", *TINY, f"--output_dir={out}",
@@ -96,6 +97,7 @@ def test_resuming_a_copied_run_continues_the_copy(tmp_path):
     assert res.returncode == 1 and "a run resumes in its own folder" in res.stderr and "Traceback" not in res.stderr
 
 
+@pytest.mark.slow  # a long CLI run: `make test-all`
 def test_resume_without_a_checkpoint_names_the_run_folder_and_the_fix(tmp_path):
     out = tmp_path / "run"
     out.mkdir()

@@ -69,6 +69,7 @@ def _assert_same(got, want, where: str, rel: float = 1e-5, abs_: float = 1e-6) -
         assert got == want, where
 
 
+@pytest.mark.slow  # a long CLI run: `make test-all`
 def test_same_seed_gives_the_reference_logs(tiny_door_dataset, tiny_vip, tmp_path):
     out = tmp_path / "run"
     first = 3 * EPISODE_LENGTH

@@ -101,6 +101,7 @@ def test_end_to_end_run_through_the_cli(tiny_door_dataset, tiny_vip, tmp_path):
                                                                           for s in (6, 12, 18, 24)])
 
 
+@pytest.mark.slow  # a long CLI run: `make test-all`
 def test_checkpoint_loads_in_lerobot_eval(tiny_door_dataset, tiny_vip, tmp_path):
     """The checkpoint's pretrained_model/ is a LeRobot policy: lerobot-eval rolls it out in our env."""
     out = tmp_path / "run"
@@ -155,6 +156,7 @@ def test_reward_flags_change_what_is_stored(tiny_door_dataset, tiny_vip, tmp_pat
     np.testing.assert_allclose(r, expected, rtol=1e-6)
 
 
+@pytest.mark.slow  # a long CLI run: `make test-all`
 def test_resume_after_kill_continues_with_the_buffer(tiny_door_dataset, tiny_vip, tmp_path):
     out = tmp_path / "run"
     total = 30 * EPISODE_LENGTH

@@ -82,6 +82,7 @@ def test_state_buffer_windows_and_persistence(tmp_path):
     assert np.array_equal(back.states[:36], buf.states[:36]) and np.array_equal(back.rewards, buf.rewards)
 
 
+@pytest.mark.slow  # a long CLI run: `make test-all`
 def test_train_resume_save_load_and_lerobot_eval(tmp_path):
     out = tmp_path / "run"
     cfg_path = "configs/dmc/cartpole-swingup.json"

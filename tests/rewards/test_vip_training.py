@@ -111,7 +111,8 @@ def _mean_rho(encoder, videos):
     return float(np.mean([value_order_rho(reward.values(v, v[-1])) for v in videos]))
 
 
-@pytest.mark.parametrize("backbone", ["resnet", "conv"])
+# ResNet-18 for 60 steps is a long run (`make test-all`); the small convnet's 150 steps stay in `make test`.
+@pytest.mark.parametrize("backbone", [pytest.param("resnet", marks=pytest.mark.slow), "conv"])
 def test_training_on_tiny_videos_lowers_loss_and_raises_rho(square_videos, tmp_path, backbone, saved_figures):
     train, held_out = square_videos[:6], square_videos[6:]
     steps = 60 if backbone == "resnet" else 150  # the small convnet takes more, ~15x cheaper, steps

@@ -14,7 +14,7 @@ import pytest
 from tests.demos.conftest import FakeHub
 from tests.demos.test_push import _run as run_through_hub_shim
 from tests.demos.test_push import _tree_hash
-from tests.online.conftest import EPISODE_LENGTH, IMAGE_SIZE, tiny_door_dataset, tiny_vip  # noqa: F401 (fixtures)
+from tests.online.conftest import EPISODE_LENGTH, IMAGE_SIZE
 from tests.online.test_train_loop import cli_args, run_cli
 
 BIN = Path(sys.executable).parent
@@ -22,10 +22,13 @@ EPISODES, SEED = 3, 200_000
 SHIP = [sys.executable, "-m", "lerobot_gcvrl.scripts.ship_policy"]
 ENV = {**os.environ, "OMP_NUM_THREADS": "1", "HF_HUB_OFFLINE": "1"}
 TRAIN_CMD = "lerobot-gcvrl-train --config_path=configs/door/d_balanced_cpu.json --seed=1 --output_dir={out}"
+# One xdist worker takes this module (make test's --dist loadgroup), so its module fixtures (a tiny training run and
+# the folder shipped from it) are built once, not once per worker.
+pytestmark = pytest.mark.xdist_group("ship_policy")
 
 
 @pytest.fixture(scope="module")
-def tiny_checkpoint(tiny_door_dataset, tiny_vip, tmp_path_factory):  # noqa: F811
+def tiny_checkpoint(tiny_door_dataset, tiny_vip, tmp_path_factory):
     """A real (tiny) lerobot-gcvrl-train run in a sweep's layout, with the sweep's job log beside it."""
     sweep = tmp_path_factory.mktemp("sweep")
     out = sweep / "runs" / "door" / "d_balanced" / "seed_1"
@@ -151,6 +154,7 @@ def test_shipped_folder_runs_in_lerobot_eval(shipped, tmp_path):
     assert overall["avg_sum_reward"] == pytest.approx(-EPISODE_LENGTH)
 
 
+@pytest.mark.slow  # a long CLI run: `make test-all`
 def test_reship_with_force_gives_the_same_numbers(shipped, tiny_checkpoint):
     """Same seeds, torch seeded: shipping again reproduces the card's per-episode numbers; --force replaces."""
     first = json.loads((shipped / "eval_info.json").read_text())["episodes"]
@@ -290,6 +294,7 @@ def test_success_strip_from_a_video(tmp_path):
         assert img.size == (7 * 160, 160)  # 6 frames of the policy view + the goal image, 160 px high
 
 
+@pytest.mark.slow  # a long CLI run: `make test-all`
 def test_make_demo_report(shipped, tmp_path):
     """`make demo`'s first step on a shipped folder, and its one line when there is none."""
     report = [sys.executable, "-m", "lerobot_gcvrl.scripts.demo_report"]
@@ -310,6 +315,7 @@ def test_make_demo_report(shipped, tmp_path):
 REAL = Path(__file__).resolve().parents[2] / "policies" / "door_d_balanced"
 
 
+@pytest.mark.slow  # a long CLI run: `make test-all`
 @pytest.mark.skipif(not (REAL / "model.safetensors").exists(), reason="no door policy shipped yet")
 def test_the_shipped_door_policy_runs_in_both_eval_clis(tmp_path):
     """policies/door_d_balanced (a real training run): its card agrees with its eval, and it loads and acts in

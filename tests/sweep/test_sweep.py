@@ -132,6 +132,7 @@ def test_grid_rejects_unknown_names():
         make_grid(["relocate"], ["a_sparse"], [1])
 
 
+@pytest.mark.slow  # a long CLI run: `make test-all`
 def test_local_sweep_runs_the_grid_and_resumes_a_killed_job(tiny_door_dataset, tmp_path):
     """2 configurations x 2 seeds through submitit's LocalExecutor; one job is killed -9 (with its sweep) after
     its first checkpoint and the same command resumes it from that checkpoint; a third run has nothing to do."""
