@@ -14,8 +14,8 @@ import torch
 from tqdm import tqdm
 
 from lerobot_gcvrl.envs.rollout import Episode
-from lerobot_gcvrl.features import (ACTION_KEY, GOAL_KEY, IMAGE_KEY, REWARD_KEY, SIM_STATE_KEY, STATE_KEY,
-                                    SUCCESS_KEY)
+from lerobot_gcvrl.features import (ACTION_KEY, EPISODE_INDEX_KEY, GOAL_KEY, IMAGE_KEY, REWARD_KEY, SIM_STATE_KEY,
+                                    STATE_KEY, SUCCESS_KEY)
 
 
 def _resize(frames: torch.Tensor, size: int) -> np.ndarray:
@@ -37,7 +37,7 @@ def load_demo_episodes(dataset, env=None, max_episodes: int | None = None,
     oracle_dense_reward diagnostic); needs sim states.
     """
     hf = dataset.hf_dataset
-    ep_index = np.asarray(hf["episode_index"])
+    ep_index = np.asarray(hf[EPISODE_INDEX_KEY])
     stored = sorted(set(ep_index.tolist()))
     if episodes is None:
         episodes = stored[:max_episodes]

@@ -17,7 +17,7 @@ from lerobot.rl import RLAlgorithm, RLAlgorithmConfig
 from lerobot.rl.algorithms.configs import TrainingStats
 
 from lerobot_gcvrl.errors import NonFiniteLossError  # noqa: F401  (raised here, caught by CLIs)
-from lerobot_gcvrl.features import PER_WEIGHT_KEY
+from lerobot_gcvrl.features import INDEX_KEY, PER_WEIGHT_KEY
 
 
 @RLAlgorithmConfig.register_subclass("gcvrl_tdmpc")
@@ -54,7 +54,7 @@ class TDMPCAlgorithm(RLAlgorithm):
         batch = next(batch_iterator)
         is_demo = batch.pop("is_demo", None)
         weight = batch.pop(PER_WEIGHT_KEY, None)  # kept away from the preprocessor; the loss reads it
-        start_frames = batch.get("index")
+        start_frames = batch.get(INDEX_KEY)
         if self.preprocessor is not None:
             batch = self.preprocessor(batch)
         if weight is not None:  # the preprocessor moved everything else to the policy's device

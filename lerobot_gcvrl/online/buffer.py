@@ -20,7 +20,8 @@ from pathlib import Path
 import numpy as np
 import torch
 
-from lerobot_gcvrl.features import ACTION_KEY, GOAL_KEY, PER_WEIGHT_KEY, REWARD_KEY, STATE_KEY
+from lerobot_gcvrl.features import (ACTION_KEY, EPISODE_INDEX_KEY, GOAL_KEY, INDEX_KEY, PER_WEIGHT_KEY, REWARD_KEY,
+                                    STATE_KEY)
 from lerobot_gcvrl.policies.gcvrl_tdmpc.windows import WindowSpec
 
 
@@ -231,8 +232,8 @@ class SequenceBuffer:
         rew_idx, rew_pad = query(spec.reward or (0,))
         batch[REWARD_KEY] = torch.from_numpy(self.rewards[rew_idx])
         batch[f"{REWARD_KEY}_is_pad"] = rew_pad
-        batch["episode_index"] = torch.from_numpy(eps)
-        batch["index"] = torch.from_numpy(starts)
+        batch[EPISODE_INDEX_KEY] = torch.from_numpy(eps)
+        batch[INDEX_KEY] = torch.from_numpy(starts)
         return batch
 
     # ----------------------------------------------------------------------------------------- persistence

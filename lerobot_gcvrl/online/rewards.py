@@ -11,6 +11,9 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from lerobot_gcvrl.rewards.vip_model import load_vip_encoder
+from lerobot_gcvrl.rewards.vip_reward import VIPReward
+
 
 @dataclass
 class LabelledRewards:
@@ -28,9 +31,6 @@ class TransitionRewards:
         self._calibrate_vip = online_cfg.use_vip_reward and online_cfg.vip_scale is None
         self._calibrate_oracle = online_cfg.oracle_dense_reward and online_cfg.oracle_scale is None
         if online_cfg.use_vip_reward:
-            from lerobot_gcvrl.rewards.vip_model import load_vip_encoder
-            from lerobot_gcvrl.rewards.vip_reward import VIPReward
-
             encoder = load_vip_encoder(online_cfg.vip_path, device=device)
             self.vip = VIPReward(encoder, mode=online_cfg.vip_mode, scale=1.0,
                                  batch_size=online_cfg.vip_batch_size, layout="NHWC")

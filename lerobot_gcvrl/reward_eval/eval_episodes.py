@@ -16,8 +16,9 @@ import numpy as np
 from lerobot_gcvrl.demos.loading import load_demo_episodes
 from lerobot_gcvrl.envs.rollout import Keep, rollout
 from lerobot_gcvrl.envs.tasks import qpos_address
-from lerobot_gcvrl.features import GOAL_KEY, IMAGE_KEY, SIM_STATE_KEY, SUCCESS_KEY
+from lerobot_gcvrl.features import EPISODE_INDEX_KEY, GOAL_KEY, IMAGE_KEY, SIM_STATE_KEY, SUCCESS_KEY
 from lerobot_gcvrl.reward_eval.reward_quality import Clip
+from lerobot_gcvrl.rewards.vip_reward import episode_frames
 
 
 def _smoothstep(t: np.ndarray, t0: float, t1: float) -> np.ndarray:
@@ -27,7 +28,7 @@ def _smoothstep(t: np.ndarray, t0: float, t1: float) -> np.ndarray:
 
 def interpolated_door_episode(env, seed: int, length: int | None = None) -> Clip:
     """A successful door episode made by state interpolation (see module docstring); env: GoalImageAdroitEnv(door)."""
-    from lerobot_gcvrl.envs.camera import OffscreenCamera
+    from lerobot_gcvrl.envs.camera import OffscreenCamera  # lazy: an EGL/OSMesa context, only for this episode kind
 
     if env.task != "door":
         raise ValueError(f"interpolated_door_episode needs the door task, got {env.task!r}.")
@@ -93,8 +94,6 @@ def dataset_episodes(
     """Episodes of a LeRobotDataset as uint8 NHWC frames with their first goal frame and per-frame success.
     With `env` (a GoalImageAdroitEnv of the dataset's task), frames and goal are re-rendered from the stored sim
     states through env's camera at its image size instead of decoded from the videos (any camera of the scene)."""
-    from lerobot_gcvrl.rewards.vip_reward import episode_frames
-
     if env is not None:
         if SIM_STATE_KEY not in dataset.meta.features:
             raise ValueError(f"Dataset {dataset.repo_id} stores no {SIM_STATE_KEY!r}: its episodes cannot be "
@@ -106,7 +105,7 @@ def dataset_episodes(
                 for i, ep in zip(picked, loaded)]
 
     table = dataset.hf_dataset.with_format(None)
-    ep_col = np.asarray(table["episode_index"])
+    ep_col = np.asarray(table[EPISODE_INDEX_KEY])
     succ_col = np.asarray(table[success_key], dtype=bool).reshape(len(ep_col), -1)[:, 0] if success_key in table.column_names else None
     out = []
     for ep in range(dataset.meta.total_episodes) if episodes is None else episodes:
