@@ -31,5 +31,7 @@ FRAME_INDEX_KEY = "frame_index"
 # The env configs' feature names (EnvConfig.features; features_map turns them into the keys above). LeRobot's
 # preprocess_observation reads the env's observation dict by these names: {"pixels": {"image", "goal"}, "agent_pos"}.
 ENV_STATE_KEY = "agent_pos"
-ENV_IMAGE_KEY = "pixels/image"
-ENV_GOAL_KEY = "pixels/goal"
+ENV_PIXELS_KEY = "pixels"  # the dict of camera frames: {ENV_IMAGE: policy view, ENV_GOAL: goal image}
+ENV_IMAGE, ENV_GOAL = "image", "goal"
+ENV_IMAGE_KEY = f"{ENV_PIXELS_KEY}/{ENV_IMAGE}"  # "pixels/image"
+ENV_GOAL_KEY = f"{ENV_PIXELS_KEY}/{ENV_GOAL}"  # "pixels/goal"

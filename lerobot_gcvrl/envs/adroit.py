@@ -27,6 +27,7 @@ from PIL import Image, UnidentifiedImageError
 from lerobot_gcvrl.envs.camera import OffscreenCamera, load_model_with_cameras
 from lerobot_gcvrl.envs.tasks import SUCCESS_THRESHOLDS, TASKS, TaskSpec
 from lerobot_gcvrl.errors import GoalImageError  # a ValueError: the CLIs print its message alone
+from lerobot_gcvrl.features import ENV_GOAL, ENV_IMAGE, ENV_PIXELS_KEY, ENV_STATE_KEY
 
 CONTROL_DT = 0.01  # frame_skip 5 x timestep 0.002 s of every Adroit model
 _ACTION_TOL = 1e-5  # float32 round-off of policies that clamp to [-1, 1]
@@ -178,8 +179,8 @@ class GoalImageAdroitEnv(gym.Env):
         img = spaces.Box(0, 255, (image_size, image_size, 3), np.uint8)
         self.observation_space = spaces.Dict(
             {
-                "pixels": spaces.Dict({"image": img, "goal": img}),
-                "agent_pos": spaces.Box(-np.inf, np.inf, (self.spec_task.state_dim,), np.float32),
+                ENV_PIXELS_KEY: spaces.Dict({ENV_IMAGE: img, ENV_GOAL: img}),
+                ENV_STATE_KEY: spaces.Box(-np.inf, np.inf, (self.spec_task.state_dim,), np.float32),
             }
         )
         self._state_layout = self._make_state_layout()
@@ -359,7 +360,7 @@ class GoalImageAdroitEnv(gym.Env):
     def _observation(self) -> dict:
         self._frame = self._camera.render(self.data)
         # Fresh arrays each step: callers keep observations (gymnasium contract).
-        return {"pixels": {"image": self._frame, "goal": self._goal.copy()}, "agent_pos": self.proprioception()}
+        return {ENV_PIXELS_KEY: {ENV_IMAGE: self._frame, ENV_GOAL: self._goal.copy()}, ENV_STATE_KEY: self.proprioception()}
 
     def _validate_action(self, action) -> np.ndarray:
         a = np.asarray(action, dtype=np.float64)

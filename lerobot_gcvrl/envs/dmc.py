@@ -15,6 +15,8 @@ from __future__ import annotations
 import gymnasium as gym
 import numpy as np
 
+from lerobot_gcvrl.features import ENV_STATE_KEY
+
 GYM_ID = "lerobot_gcvrl/DMCState-v0"  # registered in envs/__init__.py; the task is a make() argument
 # TD-MPC's action repeat per domain (its cfgs/tasks/*.yaml); every other domain uses DEFAULT_ACTION_REPEAT.
 ACTION_REPEAT = {"cartpole": 8, "walker": 2, "finger": 2}
@@ -73,7 +75,7 @@ class DMCStateEnv(gym.Env):
         self._low, self._high = spec.minimum.astype(np.float64), spec.maximum.astype(np.float64)
         state_dim = sum(int(np.prod(v.shape)) for v in self._env.observation_spec().values())
         self.observation_space = gym.spaces.Dict(
-            {"agent_pos": gym.spaces.Box(-np.inf, np.inf, (state_dim,), np.float32)})
+            {ENV_STATE_KEY: gym.spaces.Box(-np.inf, np.inf, (state_dim,), np.float32)})
         self.action_space = gym.spaces.Box(-1.0, 1.0, spec.shape, np.float32)
         self.render_mode, self.render_size = render_mode, render_size or 224
         fps = round(1.0 / (self._env.control_timestep() * self.action_repeat))
@@ -82,11 +84,11 @@ class DMCStateEnv(gym.Env):
 
     @property
     def state_dim(self) -> int:
-        return self.observation_space["agent_pos"].shape[0]
+        return self.observation_space[ENV_STATE_KEY].shape[0]
 
     def _obs(self, time_step) -> dict:
         flat = np.concatenate([np.asarray(v, np.float64).ravel() for v in time_step.observation.values()])
-        return {"agent_pos": flat.astype(np.float32)}
+        return {ENV_STATE_KEY: flat.astype(np.float32)}
 
     def reset(self, *, seed: int | None = None, options: dict | None = None):
         super().reset(seed=seed)

@@ -16,6 +16,7 @@ from typing import Any, Callable
 
 import numpy as np
 
+from lerobot_gcvrl.features import ENV_GOAL, ENV_IMAGE, ENV_PIXELS_KEY, ENV_STATE_KEY
 from lerobot_gcvrl.video import side_by_side
 
 
@@ -108,8 +109,8 @@ class EpisodeRecorder:
     def __init__(self, env, obs: dict, seed: int | None, keep: Keep):
         self.env, self.base, self.seed, self.keep = env, env.unwrapped, seed, keep
         # State-only envs (DMControl) have no "pixels": no frames, no goal image.
-        self.has_pixels = "pixels" in obs
-        self.goal = obs["pixels"]["goal"] if self.has_pixels else None
+        self.has_pixels = ENV_PIXELS_KEY in obs
+        self.goal = obs[ENV_PIXELS_KEY][ENV_GOAL] if self.has_pixels else None
         self.frames, self.states, self.sim_states, self.video, self.extra = [], [], [], [], []
         self.actions, self.rewards, self.successes, self.dense, self.oracle = [], [], [], [], []
         self.progress = defaultdict(list)
@@ -120,9 +121,9 @@ class EpisodeRecorder:
     def _observe(self, obs: dict) -> None:
         keep = self.keep
         if keep.frames and self.has_pixels:
-            self.frames.append(obs["pixels"]["image"])
+            self.frames.append(obs[ENV_PIXELS_KEY][ENV_IMAGE])
         if keep.states:
-            self.states.append(obs["agent_pos"])
+            self.states.append(obs[ENV_STATE_KEY])
         if keep.sim_states:
             self.sim_states.append(self.base.get_sim_state())
         if keep.video:

@@ -13,6 +13,7 @@ import torch
 from lerobot.envs.utils import preprocess_observation
 
 from lerobot_gcvrl.envs.rollout import Episode, EpisodeRecorder, Keep
+from lerobot_gcvrl.features import ENV_PIXELS_KEY, ENV_STATE_KEY
 from lerobot_gcvrl.video import write_mp4
 
 # What online episodes and evals keep: frames and states for the buffer, the simulator's diagnostics for the logs.
@@ -21,9 +22,9 @@ ONLINE = Keep(frames=True, states=True, diagnostics=True)
 
 def observation_batch(obs: dict) -> dict:
     """One env observation as the batched float dict LeRobot policies take (lerobot's own conversion)."""
-    batched = {"agent_pos": obs["agent_pos"][None]}
-    if "pixels" in obs:
-        batched["pixels"] = {k: v[None] for k, v in obs["pixels"].items()}
+    batched = {ENV_STATE_KEY: obs[ENV_STATE_KEY][None]}
+    if ENV_PIXELS_KEY in obs:
+        batched[ENV_PIXELS_KEY] = {k: v[None] for k, v in obs[ENV_PIXELS_KEY].items()}
     return preprocess_observation(batched)
 
 
@@ -51,9 +52,10 @@ class PolicyActor:
 
     def act_batch(self, observations: list[dict]) -> np.ndarray:
         """(n, A) actions for n envs' observations in one policy call (MPPI plans for all of them at once)."""
-        stacked = {"agent_pos": np.stack([o["agent_pos"] for o in observations])}
-        if "pixels" in observations[0]:  # state-only envs (DMControl) have none
-            stacked["pixels"] = {k: np.stack([o["pixels"][k] for o in observations]) for k in observations[0]["pixels"]}
+        stacked = {ENV_STATE_KEY: np.stack([o[ENV_STATE_KEY] for o in observations])}
+        if ENV_PIXELS_KEY in observations[0]:  # state-only envs (DMControl) have none
+            stacked[ENV_PIXELS_KEY] = {k: np.stack([o[ENV_PIXELS_KEY][k] for o in observations])
+                                   for k in observations[0][ENV_PIXELS_KEY]}
         batch = self.pre(preprocess_observation(stacked))
         with torch.no_grad():
             action = self.policy.select_action(batch, **self.kwargs)

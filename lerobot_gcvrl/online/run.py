@@ -24,6 +24,7 @@ from lerobot.utils.random_utils import set_seed
 
 from lerobot_gcvrl.demos.loading import load_demo_episodes
 from lerobot_gcvrl.envs.rollout import Timer
+from lerobot_gcvrl.features import ENV_STATE_KEY
 from lerobot_gcvrl.online.algorithm import TDMPCAlgorithm, TDMPCAlgorithmConfig
 from lerobot_gcvrl.online.buffer import SequenceBuffer, to_chw
 from lerobot_gcvrl.online.checkpoint import load_online_state, resumable_checkpoint
@@ -223,7 +224,7 @@ def _apply_config_lr(optimizer: torch.optim.Optimizer, lr: float) -> None:
 def _empty_online_buffer(cfg: GCVRLTrainConfig, base_env, image_key: str | None, capacity: int) -> SequenceBuffer:
     image_shape = (3, cfg.env.image_size, cfg.env.image_size) if image_key else None
     return SequenceBuffer(capacity, [image_key] if image_key else [], image_shape,
-                          base_env.observation_space["agent_pos"].shape[0], base_env.action_space.shape[0])
+                          base_env.observation_space[ENV_STATE_KEY].shape[0], base_env.action_space.shape[0])
 
 
 def _make_mixer(cfg: GCVRLTrainConfig, online: SequenceBuffer, demo_buffer: SequenceBuffer | None, spec: WindowSpec,
