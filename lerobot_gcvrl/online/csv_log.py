@@ -1,4 +1,5 @@
-"""The run's CSV logs: train_log.csv (one row per collected episode) and eval_log.csv (one row per evaluation).
+"""The run's CSV logs: train_log.csv (one row per collected episode) and eval_log.csv (one row per evaluation), and
+the CSV reading/writing the plots and the sweep's gathering share (read_csv, write_csv).
 
 Rows are appended as the run goes; at resume the logs are first brought in line with the checkpoint (migrate_logs).
 """
@@ -8,11 +9,12 @@ from __future__ import annotations
 import csv
 import logging
 from pathlib import Path
+from typing import TYPE_CHECKING
 
-from lerobot_gcvrl.envs.rollout import Episode
-from lerobot_gcvrl.online.loop_state import LoopState
-from lerobot_gcvrl.online.plots import write_csv
-from lerobot_gcvrl.online.rewards import LabelledRewards
+if TYPE_CHECKING:  # annotations only: the sweep's gathering and the plots read CSVs without the env stack
+    from lerobot_gcvrl.envs.rollout import Episode
+    from lerobot_gcvrl.online.loop_state import LoopState
+    from lerobot_gcvrl.online.rewards import LabelledRewards
 
 log = logging.getLogger(__name__)
 TRAIN_LOG, EVAL_LOG = "train_log.csv", "eval_log.csv"
@@ -20,6 +22,23 @@ EVAL_FIELDS = ["step", "wall_s", "phase", "success_rate", "avg_return", "avg_den
 TRAIN_FIELDS = ["step", "episode", "wall_s", "phase", "return", "vip_return", "success", "demo_share", "updates",
                 *(f"loss_{k}" for k in ("total", "consistency", "reward", "value", "model", "pi", "q_mean", "bc")),
                 *(f"s_{k}" for k in ("env", "act", "vip", "update", "bc", "eval"))]
+
+
+def read_csv(path: Path) -> list[dict]:
+    with open(path) as f:
+        return list(csv.DictReader(f))
+
+
+def write_csv(path: Path, rows: list[dict], fields: list[str]) -> Path:
+    """Rows under `fields` (extra keys ignored), written to a temp file and renamed into place."""
+    path = Path(path)
+    tmp = path.with_name(f".{path.name}.tmp")
+    with open(tmp, "w", newline="") as f:
+        writer = csv.DictWriter(f, fieldnames=fields, extrasaction="ignore")
+        writer.writeheader()
+        writer.writerows(rows)
+    tmp.replace(path)
+    return path
 
 
 def train_row(state: LoopState, wall_s: float, seeding: bool, ep: Episode, labelled: LabelledRewards,

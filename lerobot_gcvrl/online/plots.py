@@ -1,30 +1,13 @@
 """Learning-curve figures (eval success vs agent steps and wall clock, one line per run; seed groups with 95 % CIs,
-lerobot_gcvrl/stats.py) and the CSV and figure helpers the sweep's gathering shares (read_csv, write_csv, pyplot,
-style_success_axis, save_figure)."""
+lerobot_gcvrl/stats.py) and the figure helpers the sweep's gathering shares (pyplot, style_success_axis,
+save_figure)."""
 
 from __future__ import annotations
 
-import csv
 from pathlib import Path
 
+from lerobot_gcvrl.online.csv_log import read_csv
 from lerobot_gcvrl.stats import mean_ci95
-
-
-def read_csv(path: Path) -> list[dict]:
-    with open(path) as f:
-        return list(csv.DictReader(f))
-
-
-def write_csv(path: Path, rows: list[dict], fields: list[str]) -> Path:
-    """Rows under `fields` (extra keys ignored), written to a temp file and renamed into place."""
-    path = Path(path)
-    tmp = path.with_name(f".{path.name}.tmp")
-    with open(tmp, "w", newline="") as f:
-        writer = csv.DictWriter(f, fieldnames=fields, extrasaction="ignore")
-        writer.writeheader()
-        writer.writerows(rows)
-    tmp.replace(path)
-    return path
 
 
 def pyplot():

@@ -21,7 +21,8 @@ from pathlib import Path
 
 import numpy as np
 
-from lerobot_gcvrl.online.plots import pyplot, save_figure, style_success_axis, write_csv
+from lerobot_gcvrl.online.csv_log import write_csv
+from lerobot_gcvrl.online.plots import pyplot, save_figure, style_success_axis
 from lerobot_gcvrl.stats import chi2_sf, half_width95, mean_ci
 from lerobot_gcvrl.sweep.floor import floor_on_eval_seeds, floor_overall
 from lerobot_gcvrl.sweep.grid import ALL_CONFIGS, CONFIGS, LABELS, TASKS, Cell, CellState
