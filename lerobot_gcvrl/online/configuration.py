@@ -30,6 +30,9 @@ class OnlineConfig:
     # --- Phase 1: BC pre-training on the demos -------------------------------------------------------------
     bc_pretrain: bool = True  # BC pre-training of pi on the demos first; (a) is the only configuration without it
     bc_steps: int | None = None  # BC gradient steps; None = 2 x demos x episode length (MoDem: door 1000)
+    # MoDem's separate BC optimizer: phase 2 starts from a fresh Adam state. false = one Adam for both phases, so
+    # BC's moments of the encoder and pi carry into phase 2 (beta2 0.999: they fade over ~1K updates).
+    separate_bc_optimizer: bool = False
     # Seeding: the first seed_steps agent steps act with the BC prior + N(0, seed_noise_std) (uniform random
     # actions without BC); then seed_steps updates at once. 0 = no seeding: the first episode already plans.
     seed_steps: int = 5_000

@@ -61,6 +61,8 @@ def bc_pretrain(run: Run) -> None:
     for _ in tqdm(range(bc_steps), desc="phase 1: BC pre-training"):
         run.last_losses = run.trainer.training_step().losses
     run.timer.add("bc", t0)
+    if oc.separate_bc_optimizer:
+        run.optimizer.state.clear()  # Adam re-initialises each parameter's moments and step at its next step
     policy.sync_target()
     policy.set_phase("tdmpc")
     run.state.bc_done = True

@@ -25,6 +25,22 @@ def test_bc_only_run_trains_evaluates_and_saves_the_bc_policy(tiny_door_dataset,
     model = out / "checkpoints" / "last" / "pretrained_model"
     policy = GCVRLTDMPCPolicy.from_pretrained(model)
     assert policy.config.type == "gcvrl_tdmpc"
+    assert _adam_steps(out) == {3.0}  # one Adam for both phases: phase 2 would go on from BC's moments
+
+
+def test_separate_bc_optimizer_starts_phase_2_from_a_fresh_adam_state(tiny_door_dataset, tiny_vip, tmp_path):
+    out = tmp_path / "bc_separate"
+    res = run_cli(cli_args(tiny_door_dataset, out, tiny_vip, agent_steps=0, bc_steps=3, separate_bc_optimizer=True))
+    assert res.returncode == 0, res.stderr[-4000:]
+    assert _adam_steps(out) == set()  # MoDem's separate BC optimizer: nothing of BC's Adam state is left
+
+
+def _adam_steps(out) -> set[float]:
+    """The step counts of the Adam state saved in the run's last checkpoint, over its parameters."""
+    from lerobot.optim.optimizers import load_optimizer_state_dict
+
+    state = load_optimizer_state_dict(out / "checkpoints" / "last" / "training_state")["state"]
+    return {float(s["step"]) for s in state.values()}
 
 
 def test_bc_only_needs_bc(tiny_door_dataset, tiny_vip, tmp_path):
