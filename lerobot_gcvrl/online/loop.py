@@ -117,7 +117,8 @@ def update(run: Run, n_updates: int) -> None:
     """n TD-MPC updates on batches mixing D_demo and D_online (demo share at the current agent step)."""
     t0 = time.perf_counter()
     run.mixer.set_step(run.state.step)
-    for _ in range(n_updates):
+    # The seed_steps updates at once can take an hour on a CPU: they get their own bar (the per-episode ones do not).
+    for _ in tqdm(range(n_updates), desc="updates after seeding", leave=False, disable=n_updates <= run.episode_length):
         run.last_losses = run.trainer.training_step().losses
     run.state.updates += n_updates
     run.timer.add("update", t0)
