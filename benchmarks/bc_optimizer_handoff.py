@@ -90,7 +90,8 @@ def flat(module) -> torch.Tensor:
 
 
 def run_arm(run, arm: str, start: dict, args, demo_batch: dict) -> tuple[list[dict], float]:
-    """`args.updates` phase-2 updates from `start` (weights, optimizer, RNG states) with BC's Adam state or a fresh one."""
+    """`args.updates` phase-2 updates from `start` (weights, optimizer, RNG states), with BC's Adam state or a
+    fresh one."""
     run.policy.load_state_dict(start["policy"])
     run.optimizer.load_state_dict(copy.deepcopy(start["optimizer"]))  # load_state_dict may keep its tensors
     if arm == "separate":

@@ -360,7 +360,8 @@ class GoalImageAdroitEnv(gym.Env):
     def _observation(self) -> dict:
         self._frame = self._camera.render(self.data)
         # Fresh arrays each step: callers keep observations (gymnasium contract).
-        return {ENV_PIXELS_KEY: {ENV_IMAGE: self._frame, ENV_GOAL: self._goal.copy()}, ENV_STATE_KEY: self.proprioception()}
+        return {ENV_PIXELS_KEY: {ENV_IMAGE: self._frame, ENV_GOAL: self._goal.copy()},
+                ENV_STATE_KEY: self.proprioception()}
 
     def _validate_action(self, action) -> np.ndarray:
         a = np.asarray(action, dtype=np.float64)

@@ -110,7 +110,12 @@ def updates_due(run: Run, episode_len: int) -> int:
         return 0
     seeded_now = not state.seeded and oc.seed_steps > 0
     state.seeded = True
-    return oc.seed_steps if seeded_now else int(round(episode_len * oc.utd))
+    return oc.seed_steps if seeded_now else episode_updates(oc, episode_len)
+
+
+def episode_updates(oc, episode_len: int) -> int:
+    """The updates after each episode of phase 2: episode_length x utd."""
+    return int(round(episode_len * oc.utd))
 
 
 def update(run: Run, n_updates: int) -> None:
@@ -118,7 +123,8 @@ def update(run: Run, n_updates: int) -> None:
     t0 = time.perf_counter()
     run.mixer.set_step(run.state.step)
     # The seed_steps updates at once can take an hour on a CPU: they get their own bar (the per-episode ones do not).
-    for _ in tqdm(range(n_updates), desc="updates after seeding", leave=False, disable=n_updates <= run.episode_length):
+    quiet = n_updates <= episode_updates(run.oc, run.episode_length)
+    for _ in tqdm(range(n_updates), desc="updates after seeding", leave=False, disable=quiet):
         run.last_losses = run.trainer.training_step().losses
     run.state.updates += n_updates
     run.timer.add("update", t0)
