@@ -37,3 +37,28 @@ def resolve_bf16(requested: bool, device_type: str) -> bool:
 def _warn_once(device_type: str) -> None:
     log.warning("policy.bf16_autocast=true, but this %s has no native bf16 (oneDNN needs AVX512-BF16/AMX or "
                 "AVX-NE-CONVERT): running fp32 instead (same method, numbers within bf16 tolerance).", device_type)
+
+
+# The matmul and conv ops that bf16 autocast runs in bf16 (their aten forms, as a dispatch mode sees them).
+_BF16_OPS = {"aten::mm", "aten::addmm", "aten::bmm", "aten::baddbmm", "aten::convolution", "aten::_convolution",
+             "aten::mkldnn_convolution", "mkldnn::_convolution_pointwise", "aten::linear", "aten::matmul"}
+
+
+def _round_bf16(x):
+    return x.to(torch.bfloat16).to(torch.float32) if isinstance(x, torch.Tensor) and x.dtype == torch.float32 else x
+
+
+class BF16Rounding(torch.utils._python_dispatch.TorchDispatchMode):
+    """bf16 autocast's rounding, in fp32, on a CPU without native bf16: every matmul / conv takes its fp32 operands
+    rounded to bf16 (round-to-nearest-even) and rounds its result to bf16, as autocast's bf16 kernels do (fp32
+    accumulation); elementwise ops stay fp32. Products of bf16 values are exact in fp32, so this equals a native bf16
+    kernel up to the order of its fp32 sums. For A/B measurements of what bf16 rounding costs (benchmarks/), not
+    for speed: it runs at fp32 speed plus one cast per operand."""
+
+    def __torch_dispatch__(self, func, types, args=(), kwargs=None):
+        kwargs = kwargs or {}
+        if func._schema.name not in _BF16_OPS:
+            return func(*args, **kwargs)
+        args = tuple(_round_bf16(a) for a in args)
+        kwargs = {k: _round_bf16(v) for k, v in kwargs.items()}
+        return _round_bf16(func(*args, **kwargs))

@@ -1,0 +1,156 @@
+"""Does bf16 rounding cost acting? One checkpoint, the same held-out episodes (env seed and torch seed) acted in fp32
+and with bf16 autocast's rounding, paired, enough episodes to tell 5 % from 10 %.
+
+On a CPU without native bf16 the bf16 arm is `BF16Rounding` (precision.py): every matmul / conv rounds its operands
+and its result to bf16 in fp32, which equals PyTorch's bf16 autocast kernels up to their fp32 summation order (the
+check at start prints how close on this CPU). With --native-bf16 on a CPU or GPU that has it, the bf16 arm is the
+policy's own `bf16_autocast` instead. Episodes run in chunks of --chunk (planned as one batch), both arms per chunk,
+torch seeded with the chunk's first seed; each chunk's rows are appended to --out's episodes.csv, so a killed run
+resumes at its next chunk. The table: successes per arm with Wilson 95 % CIs, the discordant pairs and McNemar's
+exact p, Fisher's exact p.
+
+    .venv/bin/python benchmarks/bf16_acting_ab.py --policy policies/door_d_balanced --episodes 440 \\
+        --out results/fidelity/bf16_acting
+"""
+
+import argparse
+import csv
+import json
+import sys
+from pathlib import Path
+
+import gymnasium as gym
+import torch
+import torch.nn.functional as F
+from scipy.stats import binomtest, fisher_exact
+
+import lerobot_gcvrl  # noqa: F401  (registers gcvrl_adroit and gcvrl_tdmpc)
+from lerobot_gcvrl.machine import machine_description
+from lerobot_gcvrl.online.rollout import PolicyActor, evaluate
+from lerobot_gcvrl.policies.gcvrl_tdmpc.precision import BF16Rounding
+from lerobot_gcvrl.shipping.evaluate import HELD_OUT_SEED
+from lerobot_gcvrl.shipping.source import env_config
+from lerobot_gcvrl.stats import wilson_interval
+
+ARMS = ("fp32", "bf16")
+FIELDS = ("arm", "seed", "success", "return", "first_success_step")
+
+
+def parse_args() -> argparse.Namespace:
+    p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    p.add_argument("--policy", default="policies/door_d_balanced", help="a pretrained_model folder")
+    p.add_argument("--episodes", type=int, default=440, help="per arm (440: 80 %% power for 5 %% vs 10 %%)")
+    p.add_argument("--seed", type=int, default=HELD_OUT_SEED, help="episode i uses seed + i")
+    p.add_argument("--chunk", type=int, default=10, help="episodes planned as one batch")
+    p.add_argument("--native-bf16", action="store_true", help="bf16 arm = the policy's bf16_autocast (native bf16)")
+    p.add_argument("--out", type=Path, required=True, help="folder for episodes.csv and summary.json")
+    p.add_argument("--report", action="store_true", help="only print the table of what --out holds")
+    return p.parse_args()
+
+
+def emulation_check() -> str:
+    """How close BF16Rounding is to PyTorch's own bf16 autocast on this CPU (a linear layer of the planner's shape)."""
+    g = torch.Generator().manual_seed(0)
+    x, w = torch.randn(3072, 512, generator=g), torch.randn(512, 512, generator=g) / 23
+    b = torch.randn(512, generator=g)
+    with torch.autocast("cpu", dtype=torch.bfloat16):
+        native = F.linear(x, w, b).float()
+    with BF16Rounding():
+        emulated = F.linear(x, w, b)
+    fp32 = F.linear(x, w, b)
+    return (f"BF16Rounding vs torch bf16 autocast on this CPU: {(emulated == native).float().mean():.4%} of outputs "
+            f"equal, max |diff| {(emulated - native).abs().max():.2g} "
+            f"(fp32 vs autocast: {(fp32 - native).abs().max():.2g})")
+
+
+def load(policy_dir: Path, native_bf16: bool, n_envs: int):
+    """The policy (eval mode), its processors and n_envs envs, as the shipped card's evaluation makes them."""
+    from lerobot.configs.policies import PreTrainedConfig
+    from lerobot.policies import make_policy, make_pre_post_processors
+
+    train_cfg = json.loads((policy_dir / "train_config.json").read_text())
+    cfg = PreTrainedConfig.from_pretrained(policy_dir)
+    cfg.pretrained_path = policy_dir
+    plain_env = env_config(train_cfg)
+    policy = make_policy(cfg, env_cfg=plain_env)
+    if native_bf16 and not policy.use_bf16:
+        sys.exit("--native-bf16: this device has no native bf16 (policy.use_bf16 resolves to False); drop the flag")
+    pre, post = make_pre_post_processors(cfg, pretrained_path=policy_dir)
+    envs = [gym.make(plain_env.gym_id, disable_env_checker=True, **plain_env.gym_kwargs) for _ in range(n_envs)]
+    return policy, PolicyActor(policy, pre, post), envs
+
+
+def run_chunk(policy, actor, envs, arm: str, seed: int, n: int, native_bf16: bool) -> list[dict]:
+    """n episodes from `seed` in one arm, torch seeded with `seed` (both arms see the same planner noise draws)."""
+    policy.config.bf16_autocast = arm == "bf16" and native_bf16
+    torch.manual_seed(seed)
+    emulate = arm == "bf16" and not native_bf16
+    with BF16Rounding() if emulate else torch.autocast("cpu", enabled=False):
+        result = evaluate(envs, actor, n, seed, desc=f"{arm} {seed}")
+    return [{"arm": arm, **{k: e[k] for k in FIELDS[1:]}} for e in result["episodes"]]
+
+
+def read_rows(path: Path) -> list[dict]:
+    if not path.exists():
+        return []
+    with path.open() as f:
+        return list(csv.DictReader(f))
+
+
+def append_rows(path: Path, rows: list[dict]) -> None:
+    new = not path.exists()
+    with path.open("a", newline="") as f:
+        w = csv.DictWriter(f, fieldnames=FIELDS)
+        if new:
+            w.writeheader()
+        w.writerows(rows)
+        f.flush()
+
+
+def report(rows: list[dict]) -> dict:
+    """Per-arm successes with Wilson CIs over the seeds both arms finished; McNemar's and Fisher's exact p."""
+    by_arm = {arm: {int(r["seed"]): r["success"] in ("True", "1", True) for r in rows if r["arm"] == arm}
+              for arm in ARMS}
+    seeds = sorted(set(by_arm["fp32"]) & set(by_arm["bf16"]))
+    n = len(seeds)
+    wins = {arm: sum(by_arm[arm][s] for s in seeds) for arm in ARMS}
+    only_fp32 = sum(by_arm["fp32"][s] and not by_arm["bf16"][s] for s in seeds)
+    only_bf16 = sum(by_arm["bf16"][s] and not by_arm["fp32"][s] for s in seeds)
+    mcnemar = binomtest(only_fp32, only_fp32 + only_bf16).pvalue if only_fp32 + only_bf16 else 1.0
+    fisher = fisher_exact([[wins["fp32"], n - wins["fp32"]], [wins["bf16"], n - wins["bf16"]]]).pvalue if n else 1.0
+    print(f"\n| arm | successes | rate | Wilson 95 % CI |\n|---|---|---|---|")
+    for arm in ARMS:
+        lo, hi = wilson_interval(wins[arm], n) if n else (0.0, 0.0)
+        print(f"| {arm} | {wins[arm]}/{n} | {wins[arm] / max(n, 1):.1%} | {lo:.1%}-{hi:.1%} |")
+    print(f"\nboth succeed {sum(by_arm['fp32'][s] and by_arm['bf16'][s] for s in seeds)}, only fp32 {only_fp32}, "
+          f"only bf16 {only_bf16}; McNemar exact p = {mcnemar:.3g}, Fisher exact p = {fisher:.3g}")
+    return {"n_paired": n, "successes": wins, "only_fp32": only_fp32, "only_bf16": only_bf16,
+            "mcnemar_p": mcnemar, "fisher_p": fisher}
+
+
+def main() -> None:
+    args = parse_args()
+    args.out.mkdir(parents=True, exist_ok=True)
+    csv_path = args.out / "episodes.csv"
+    if args.report:
+        report(read_rows(csv_path))
+        return
+    torch.set_num_threads(1)
+    if not args.native_bf16:
+        print(emulation_check())
+    policy, actor, envs = load(Path(args.policy), args.native_bf16, args.chunk)
+    done = {(r["arm"], int(r["seed"])) for r in read_rows(csv_path)}
+    for start in range(args.seed, args.seed + args.episodes, args.chunk):
+        n = min(args.chunk, args.seed + args.episodes - start)
+        for arm in ARMS:
+            if (arm, start) not in done:
+                append_rows(csv_path, run_chunk(policy, actor, envs[:n], arm, start, n, args.native_bf16))
+        print(f"seeds {start}-{start + n - 1} done", flush=True)
+    summary = report(read_rows(csv_path))
+    summary.update(policy=str(args.policy), seed=args.seed, bf16="native autocast" if args.native_bf16 else
+                   "BF16Rounding (emulated)", machine=machine_description())
+    (args.out / "summary.json").write_text(json.dumps(summary, indent=2) + "\n")
+
+
+if __name__ == "__main__":
+    main()
