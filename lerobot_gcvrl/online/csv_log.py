@@ -41,13 +41,19 @@ def write_csv(path: Path, rows: list[dict], fields: list[str]) -> Path:
     return path
 
 
-def train_row(state: LoopState, wall_s: float, seeding: bool, ep: Episode, labelled: LabelledRewards,
-              demo_share: float, losses: dict, seconds: dict) -> dict:
-    """The train_log row of the episode just collected (`seconds`: the time split so far)."""
-    return {"step": state.step, "episode": state.episodes, "wall_s": round(wall_s, 1),
-            "phase": "seed" if seeding else "tdmpc", "return": float(ep.sparse_rewards.sum()),
-            "vip_return": float(labelled.vip.sum()), "success": ep.success, "demo_share": demo_share,
-            "updates": state.updates, **{f"loss_{k}": v for k, v in losses.items()},
+def episode_fields(ep: Episode, labelled: LabelledRewards, seeding: bool) -> dict:
+    """What the train_log row takes from the episode itself (JSON-able: a checkpoint inside its update block keeps
+    it in LoopState.pending_episode)."""
+    return {"phase": "seed" if seeding else "tdmpc", "return": float(ep.sparse_rewards.sum()),
+            "vip_return": float(labelled.vip.sum()), "success": bool(ep.success)}
+
+
+def train_row(state: LoopState, wall_s: float, episode: dict, demo_share: float, losses: dict,
+              seconds: dict) -> dict:
+    """The train_log row of the episode just collected and its updates (`episode`: episode_fields; `seconds`: the
+    time split so far)."""
+    return {"step": state.step, "episode": state.episodes, "wall_s": round(wall_s, 1), **episode,
+            "demo_share": demo_share, "updates": state.updates, **{f"loss_{k}": v for k, v in losses.items()},
             **{f"s_{k}": round(v, 2) for k, v in seconds.items()}}
 
 

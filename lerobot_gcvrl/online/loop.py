@@ -3,7 +3,7 @@ algorithm; each phase is one function:
 
     Phase 1  bc_pretrain: BC of pi on D_demo (bc_steps), then evaluate the BC-only policy
     Seeding  collect_episode with seed_actor (the BC prior + small noise; random without BC), then
-             update(seed_steps) at once (updates_due)
+             update(seed_steps) at once (updates_due; a checkpoint inside the block resumes it)
     Phase 2  collect_episode with MPPI planning: step the env, fill in r = r_vip (+ r_sparse), add the episode to
              D_online; then update(episode_length x utd) on batches mixing D_demo and D_online (demo share on a
              schedule); evaluate every eval_freq, checkpoint every save_freq agent steps
@@ -34,7 +34,8 @@ from lerobot_gcvrl.machine import cpu_model
 from lerobot_gcvrl.online.buffer import to_chw
 from lerobot_gcvrl.online.checkpoint import save_online_checkpoint
 from lerobot_gcvrl.online.configuration import GCVRLTrainConfig
-from lerobot_gcvrl.online.csv_log import EVAL_FIELDS, EVAL_LOG, TRAIN_FIELDS, TRAIN_LOG, append_csv, eval_row, train_row
+from lerobot_gcvrl.online.csv_log import (EVAL_FIELDS, EVAL_LOG, TRAIN_FIELDS, TRAIN_LOG, append_csv, episode_fields,
+                                         eval_row, train_row)
 from lerobot_gcvrl.online.loop_state import next_milestone
 from lerobot_gcvrl.online.mixer import DemoSampler
 from lerobot_gcvrl.online.plots import plot_learning_curves
@@ -118,22 +119,36 @@ def episode_updates(oc, episode_len: int) -> int:
     return int(round(episode_len * oc.utd))
 
 
-def update(run: Run, n_updates: int) -> None:
-    """n TD-MPC updates on batches mixing D_demo and D_online (demo share at the current agent step)."""
+def update(run: Run, termination: TerminationRequest | None = None) -> None:
+    """The state.pending_updates TD-MPC updates due after an episode, on batches mixing D_demo and D_online (demo
+    share at the current agent step). The seed_steps updates at once can take an hour on a CPU, so inside a block
+    the wall-clock checkpoint (online.save_every_min) and SIGTERM act too: a kill loses minutes, not the block."""
+    state = run.state
     t0 = time.perf_counter()
-    run.mixer.set_step(run.state.step)
-    # The seed_steps updates at once can take an hour on a CPU: they get their own bar (the per-episode ones do not).
-    quiet = n_updates <= episode_updates(run.oc, run.episode_length)
-    for _ in tqdm(range(n_updates), desc="updates after seeding", leave=False, disable=quiet):
-        run.last_losses = run.trainer.training_step().losses
-    run.state.updates += n_updates
+    run.mixer.set_step(state.step)
+    # the long block gets its own bar (the per-episode ones do not)
+    quiet = state.pending_updates <= episode_updates(run.oc, run.episode_length)
+    with tqdm(total=state.pending_updates, desc="updates after seeding", leave=False, disable=quiet) as bar:
+        while state.pending_updates > 0:
+            run.last_losses = run.trainer.training_step().losses
+            state.pending_updates -= 1
+            state.updates += 1
+            bar.update()
+            stopping = termination is not None and termination.received
+            if state.pending_updates and (stopping or checkpoint_overdue(run)):
+                run.timer.add("update", t0)
+                checkpoint(run, interim=True)
+                t0 = time.perf_counter()
+                if stopping:
+                    stop_for_termination(run, saved=True)
     run.timer.add("update", t0)
 
 
-def log_episode(run: Run, ep: Episode, labelled: LabelledRewards, seeding: bool) -> None:
+def log_episode(run: Run) -> None:
+    """The train_log row of the episode whose updates just ended (state.pending_episode)."""
     state = run.state
     demo_share = run.mixer.schedule(state.step) if run.oc.uses_demos_online else 0.0
-    row = train_row(state, run.wall(), seeding, ep, labelled, demo_share, run.last_losses, run.timer.seconds)
+    row = train_row(state, run.wall(), state.pending_episode, demo_share, run.last_losses, run.timer.seconds)
     append_csv(run.out / TRAIN_LOG, row, TRAIN_FIELDS)
     if run.wandb_logger is not None:
         run.wandb_logger.log_dict({k: float(v) for k, v in row.items() if k != "phase"}, step=state.step)
@@ -237,23 +252,37 @@ def run_algorithm(run: Run, termination: TerminationRequest | None = None) -> di
     seeder = seed_actor(run)
     pbar = tqdm(total=oc.agent_steps, initial=state.step, desc="agent steps", dynamic_ncols=True)
     eval_success = None
+    if state.pending_episode is not None:  # resumed inside an episode's update block: end that episode first
+        eval_success = end_episode(run, termination, pbar, eval_success)
     while state.step < oc.agent_steps:  # Seeding, then Phase 2
         seeding = state.step < oc.seed_steps
         ep, labelled = collect_episode(run, seeder if seeding else run.actor)
         pbar.update(len(ep))
-        update(run, updates_due(run, len(ep)))
-        log_episode(run, ep, labelled, seeding)
-        last = state.step >= oc.agent_steps
-        if state.step >= state.next_eval or last:
-            eval_success = evaluate(run, f"step_{state.step:06d}")["success_rate"]
-            state.next_eval = next_milestone(state.step, state.next_eval, oc.eval_freq)
-        pbar.set_postfix(ep_success=int(ep.success), eval=None if eval_success is None else f"{eval_success:.0%}")
-        milestone = state.step >= state.next_save or last
-        saving = milestone or checkpoint_overdue(run)
-        if saving:
-            checkpoint(run, interim=not milestone)
-            state.next_save = next_milestone(state.step, state.next_save, oc.save_freq)
-        if termination is not None and termination.received and not last:
-            stop_for_termination(run, saved=saving)
+        state.pending_updates = updates_due(run, len(ep))
+        state.pending_episode = episode_fields(ep, labelled, seeding)
+        eval_success = end_episode(run, termination, pbar, eval_success)
     pbar.close()
     return finish(run, eval_success)
+
+
+def end_episode(run: Run, termination: TerminationRequest | None, pbar, eval_success: float | None) -> float | None:
+    """After an episode: its updates, its train_log row, the eval and checkpoint milestones, SIGTERM. Returns the
+    latest eval's success rate."""
+    oc, state = run.oc, run.state
+    update(run, termination)
+    log_episode(run)
+    ep_success = state.pending_episode["success"]
+    state.pending_episode = None
+    last = state.step >= oc.agent_steps
+    if state.step >= state.next_eval or last:
+        eval_success = evaluate(run, f"step_{state.step:06d}")["success_rate"]
+        state.next_eval = next_milestone(state.step, state.next_eval, oc.eval_freq)
+    pbar.set_postfix(ep_success=int(ep_success), eval=None if eval_success is None else f"{eval_success:.0%}")
+    milestone = state.step >= state.next_save or last
+    saving = milestone or checkpoint_overdue(run)
+    if saving:
+        checkpoint(run, interim=not milestone)
+        state.next_save = next_milestone(state.step, state.next_save, oc.save_freq)
+    if termination is not None and termination.received and not last:
+        stop_for_termination(run, saved=saving)
+    return eval_success

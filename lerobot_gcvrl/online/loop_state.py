@@ -24,6 +24,10 @@ class LoopState:
     # Prioritized replay: the demo buffer's priorities (it is rebuilt from the dataset at resume; the online
     # buffer's priorities are saved with it).
     demo_priorities: list | None = None
+    # A checkpoint written inside an episode's update block (the seed_steps updates at once last an hour on a CPU at
+    # TD-MPC's settings): the updates still owed, and that episode's train_log fields, written once they are done.
+    pending_updates: int = 0
+    pending_episode: dict | None = None
 
     @classmethod
     def start(cls, oc: OnlineConfig) -> "LoopState":
@@ -31,14 +35,16 @@ class LoopState:
 
     @classmethod
     def from_dict(cls, d: dict) -> "LoopState":
-        return cls(**{f.name: d[f.name] for f in fields(cls) if f.name in d or f.name not in _PER_STATE})
+        return cls(**{f.name: d[f.name] for f in fields(cls) if f.name in d or f.name not in _OPTIONAL})
 
     def to_dict(self) -> dict:
-        # Without prioritized replay the file keeps the keys it always had (older code resumes from it).
-        return {k: v for k, v in asdict(self).items() if k not in _PER_STATE or v is not None}
+        # Optional keys at their defaults are left out: the file keeps the keys it always had (older code resumes
+        # from it, and from_dict reads older files).
+        return {k: v for k, v in asdict(self).items() if k not in _OPTIONAL or v != _OPTIONAL[k]}
 
 
-_PER_STATE = {"demo_priorities"}  # only in checkpoints of prioritized-replay runs
+# Keys only in some checkpoints (prioritized-replay runs; a block interrupted by a checkpoint), with their defaults.
+_OPTIONAL = {"demo_priorities": None, "pending_updates": 0, "pending_episode": None}
 
 
 def next_milestone(step: int, next_at: int, every: int) -> int:

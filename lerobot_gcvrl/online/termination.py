@@ -1,4 +1,5 @@
-"""Stopping a training run cleanly on SIGTERM (online/loop.py acts on the request at the next episode end)."""
+"""Stopping a training run cleanly on SIGTERM (online/loop.py acts on the request at the next episode end, or after
+the current update inside an update block)."""
 
 from __future__ import annotations
 
@@ -8,7 +9,8 @@ import threading
 
 class TerminationRequest:
     """SIGTERM (what SLURM and the sweep send) while the loop runs: remembered, acted on at the next episode end
-    (a checkpoint, then exit 143 with the resume command), so no work since the last checkpoint is lost."""
+    or after the current update inside an update block (a checkpoint, then exit 143 with the resume command), so
+    no work since the last checkpoint is lost."""
 
     def __init__(self):
         self.received, self._previous = False, None
@@ -24,4 +26,4 @@ class TerminationRequest:
 
     def _on_signal(self, signum, frame) -> None:
         self.received = True
-        print("SIGTERM: stopping at the next episode end with a checkpoint", flush=True)
+        print("SIGTERM: stopping with a checkpoint at the next episode end (or update)", flush=True)

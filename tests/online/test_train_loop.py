@@ -337,3 +337,65 @@ def test_prioritized_replay_run_keeps_its_priorities_across_a_resume(tiny_door_d
     assert res.returncode == 0, res.stderr[-4000:]
     resumed = json.loads(state_file.read_text())
     assert resumed["step"] == 4 * EPISODE_LENGTH and resumed["demo_priorities"] != state["demo_priorities"]
+
+
+def _parsed_config(args, monkeypatch):
+    """The GCVRLTrainConfig lerobot-gcvrl-train would build from these flags (LeRobot's parser reads sys.argv)."""
+    from lerobot.configs import parser as lerobot_parser
+
+    from lerobot_gcvrl.online.configuration import GCVRLTrainConfig
+
+    monkeypatch.setattr(sys, "argv", ["lerobot-gcvrl-train", *args])
+
+    def parsed(cfg):
+        return cfg
+
+    parsed.__annotations__ = {"cfg": GCVRLTrainConfig}  # the parser reads the type (this module's are strings)
+    return lerobot_parser.wrap()(parsed)()
+
+
+def test_sigterm_inside_the_seeding_block_checkpoints_and_the_resume_finishes_it(tiny_door_dataset, tiny_vip,
+                                                                                tmp_path, monkeypatch):
+    """The seed_steps updates at once (an hour on a CPU at TD-MPC's settings) stop on SIGTERM after the current
+    update with a checkpoint that holds the updates still owed and that episode's log fields; the resumed run does
+    the rest of the block, logs the episode once, and ends with the logs of a run never stopped."""
+    from lerobot_gcvrl.online.loop import run_algorithm
+    from lerobot_gcvrl.online.run import check_inputs, make_run
+    from lerobot_gcvrl.online.termination import TerminationRequest
+
+    seed_steps, stop_after = 2 * EPISODE_LENGTH, 5
+    flags = dict(agent_steps=3 * EPISODE_LENGTH, seed_steps=seed_steps, eval_freq=10_000)
+    logs = {}
+    res = run_cli(cli_args(tiny_door_dataset, tmp_path / "whole", tiny_vip, **flags))
+    assert res.returncode == 0, res.stderr[-4000:]
+
+    cfg = _parsed_config(cli_args(tiny_door_dataset, tmp_path / "stopped", tiny_vip, **flags), monkeypatch)
+    run, termination = make_run(cfg, check_inputs(cfg)), TerminationRequest()
+    training_step, calls = run.trainer.training_step, []
+
+    def counted_step():  # SIGTERM arrives during the block's 5th update (BC's steps, at step 0, do not count)
+        calls.extend([1] if run.state.step >= seed_steps else [])
+        termination.received = termination.received or len(calls) == stop_after
+        return training_step()
+
+    run.trainer.training_step = counted_step
+    with pytest.raises(SystemExit) as stop:
+        run_algorithm(run, termination)
+    assert stop.value.code == 143
+    last = (tmp_path / "stopped" / "checkpoints" / "last").resolve()
+    state = json.loads((last / "training_state" / "online_state.json").read_text())
+    assert state["step"] == seed_steps and state["updates"] == stop_after
+    assert state["pending_updates"] == seed_steps - stop_after and state["pending_episode"]["phase"] == "seed"
+    rows = list(csv.DictReader(open(tmp_path / "stopped" / "train_log.csv")))
+    assert [int(r["step"]) for r in rows] == [EPISODE_LENGTH]  # the block's episode is logged once its updates end
+
+    res = run_cli([f"--config_path={last}/pretrained_model/train_config.json", "--resume=true"])
+    assert res.returncode == 0, res.stderr[-4000:]
+    for name in ("whole", "stopped"):
+        logs[name] = [{k: v for k, v in r.items() if k != "wall_s" and not k.startswith("s_")}
+                      for r in csv.DictReader(open(tmp_path / name / "train_log.csv"))]
+    assert [r["updates"] for r in logs["stopped"]] == ["0", str(seed_steps), str(seed_steps + EPISODE_LENGTH)]
+    assert logs["stopped"] == logs["whole"]
+    done = json.loads((tmp_path / "stopped" / "checkpoints" / "last" / "training_state" / "online_state.json")
+                      .read_text())
+    assert "pending_updates" not in done and "pending_episode" not in done  # the keys older checkpoints have
