@@ -354,6 +354,7 @@ def _parsed_config(args, monkeypatch):
     return lerobot_parser.wrap()(parsed)()
 
 
+@pytest.mark.slow  # two CLI runs and one in-process: `make test-all`
 def test_sigterm_inside_the_seeding_block_checkpoints_and_the_resume_finishes_it(tiny_door_dataset, tiny_vip,
                                                                                 tmp_path, monkeypatch):
     """The seed_steps updates at once (an hour on a CPU at TD-MPC's settings) stop on SIGTERM after the current
