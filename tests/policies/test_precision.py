@@ -37,7 +37,7 @@ def test_matmuls_and_convs_round_as_bf16_autocast_does():
     for fn, *args in cases:
         native, emulated, fp32 = _compare(fn, *args)
         assert emulated.dtype == torch.float32 and _bf16_exact(emulated)
-        assert (emulated == native).float().mean() > 0.99  # the rest one bf16 step apart: kernels sum in their own order
+        assert (emulated == native).float().mean() > 0.99  # the rest one bf16 step apart: kernels sum in own order
         ulp = native.abs().clamp_min(1e-3) * 2.0**-7
         assert ((emulated - native).abs() <= ulp).all()
         assert not torch.equal(fp32, native)  # the case is sensitive: fp32 differs from bf16
