@@ -14,7 +14,7 @@ exact p, Fisher's exact p.
 """
 
 import argparse
-import csv
+import contextlib
 import json
 import sys
 from pathlib import Path
@@ -26,6 +26,7 @@ from scipy.stats import binomtest, fisher_exact
 
 import lerobot_gcvrl  # noqa: F401  (registers gcvrl_adroit and gcvrl_tdmpc)
 from lerobot_gcvrl.machine import machine_description
+from lerobot_gcvrl.online.csv_log import append_csv, read_csv
 from lerobot_gcvrl.online.rollout import PolicyActor, evaluate
 from lerobot_gcvrl.policies.gcvrl_tdmpc.precision import BF16Rounding
 from lerobot_gcvrl.shipping.evaluate import HELD_OUT_SEED
@@ -85,26 +86,13 @@ def run_chunk(policy, actor, envs, arm: str, seed: int, n: int, native_bf16: boo
     policy.config.bf16_autocast = arm == "bf16" and native_bf16
     torch.manual_seed(seed)
     emulate = arm == "bf16" and not native_bf16
-    with BF16Rounding() if emulate else torch.autocast("cpu", enabled=False):
+    with BF16Rounding() if emulate else contextlib.nullcontext():
         result = evaluate(envs, actor, n, seed, desc=f"{arm} {seed}")
     return [{"arm": arm, **{k: e[k] for k in FIELDS[1:]}} for e in result["episodes"]]
 
 
 def read_rows(path: Path) -> list[dict]:
-    if not path.exists():
-        return []
-    with path.open() as f:
-        return list(csv.DictReader(f))
-
-
-def append_rows(path: Path, rows: list[dict]) -> None:
-    new = not path.exists()
-    with path.open("a", newline="") as f:
-        w = csv.DictWriter(f, fieldnames=FIELDS)
-        if new:
-            w.writeheader()
-        w.writerows(rows)
-        f.flush()
+    return read_csv(path) if path.exists() else []
 
 
 def report(rows: list[dict]) -> dict:
@@ -144,7 +132,8 @@ def main() -> None:
         n = min(args.chunk, args.seed + args.episodes - start)
         for arm in ARMS:
             if (arm, start) not in done:
-                append_rows(csv_path, run_chunk(policy, actor, envs[:n], arm, start, n, args.native_bf16))
+                for row in run_chunk(policy, actor, envs[:n], arm, start, n, args.native_bf16):
+                    append_csv(csv_path, row, list(FIELDS))
         print(f"seeds {start}-{start + n - 1} done", flush=True)
     summary = report(read_rows(csv_path))
     summary.update(policy=str(args.policy), seed=args.seed, bf16="native autocast" if args.native_bf16 else

@@ -1,8 +1,9 @@
 """lerobot-gcvrl-train with bf16 autocast's rounding (precision.BF16Rounding) over the whole run: the learning half of
 the bf16 A/B on a CPU without native bf16, where `policy.bf16_autocast` resolves to fp32. Same flags as
-lerobot-gcvrl-train; run_one.sh runs it with TRAIN=benchmarks/fidelity/train_bf16_rounding.py. Every matmul and conv
-of acting, updates (forward and backward) and evals rounds its operands and result to bf16; Adam's weights stay
-fp32, as under autocast. The run's summary.json says so ("precision")."""
+lerobot-gcvrl-train; run_one.sh runs it with TRAIN=benchmarks/fidelity/train_bf16_rounding.py. Every matmul and
+conv forward of acting, updates and evals, and every matmul of the backward pass, rounds its operands and result
+to bf16 (conv backward stays fp32; the DMC state models have no conv); Adam's weights stay fp32, as under autocast.
+The run's summary.json says so ("precision")."""
 
 import json
 import sys
@@ -22,7 +23,8 @@ def flag(argv: list[str], name: str) -> str | None:
 
 
 def run_dir(argv: list[str]) -> Path | None:
-    """--output_dir, or the run of a resumed checkpoint's <run>/checkpoints/<step>/pretrained_model/train_config.json."""
+    """--output_dir, or the run of a resumed checkpoint's
+    <run>/checkpoints/<step>/pretrained_model/train_config.json."""
     if out := flag(argv, "--output_dir"):
         return Path(out)
     config = flag(argv, "--config_path")
