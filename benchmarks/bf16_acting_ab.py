@@ -7,10 +7,13 @@ check at start prints how close on this CPU). With --native-bf16 on a CPU or GPU
 policy's own `bf16_autocast` instead. Episodes run in chunks of --chunk (planned as one batch), both arms per chunk,
 torch seeded with the chunk's first seed; each chunk's rows are appended to --out's episodes.csv, so a killed run
 resumes at its next chunk. The table: successes per arm with Wilson 95 % CIs, the discordant pairs and McNemar's
-exact p, Fisher's exact p.
+exact p, Fisher's exact p; and the return per arm with the paired difference's Student-t 95 % CI and Wilcoxon's
+signed-rank p (the measure for a DMControl checkpoint, `--env.type=dmc`, which has no success).
 
     .venv/bin/python benchmarks/bf16_acting_ab.py --policy policies/door_d_balanced --episodes 440 \\
         --out results/fidelity/bf16_acting
+    .venv/bin/python benchmarks/bf16_acting_ab.py --episodes 20 --out results/fidelity/bf16_acting_cartpole \\
+        --policy <cartpole run>/checkpoints/012500/pretrained_model
 """
 
 import argparse
@@ -22,7 +25,7 @@ from pathlib import Path
 import gymnasium as gym
 import torch
 import torch.nn.functional as F
-from scipy.stats import binomtest, fisher_exact
+from scipy.stats import binomtest, fisher_exact, wilcoxon
 
 import lerobot_gcvrl  # noqa: F401  (registers gcvrl_adroit and gcvrl_tdmpc)
 from lerobot_gcvrl.machine import machine_description
@@ -31,7 +34,7 @@ from lerobot_gcvrl.online.rollout import PolicyActor, evaluate
 from lerobot_gcvrl.policies.gcvrl_tdmpc.precision import BF16Rounding
 from lerobot_gcvrl.shipping.evaluate import HELD_OUT_SEED
 from lerobot_gcvrl.shipping.source import env_config
-from lerobot_gcvrl.stats import wilson_interval
+from lerobot_gcvrl.stats import mean_ci, wilson_interval
 
 ARMS = ("fp32", "bf16")
 FIELDS = ("arm", "seed", "success", "return", "first_success_step")
@@ -64,6 +67,16 @@ def emulation_check() -> str:
             f"(fp32 vs autocast: {(fp32 - native).abs().max():.2g})")
 
 
+def plain_env_config(train_cfg: dict):
+    """The checkpoint's env without videos: an Adroit task as the shipped cards evaluate it, or its DMControl task."""
+    env = train_cfg["env"]
+    if env.get("type") == "dmc":
+        from lerobot_gcvrl.envs.configs import DMCEnvConfig
+
+        return DMCEnvConfig(task=env["task"], action_repeat=env["action_repeat"], episode_length=env["episode_length"])
+    return env_config(train_cfg)
+
+
 def load(policy_dir: Path, native_bf16: bool, n_envs: int):
     """The policy (eval mode), its processors and n_envs envs, as the shipped card's evaluation makes them."""
     from lerobot.configs.policies import PreTrainedConfig
@@ -72,7 +85,7 @@ def load(policy_dir: Path, native_bf16: bool, n_envs: int):
     train_cfg = json.loads((policy_dir / "train_config.json").read_text())
     cfg = PreTrainedConfig.from_pretrained(policy_dir)
     cfg.pretrained_path = policy_dir
-    plain_env = env_config(train_cfg)
+    plain_env = plain_env_config(train_cfg)
     policy = make_policy(cfg, env_cfg=plain_env)
     if native_bf16 and not policy.use_bf16:
         sys.exit("--native-bf16: this device has no native bf16 (policy.use_bf16 resolves to False); drop the flag")
@@ -113,7 +126,25 @@ def report(rows: list[dict]) -> dict:
     print(f"\nboth succeed {sum(by_arm['fp32'][s] and by_arm['bf16'][s] for s in seeds)}, only fp32 {only_fp32}, "
           f"only bf16 {only_bf16}; McNemar exact p = {mcnemar:.3g}, Fisher exact p = {fisher:.3g}")
     return {"n_paired": n, "successes": wins, "only_fp32": only_fp32, "only_bf16": only_bf16,
-            "mcnemar_p": mcnemar, "fisher_p": fisher}
+            "mcnemar_p": mcnemar, "fisher_p": fisher, **report_returns(rows, seeds)}
+
+
+def report_returns(rows: list[dict], seeds: list[int]) -> dict:
+    """Mean return per arm and the paired difference bf16 - fp32 (Student-t 95 % CI, Wilcoxon signed-rank p)."""
+    ret = {arm: {int(r["seed"]): float(r["return"]) for r in rows if r["arm"] == arm} for arm in ARMS}
+    diff = [ret["bf16"][s] - ret["fp32"][s] for s in seeds]
+    means = {arm: mean_ci([ret[arm][s] for s in seeds]) if seeds else (float("nan"),) * 2 for arm in ARMS}
+    d_mean, d_half = mean_ci(diff) if diff else (float("nan"),) * 2
+    nonzero = [d for d in diff if d != 0]
+    p = float(wilcoxon(nonzero).pvalue) if len(nonzero) > 1 else 1.0
+    print("\n| arm | mean return (95 % CI) |\n|---|---|")
+    for arm in ARMS:
+        m, h = means[arm]
+        print(f"| {arm} | {m:.1f} ({m - h:.1f} to {m + h:.1f}) |")
+    print(f"\npaired bf16 - fp32: {d_mean:+.1f} (95 % CI {d_mean - d_half:+.1f} to {d_mean + d_half:+.1f}), "
+          f"Wilcoxon signed-rank p = {p:.3g}")
+    return {"mean_return": {arm: means[arm][0] for arm in ARMS}, "return_diff_bf16_minus_fp32": d_mean,
+            "return_diff_ci95": [d_mean - d_half, d_mean + d_half], "wilcoxon_p": p}
 
 
 def main() -> None:
