@@ -8,7 +8,9 @@ policy's own `bf16_autocast` instead. Episodes run in chunks of --chunk (planned
 torch seeded with the chunk's first seed; each chunk's rows are appended to --out's episodes.csv, so a killed run
 resumes at its next chunk. The table: successes per arm with Wilson 95 % CIs, the discordant pairs and McNemar's
 exact p, Fisher's exact p; and the return per arm with the paired difference's Student-t 95 % CI and Wilcoxon's
-signed-rank p (the measure for a DMControl checkpoint, `--env.type=dmc`, which has no success).
+signed-rank p (the measure for a DMControl checkpoint, `--env.type=dmc`, which has no success). --arms adds
+emulated arms that keep some modules fp32 (bf16_fp32_heads: Q and reward; bf16_heads_only: all but Q and reward),
+to find where the rounding costs; each is compared with fp32 on the same seeds.
 
     .venv/bin/python benchmarks/bf16_acting_ab.py --policy policies/door_d_balanced --episodes 440 \\
         --out results/fidelity/bf16_acting
@@ -36,7 +38,9 @@ from lerobot_gcvrl.shipping.evaluate import HELD_OUT_SEED
 from lerobot_gcvrl.shipping.source import env_config
 from lerobot_gcvrl.stats import mean_ci, wilson_interval
 
-ARMS = ("fp32", "bf16")
+# Each arm: None = fp32; else bf16 rounding with these WorldModel modules left fp32 (where does rounding cost?).
+ARM_FP32_MODULES = {"fp32": None, "bf16": (), "bf16_fp32_heads": ("q", "reward"),
+                    "bf16_heads_only": ("encoder", "dynamics", "pi_net")}
 FIELDS = ("arm", "seed", "success", "return", "first_success_step")
 
 
@@ -46,6 +50,8 @@ def parse_args() -> argparse.Namespace:
     p.add_argument("--episodes", type=int, default=440, help="per arm (440: 80 %% power for 5 %% vs 10 %%)")
     p.add_argument("--seed", type=int, default=HELD_OUT_SEED, help="episode i uses seed + i")
     p.add_argument("--chunk", type=int, default=10, help="episodes planned as one batch")
+    p.add_argument("--arms", nargs="+", default=["fp32", "bf16"], choices=list(ARM_FP32_MODULES),
+                   help="bf16_fp32_heads: Q and reward heads fp32; bf16_heads_only: only they are rounded")
     p.add_argument("--native-bf16", action="store_true", help="bf16 arm = the policy's bf16_autocast (native bf16)")
     p.add_argument("--out", type=Path, required=True, help="folder for episodes.csv and summary.json")
     p.add_argument("--report", action="store_true", help="only print the table of what --out holds")
@@ -95,11 +101,13 @@ def load(policy_dir: Path, native_bf16: bool, n_envs: int):
 
 
 def run_chunk(policy, actor, envs, arm: str, seed: int, n: int, native_bf16: bool) -> list[dict]:
-    """n episodes from `seed` in one arm, torch seeded with `seed` (both arms see the same planner noise draws)."""
+    """n episodes from `seed` in one arm, torch seeded with `seed` (every arm sees the same planner noise draws)."""
     policy.config.bf16_autocast = arm == "bf16" and native_bf16
     torch.manual_seed(seed)
-    emulate = arm == "bf16" and not native_bf16
-    with BF16Rounding() if emulate else contextlib.nullcontext():
+    fp32_names = ARM_FP32_MODULES[arm]
+    emulate = fp32_names is not None and not native_bf16
+    modules = [getattr(policy.model, name) for name in fp32_names or ()]
+    with BF16Rounding(fp32_modules=modules) if emulate else contextlib.nullcontext():
         result = evaluate(envs, actor, n, seed, desc=f"{arm} {seed}")
     return [{"arm": arm, **{k: e[k] for k in FIELDS[1:]}} for e in result["episodes"]]
 
@@ -109,46 +117,50 @@ def read_rows(path: Path) -> list[dict]:
 
 
 def report(rows: list[dict]) -> dict:
-    """Per-arm successes with Wilson CIs over the seeds both arms finished; McNemar's and Fisher's exact p."""
-    by_arm = {arm: {int(r["seed"]): r["success"] in ("True", "1", True) for r in rows if r["arm"] == arm}
-              for arm in ARMS}
-    seeds = sorted(set(by_arm["fp32"]) & set(by_arm["bf16"]))
+    """Per-arm successes (Wilson CIs) and mean return over the seeds every arm finished; each bf16 arm against fp32:
+    McNemar's and Fisher's exact p, the paired return difference (Student-t 95 % CI) and Wilcoxon's p."""
+    arms = [arm for arm in ARM_FP32_MODULES if any(r["arm"] == arm for r in rows)]
+    success = {arm: {int(r["seed"]): r["success"] in ("True", "1", True) for r in rows if r["arm"] == arm}
+               for arm in arms}
+    ret = {arm: {int(r["seed"]): float(r["return"]) for r in rows if r["arm"] == arm} for arm in arms}
+    seeds = sorted(set.intersection(*(set(success[arm]) for arm in arms))) if arms else []
     n = len(seeds)
-    wins = {arm: sum(by_arm[arm][s] for s in seeds) for arm in ARMS}
-    only_fp32 = sum(by_arm["fp32"][s] and not by_arm["bf16"][s] for s in seeds)
-    only_bf16 = sum(by_arm["bf16"][s] and not by_arm["fp32"][s] for s in seeds)
-    mcnemar = binomtest(only_fp32, only_fp32 + only_bf16).pvalue if only_fp32 + only_bf16 else 1.0
-    fisher = fisher_exact([[wins["fp32"], n - wins["fp32"]], [wins["bf16"], n - wins["bf16"]]]).pvalue if n else 1.0
-    print(f"\n| arm | successes | rate | Wilson 95 % CI |\n|---|---|---|---|")
-    for arm in ARMS:
+    wins = {arm: sum(success[arm][s] for s in seeds) for arm in arms}
+    means = {arm: mean_ci([ret[arm][s] for s in seeds]) if n else (float("nan"),) * 2 for arm in arms}
+    print("\n| arm | successes | rate | Wilson 95 % CI | mean return (95 % CI) |\n|---|---|---|---|---|")
+    for arm in arms:
         lo, hi = wilson_interval(wins[arm], n) if n else (0.0, 0.0)
-        print(f"| {arm} | {wins[arm]}/{n} | {wins[arm] / max(n, 1):.1%} | {lo:.1%}-{hi:.1%} |")
-    print(f"\nboth succeed {sum(by_arm['fp32'][s] and by_arm['bf16'][s] for s in seeds)}, only fp32 {only_fp32}, "
-          f"only bf16 {only_bf16}; McNemar exact p = {mcnemar:.3g}, Fisher exact p = {fisher:.3g}")
-    return {"n_paired": n, "successes": wins, "only_fp32": only_fp32, "only_bf16": only_bf16,
-            "mcnemar_p": mcnemar, "fisher_p": fisher, **report_returns(rows, seeds)}
+        m, h = means[arm]
+        print(f"| {arm} | {wins[arm]}/{n} | {wins[arm] / max(n, 1):.1%} | {lo:.1%}-{hi:.1%} | "
+              f"{m:.1f} ({m - h:.1f} to {m + h:.1f}) |")
+    vs = {arm: against_fp32(success, ret, arm, seeds) for arm in arms if arm != "fp32" and "fp32" in arms}
+    return {"n_paired": n, "successes": wins, "mean_return": {arm: means[arm][0] for arm in arms}, "vs_fp32": vs}
 
 
-def report_returns(rows: list[dict], seeds: list[int]) -> dict:
-    """Mean return per arm and the paired difference bf16 - fp32 (Student-t 95 % CI, Wilcoxon signed-rank p)."""
-    ret = {arm: {int(r["seed"]): float(r["return"]) for r in rows if r["arm"] == arm} for arm in ARMS}
-    diff = [ret["bf16"][s] - ret["fp32"][s] for s in seeds]
-    means = {arm: mean_ci([ret[arm][s] for s in seeds]) if seeds else (float("nan"),) * 2 for arm in ARMS}
+def against_fp32(success: dict, ret: dict, arm: str, seeds: list[int]) -> dict:
+    """One arm against fp32 on the same seeds: discordant successes, exact tests, paired return difference."""
+    n = len(seeds)
+    both = sum(success["fp32"][s] and success[arm][s] for s in seeds)
+    only_fp32 = sum(success["fp32"][s] and not success[arm][s] for s in seeds)
+    only_arm = sum(success[arm][s] and not success["fp32"][s] for s in seeds)
+    wins = {a: sum(success[a][s] for s in seeds) for a in ("fp32", arm)}
+    mcnemar = binomtest(only_fp32, only_fp32 + only_arm).pvalue if only_fp32 + only_arm else 1.0
+    fisher = fisher_exact([[wins["fp32"], n - wins["fp32"]], [wins[arm], n - wins[arm]]]).pvalue if n else 1.0
+    diff = [ret[arm][s] - ret["fp32"][s] for s in seeds]
     d_mean, d_half = mean_ci(diff) if diff else (float("nan"),) * 2
     nonzero = [d for d in diff if d != 0]
-    p = float(wilcoxon(nonzero).pvalue) if len(nonzero) > 1 else 1.0
-    print("\n| arm | mean return (95 % CI) |\n|---|---|")
-    for arm in ARMS:
-        m, h = means[arm]
-        print(f"| {arm} | {m:.1f} ({m - h:.1f} to {m + h:.1f}) |")
-    print(f"\npaired bf16 - fp32: {d_mean:+.1f} (95 % CI {d_mean - d_half:+.1f} to {d_mean + d_half:+.1f}), "
-          f"Wilcoxon signed-rank p = {p:.3g}")
-    return {"mean_return": {arm: means[arm][0] for arm in ARMS}, "return_diff_bf16_minus_fp32": d_mean,
-            "return_diff_ci95": [d_mean - d_half, d_mean + d_half], "wilcoxon_p": p}
+    wilcoxon_p = float(wilcoxon(nonzero).pvalue) if len(nonzero) > 1 else 1.0
+    print(f"\n{arm} vs fp32: both succeed {both}, only fp32 {only_fp32}, only {arm} {only_arm}; McNemar exact p = "
+          f"{mcnemar:.3g}, Fisher exact p = {fisher:.3g}; return {arm} - fp32 {d_mean:+.1f} (95 % CI "
+          f"{d_mean - d_half:+.1f} to {d_mean + d_half:+.1f}), Wilcoxon signed-rank p = {wilcoxon_p:.3g}")
+    return {"only_fp32": only_fp32, f"only_{arm}": only_arm, "mcnemar_p": mcnemar, "fisher_p": fisher,
+            "return_diff": d_mean, "return_diff_ci95": [d_mean - d_half, d_mean + d_half], "wilcoxon_p": wilcoxon_p}
 
 
 def main() -> None:
     args = parse_args()
+    if args.native_bf16 and set(args.arms) - {"fp32", "bf16"}:
+        sys.exit("--native-bf16 runs the arms fp32 and bf16 only (autocast has no per-module switch here)")
     args.out.mkdir(parents=True, exist_ok=True)
     csv_path = args.out / "episodes.csv"
     if args.report:
@@ -161,14 +173,15 @@ def main() -> None:
     done = {(r["arm"], int(r["seed"])) for r in read_rows(csv_path)}
     for start in range(args.seed, args.seed + args.episodes, args.chunk):
         n = min(args.chunk, args.seed + args.episodes - start)
-        for arm in ARMS:
+        for arm in args.arms:
             if (arm, start) not in done:
                 for row in run_chunk(policy, actor, envs[:n], arm, start, n, args.native_bf16):
                     append_csv(csv_path, row, list(FIELDS))
         print(f"seeds {start}-{start + n - 1} done", flush=True)
     summary = report(read_rows(csv_path))
-    summary.update(policy=str(args.policy), seed=args.seed, bf16="native autocast" if args.native_bf16 else
-                   "BF16Rounding (emulated)", machine=machine_description())
+    summary.update(policy=str(args.policy), seed=args.seed, fp32_modules={a: ARM_FP32_MODULES[a] for a in args.arms},
+                   bf16="native autocast" if args.native_bf16 else "BF16Rounding (emulated)",
+                   machine=machine_description())
     (args.out / "summary.json").write_text(json.dumps(summary, indent=2) + "\n")
 
 

@@ -74,3 +74,17 @@ def test_policy_values_come_out_bf16_rounded_and_actions_move():
             actions.append(policy.select_action(obs))
     assert actions[0].dtype == actions[1].dtype == torch.float32
     assert 0 < (actions[0] - actions[1]).abs().max() < 0.5  # the same plan, bf16-rounded
+
+
+def test_fp32_modules_stay_fp32_and_the_rest_is_rounded():
+    torch.manual_seed(0)
+    head, body = torch.nn.Linear(32, 8), torch.nn.Linear(16, 32)
+    x = torch.randn(5, 16)
+    with BF16Rounding(fp32_modules=[head]):
+        h = body(x)
+        y = head(h)
+        y_again = head(h)
+    assert _bf16_exact(h) and torch.equal(y, head(h)) and torch.equal(y, y_again) and not _bf16_exact(y)
+    assert not head._forward_pre_hooks and not head._forward_hooks  # removed on exit
+    with BF16Rounding():
+        assert _bf16_exact(head(h))

@@ -53,11 +53,35 @@ class BF16Rounding(torch.utils._python_dispatch.TorchDispatchMode):
     rounded to bf16 (round-to-nearest-even) and rounds its result to bf16, as autocast's bf16 kernels do (fp32
     accumulation); elementwise ops stay fp32. Products of bf16 values are exact in fp32, so this equals a native bf16
     kernel up to the order of its fp32 sums. For A/B measurements of what bf16 rounding costs (benchmarks/), not
-    for speed: it runs at fp32 speed plus one cast per operand."""
+    for speed: it runs at fp32 speed plus one cast per operand.
+
+    fp32_modules: modules whose forward calls stay fp32 inside the mode (e.g. the Q and reward heads, to measure
+    where rounding costs); their backward is still rounded, so for acting A/Bs, not training ones."""
+
+    def __init__(self, fp32_modules=()):
+        super().__init__()
+        self.fp32_modules, self._depth, self._hooks = tuple(fp32_modules), 0, []
+
+    def __enter__(self):
+        for m in self.fp32_modules:
+            self._hooks += [m.register_forward_pre_hook(self._pause), m.register_forward_hook(self._resume)]
+        return super().__enter__()
+
+    def __exit__(self, *exc):
+        for h in self._hooks:
+            h.remove()
+        self._hooks, self._depth = [], 0
+        return super().__exit__(*exc)
+
+    def _pause(self, *_):
+        self._depth += 1
+
+    def _resume(self, *_):
+        self._depth -= 1
 
     def __torch_dispatch__(self, func, types, args=(), kwargs=None):
         kwargs = kwargs or {}
-        if func._schema.name not in _BF16_OPS:
+        if func._schema.name not in _BF16_OPS or self._depth:
             return func(*args, **kwargs)
         args = tuple(_round_bf16(a) for a in args)
         kwargs = {k: _round_bf16(v) for k, v in kwargs.items()}
