@@ -56,6 +56,7 @@ def test_policy_values_come_out_bf16_rounded_and_actions_move():
     obs = {IMAGE_KEY: torch.rand(2, 3, IMG, IMG), GOAL_KEY: torch.rand(2, 3, IMG, IMG),
            "observation.state": torch.randn(2, STATE_DIM)}
     model = policy.model
+    model.fp32_value_out = False  # bf16 autocast as the Fig. 3 cells ran it: Q's last layer in bf16 too
     with torch.no_grad():
         for w in model.q.parameters():  # TD-MPC zero-inits the last layers: give Q something to round
             w.normal_(0, 0.3)
@@ -88,3 +89,45 @@ def test_fp32_modules_stay_fp32_and_the_rest_is_rounded():
     assert not head._forward_pre_hooks and not head._forward_hooks  # removed on exit
     with BF16Rounding():
         assert _bf16_exact(head(h))
+
+
+def _policy_with_values():
+    torch.manual_seed(0)
+    policy = GCVRLTDMPCPolicy(tiny_config()).eval()
+    with torch.no_grad():
+        for w in [*policy.model.q.parameters(), *policy.model.reward.parameters()]:  # zero-init last layers
+            w.normal_(0, 0.3)
+    z = torch.randn(6, policy.config.latent_dim)
+    a = torch.rand(6, policy.config.output_features["action"].shape[0]) * 2 - 1
+    return policy, z, a
+
+
+def test_fp32_value_out_is_the_default_and_keeps_q_and_reward_out_of_bf16():
+    policy, z, a = _policy_with_values()
+    model = policy.model
+    assert policy.config.fp32_value_out and model.fp32_value_out
+    with torch.no_grad():
+        fp32 = [model.Q(z, a), model.next(z, a)[1]]
+        for ctx in (BF16Rounding, lambda: torch.autocast("cpu", dtype=torch.bfloat16)):
+            with ctx():
+                out = [model.Q(z, a), model.next(z, a)[1]]
+            for got, ref in zip(out, fp32):
+                assert got.dtype == torch.float32 and not _bf16_exact(got)  # the output itself is not rounded
+                assert not torch.equal(got, ref) and torch.allclose(got, ref, rtol=0.05, atol=0.05)  # inputs were
+        model.fp32_value_out = False
+        with BF16Rounding():
+            assert _bf16_exact(model.Q(z, a)) and _bf16_exact(model.next(z, a)[1])
+
+
+def test_the_planner_view_follows_fp32_value_out():
+    from lerobot_gcvrl.policies.gcvrl_tdmpc.world_model import planner_view
+
+    policy, z, a = _policy_with_values()
+    model = policy.model
+    with torch.no_grad(), torch.autocast("cpu", dtype=torch.bfloat16):
+        for flag in (True, False):
+            model.fp32_value_out = flag
+            view = planner_view(model)
+            q, r = view.Q(z.bfloat16(), a.bfloat16()), view.next(z.bfloat16(), a.bfloat16())[1]
+            assert (q.dtype, r.dtype) == ((torch.float32,) * 2 if flag else (torch.bfloat16,) * 2)
+            assert torch.equal(q.float(), model.Q(z.bfloat16(), a.bfloat16()).float())

@@ -123,6 +123,10 @@ class GCVRLTDMPCConfig(PreTrainedConfig):
     # Run convs/matmuls in bfloat16 (fast on AMX CPUs / GPUs); losses stay fp32. Where the device has no native
     # bf16 (e.g. AVX2-only CPUs) the policy runs fp32 and says so once (precision.py).
     bf16_autocast: bool = False
+    # Under bf16_autocast, R's and Q's last layers in fp32: bf16 outputs round Q ~100 to 0.5-1 and cost the shipped
+    # cartpole policy 0.8 % of its return (6.7 of 864, every episode); fp32 heads recover it (results/fidelity,
+    # "Precision"). No effect in fp32.
+    fp32_value_out: bool = True
     # NHWC frame stacks and convs: oneDNN's fast conv layout on CPU (bf16 update ~2x faster than NCHW, fp32 ~1.2x,
     # benchmarks/bench_tdmpc.py); the stacks are built NHWC directly, so there is no conversion cost.
     channels_last: bool = True

@@ -8,6 +8,7 @@ runs fp32 on such a device: the same method, numbers within bf16 tolerance (test
 
 from __future__ import annotations
 
+import contextlib
 import functools
 import logging
 
@@ -37,6 +38,21 @@ def resolve_bf16(requested: bool, device_type: str) -> bool:
 def _warn_once(device_type: str) -> None:
     log.warning("policy.bf16_autocast=true, but this %s has no native bf16 (oneDNN needs AVX512-BF16/AMX or "
                 "AVX-NE-CONVERT): running fp32 instead (same method, numbers within bf16 tolerance).", device_type)
+
+
+_FULL_PRECISION_DEPTH = [0]  # full_precision() regions open now (BF16Rounding leaves them fp32 too)
+
+
+@contextlib.contextmanager
+def full_precision(device_type: str):
+    """fp32 inside bf16 autocast: autocast off here, and BF16Rounding (its emulation) pauses here too, so the
+    emulated A/B measures the same code. Inputs must be cast to fp32 by the caller (autocast leaves bf16 as is)."""
+    _FULL_PRECISION_DEPTH[0] += 1
+    try:
+        with torch.autocast(device_type, enabled=False):
+            yield
+    finally:
+        _FULL_PRECISION_DEPTH[0] -= 1
 
 
 # The matmul and conv ops that bf16 autocast runs in bf16 (their aten forms, as a dispatch mode sees them).
@@ -81,7 +97,7 @@ class BF16Rounding(torch.utils._python_dispatch.TorchDispatchMode):
 
     def __torch_dispatch__(self, func, types, args=(), kwargs=None):
         kwargs = kwargs or {}
-        if func._schema.name not in _BF16_OPS or self._depth:
+        if func._schema.name not in _BF16_OPS or self._depth or _FULL_PRECISION_DEPTH[0]:
             return func(*args, **kwargs)
         args = tuple(_round_bf16(a) for a in args)
         kwargs = {k: _round_bf16(v) for k, v in kwargs.items()}

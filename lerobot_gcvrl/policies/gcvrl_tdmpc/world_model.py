@@ -18,6 +18,7 @@ from torch import Tensor, nn
 from torch.optim.optimizer import register_optimizer_step_post_hook
 
 from lerobot_gcvrl.policies.gcvrl_tdmpc import pixel_kernel
+from lerobot_gcvrl.policies.gcvrl_tdmpc.precision import full_precision
 
 
 def _orthogonal_init(module: nn.Module) -> None:
@@ -41,6 +42,14 @@ def mlp(in_dim: int, hidden: int, out_dim: int, n_hidden: int = 2) -> nn.Sequent
         dim = hidden
     layers.append(nn.Linear(dim, out_dim))
     return nn.Sequential(*layers)
+
+
+def fp32_op(fn, *tensors: Tensor) -> Tensor:
+    """fn on fp32 copies of its inputs with autocast off: R's and Q's last layers (fp32_value_out). Under bf16
+    autocast their outputs would be bf16, rounding a Q of ~100 to 0.5, the size of the Q gaps between actions;
+    their inputs keep bf16's rounding, which costs nothing measurable (results/fidelity, "Precision")."""
+    with full_precision(tensors[0].device.type):
+        return fn(*(t.float() for t in tensors))
 
 
 def conv_out_size(size: int, kernel: int, stride: int) -> int:
@@ -122,9 +131,9 @@ _FUSED_CONV = getattr(torch.ops.mkldnn, "_convolution_pointwise", None) if torch
 class TwinQ(nn.Module):
     """Q1, Q2 fused into batched matmuls: Linear -> LayerNorm -> Tanh -> Linear -> ELU -> Linear, per head."""
 
-    def __init__(self, in_dim: int, hidden: int, n_heads: int = 2):
+    def __init__(self, in_dim: int, hidden: int, n_heads: int = 2, fp32_out: bool = False):
         super().__init__()
-        self.n_heads, self.hidden = n_heads, hidden
+        self.n_heads, self.hidden, self.fp32_out = n_heads, hidden, fp32_out
         self.w1 = nn.Parameter(torch.empty(in_dim, n_heads * hidden))  # both heads' first layers in one matmul
         self.b1 = nn.Parameter(torch.zeros(n_heads * hidden))
         self.ln_w = nn.Parameter(torch.ones(n_heads, hidden))
@@ -147,17 +156,18 @@ class TwinQ(nn.Module):
         params = [self.w1, self.b1, self.ln_w, self.ln_b, self.w2, self.b2, self.w3, self.b3]
         if detach_params:
             params = [p.detach() for p in params]
-        return self.head_forward(x, params, self.n_heads, self.hidden)
+        return self.head_forward(x, params, self.n_heads, self.hidden, fp32_out=self.fp32_out)
 
     @staticmethod
-    def head_forward(x: Tensor, params: list[Tensor], n_heads: int, hidden: int, act=F.elu) -> Tensor:
+    def head_forward(x: Tensor, params: list[Tensor], n_heads: int, hidden: int, act=F.elu,
+                     fp32_out: bool = False) -> Tensor:
         w1, b1, ln_w, ln_b, w2, b2, w3, b3 = params
         lead = x.shape[:-1]
         x = x.reshape(-1, x.shape[-1])
         h = torch.addmm(b1, x, w1).view(-1, n_heads, hidden)
         h = torch.tanh(F.layer_norm(h, (hidden,)) * ln_w + ln_b).transpose(0, 1)  # (heads, N, hidden)
         h = act(torch.baddbmm(b2, h, w2))
-        q = torch.baddbmm(b3, h, w3)  # (heads, N, 1)
+        q = fp32_op(torch.baddbmm, b3, h, w3) if fp32_out else torch.baddbmm(b3, h, w3)  # (heads, N, 1)
         return q.view(n_heads, *lead, 1)
 
 
@@ -172,10 +182,19 @@ class WorldModel(nn.Module):
         self.reward = mlp(cfg.latent_dim + action_dim, cfg.mlp_dim, 1)
         self.pi_net = mlp(cfg.latent_dim, cfg.mlp_dim, action_dim)
         self.apply(_orthogonal_init)
-        self.q = TwinQ(cfg.latent_dim + action_dim, cfg.mlp_dim)
+        self.q = TwinQ(cfg.latent_dim + action_dim, cfg.mlp_dim, fp32_out=bool(getattr(cfg, "fp32_value_out", False)))
         self.straight_through = bool(getattr(cfg, "pi_straight_through", False))
         nn.init.zeros_(self.reward[-1].weight)  # zero-init reward head, as TD-MPC
         nn.init.zeros_(self.reward[-1].bias)
+
+    @property
+    def fp32_value_out(self) -> bool:
+        """R's and Q's last layers in fp32 under autocast (config fp32_value_out; settable for A/Bs)."""
+        return self.q.fp32_out
+
+    @fp32_value_out.setter
+    def fp32_value_out(self, value: bool) -> None:
+        self.q.fp32_out = bool(value)
 
     def encode(self, image: Tensor, state: Tensor | None) -> Tensor:
         return self.encoder(image, state)
@@ -183,7 +202,13 @@ class WorldModel(nn.Module):
     def next(self, z: Tensor, a: Tensor) -> tuple[Tensor, Tensor]:
         """(d(z, a), R(z, a)) with R squeezed to (...,)."""
         x = torch.cat([z, a], dim=-1)
-        return self.dynamics(x), self.reward(x).squeeze(-1)
+        if not self.fp32_value_out:
+            return self.dynamics(x), self.reward(x).squeeze(-1)
+        *hidden, last = self.reward
+        h = x
+        for layer in hidden:
+            h = layer(h)
+        return self.dynamics(x), fp32_op(F.linear, h, last.weight, last.bias).squeeze(-1)
 
     def pi(self, z: Tensor, std: float = 0.0, clip: float = 0.3) -> Tensor:
         """tanh policy prior; std > 0 adds N(0, std) noise clipped to +-clip, then clamps to [-1, 1]."""
@@ -243,9 +268,12 @@ class PlannerView:
         cast = lambda t: t.detach().to(dtype)  # noqa: E731
         self._mlps = {name: [(cast(m.weight), cast(m.bias)) for m in getattr(model, name) if isinstance(m, nn.Linear)]
                       for name in ("dynamics", "reward", "pi_net")}
-        q = model.q
-        self._q = [cast(q.w1), cast(q.b1), q.ln_w.detach(), q.ln_b.detach(), cast(q.w2), cast(q.b2), cast(q.w3),
-                   cast(q.b3)]
+        q, self._fp32_out = model.q, model.fp32_value_out
+        out = (lambda t: t.detach()) if self._fp32_out else cast  # R's and Q's last layers: fp32 (fp32_op)
+        if self._fp32_out:
+            self._mlps["reward"][-1] = tuple(out(t) for t in (model.reward[-1].weight, model.reward[-1].bias))
+        self._q = [cast(q.w1), cast(q.b1), q.ln_w.detach(), q.ln_b.detach(), cast(q.w2), cast(q.b2), out(q.w3),
+                   out(q.b3)]
         self._q_shape = (q.n_heads, q.hidden)
         self._act = elu_bf16 if dtype == torch.bfloat16 and q.w1.device.type == "cpu" else F.elu
 
@@ -254,7 +282,7 @@ class PlannerView:
         for w, b in layers[:-1]:
             x = self._act(F.linear(x, w, b))
         w, b = layers[-1]
-        return F.linear(x, w, b)
+        return fp32_op(F.linear, x, w, b) if name == "reward" and self._fp32_out else F.linear(x, w, b)
 
     def next(self, z: Tensor, a: Tensor) -> tuple[Tensor, Tensor]:
         x = torch.cat([z, a], dim=-1)
@@ -265,7 +293,8 @@ class PlannerView:
 
     def Q(self, z: Tensor, a: Tensor) -> Tensor:  # noqa: N802
         n_heads, hidden = self._q_shape
-        return TwinQ.head_forward(torch.cat([z, a], dim=-1), self._q, n_heads, hidden, self._act).squeeze(-1)
+        return TwinQ.head_forward(torch.cat([z, a], dim=-1), self._q, n_heads, hidden, self._act,
+                                  fp32_out=self._fp32_out).squeeze(-1)
 
 
 _PLANNER_VIEWS: weakref.WeakKeyDictionary = weakref.WeakKeyDictionary()  # WorldModel -> (key, PlannerView)
@@ -288,7 +317,7 @@ def planner_view(model: WorldModel) -> WorldModel | PlannerView:
         return model
     dtype = torch.get_autocast_dtype(device)
     params = [p for name in ("dynamics", "reward", "pi_net", "q") for p in getattr(model, name).parameters()]
-    key = (dtype, _OPTIMIZER_STEPS[0], tuple((p._version, p.data_ptr(), p.dtype, p.device) for p in params))
+    key = (dtype, model.fp32_value_out, _OPTIMIZER_STEPS[0], tuple((p._version, p.data_ptr(), p.dtype, p.device) for p in params))
     cached = _PLANNER_VIEWS.get(model)
     if cached is None or cached[0] != key:
         cached = _PLANNER_VIEWS[model] = (key, PlannerView(model, dtype))
