@@ -9,8 +9,9 @@ torch seeded with the chunk's first seed; each chunk's rows are appended to --ou
 resumes at its next chunk. The table: successes per arm with Wilson 95 % CIs, the discordant pairs and McNemar's
 exact p, Fisher's exact p; and the return per arm with the paired difference's Student-t 95 % CI and Wilcoxon's
 signed-rank p (the measure for a DMControl checkpoint, `--env.type=dmc`, which has no success). --arms adds
-emulated arms that keep some modules fp32 (bf16_fp32_heads: Q and reward; bf16_heads_only: all but Q and reward),
-to find where the rounding costs; each is compared with fp32 on the same seeds.
+arms: bf16_fp32_value_out (R's and Q's last layers fp32, the policy's default since 2026-12-24) and, emulated only,
+bf16_fp32_heads (R and Q fp32) and bf16_heads_only (all but R and Q fp32), to find where the rounding costs; each is
+compared with fp32 on the same seeds.
 
     .venv/bin/python benchmarks/bf16_acting_ab.py --policy policies/door_d_balanced --episodes 440 \\
         --out results/fidelity/bf16_acting
@@ -38,9 +39,10 @@ from lerobot_gcvrl.shipping.evaluate import HELD_OUT_SEED
 from lerobot_gcvrl.shipping.source import env_config
 from lerobot_gcvrl.stats import mean_ci, wilson_interval
 
-# Each arm: None = fp32; else bf16 rounding with these WorldModel modules left fp32 (where does rounding cost?).
-ARM_FP32_MODULES = {"fp32": None, "bf16": (), "bf16_fp32_heads": ("q", "reward"),
-                    "bf16_heads_only": ("encoder", "dynamics", "pi_net")}
+# Each arm: (WorldModel modules left fp32, fp32_value_out); None = all fp32. "bf16" is bf16 autocast as the Fig. 3
+# cells ran it; "bf16_fp32_value_out" the shipped default (R's and Q's last layers fp32); the other two locate the cost.
+ARMS = {"fp32": None, "bf16": ((), False), "bf16_fp32_value_out": ((), True),
+        "bf16_fp32_heads": (("q", "reward"), False), "bf16_heads_only": (("encoder", "dynamics", "pi_net"), False)}
 FIELDS = ("arm", "seed", "success", "return", "first_success_step")
 
 
@@ -50,8 +52,9 @@ def parse_args() -> argparse.Namespace:
     p.add_argument("--episodes", type=int, default=440, help="per arm (440: 80 %% power for 5 %% vs 10 %%)")
     p.add_argument("--seed", type=int, default=HELD_OUT_SEED, help="episode i uses seed + i")
     p.add_argument("--chunk", type=int, default=10, help="episodes planned as one batch")
-    p.add_argument("--arms", nargs="+", default=["fp32", "bf16"], choices=list(ARM_FP32_MODULES),
-                   help="bf16_fp32_heads: Q and reward heads fp32; bf16_heads_only: only they are rounded")
+    p.add_argument("--arms", nargs="+", default=["fp32", "bf16"], choices=list(ARMS),
+                   help="bf16_fp32_value_out: R's and Q's last layers fp32 (the default); bf16_fp32_heads: R and Q "
+                        "fp32; bf16_heads_only: only R and Q rounded")
     p.add_argument("--native-bf16", action="store_true", help="bf16 arm = the policy's bf16_autocast (native bf16)")
     p.add_argument("--out", type=Path, required=True, help="folder for episodes.csv and summary.json")
     p.add_argument("--report", action="store_true", help="only print the table of what --out holds")
@@ -102,11 +105,12 @@ def load(policy_dir: Path, native_bf16: bool, n_envs: int):
 
 def run_chunk(policy, actor, envs, arm: str, seed: int, n: int, native_bf16: bool) -> list[dict]:
     """n episodes from `seed` in one arm, torch seeded with `seed` (every arm sees the same planner noise draws)."""
-    policy.config.bf16_autocast = arm == "bf16" and native_bf16
+    policy.config.bf16_autocast = arm != "fp32" and native_bf16
     torch.manual_seed(seed)
-    fp32_names = ARM_FP32_MODULES[arm]
-    emulate = fp32_names is not None and not native_bf16
-    modules = [getattr(policy.model, name) for name in fp32_names or ()]
+    fp32_names, fp32_value_out = ARMS[arm] or ((), True)
+    policy.model.fp32_value_out = fp32_value_out
+    emulate = ARMS[arm] is not None and not native_bf16
+    modules = [getattr(policy.model, name) for name in fp32_names]
     with BF16Rounding(fp32_modules=modules) if emulate else contextlib.nullcontext():
         result = evaluate(envs, actor, n, seed, desc=f"{arm} {seed}")
     return [{"arm": arm, **{k: e[k] for k in FIELDS[1:]}} for e in result["episodes"]]
@@ -119,7 +123,7 @@ def read_rows(path: Path) -> list[dict]:
 def report(rows: list[dict]) -> dict:
     """Per-arm successes (Wilson CIs) and mean return over the seeds every arm finished; each bf16 arm against fp32:
     McNemar's and Fisher's exact p, the paired return difference (Student-t 95 % CI) and Wilcoxon's p."""
-    arms = [arm for arm in ARM_FP32_MODULES if any(r["arm"] == arm for r in rows)]
+    arms = [arm for arm in ARMS if any(r["arm"] == arm for r in rows)]
     success = {arm: {int(r["seed"]): r["success"] in ("True", "1", True) for r in rows if r["arm"] == arm}
                for arm in arms}
     ret = {arm: {int(r["seed"]): float(r["return"]) for r in rows if r["arm"] == arm} for arm in arms}
@@ -159,8 +163,8 @@ def against_fp32(success: dict, ret: dict, arm: str, seeds: list[int]) -> dict:
 
 def main() -> None:
     args = parse_args()
-    if args.native_bf16 and set(args.arms) - {"fp32", "bf16"}:
-        sys.exit("--native-bf16 runs the arms fp32 and bf16 only (autocast has no per-module switch here)")
+    if args.native_bf16 and set(args.arms) - {"fp32", "bf16", "bf16_fp32_value_out"}:
+        sys.exit("--native-bf16 runs the arms fp32, bf16 and bf16_fp32_value_out only (no per-module switch)")
     args.out.mkdir(parents=True, exist_ok=True)
     csv_path = args.out / "episodes.csv"
     if args.report:
@@ -179,7 +183,7 @@ def main() -> None:
                     append_csv(csv_path, row, list(FIELDS))
         print(f"seeds {start}-{start + n - 1} done", flush=True)
     summary = report(read_rows(csv_path))
-    summary.update(policy=str(args.policy), seed=args.seed, fp32_modules={a: ARM_FP32_MODULES[a] for a in args.arms},
+    summary.update(policy=str(args.policy), seed=args.seed, arms={a: ARMS[a] for a in args.arms},
                    bf16="native autocast" if args.native_bf16 else "BF16Rounding (emulated)",
                    machine=machine_description())
     (args.out / "summary.json").write_text(json.dumps(summary, indent=2) + "\n")
