@@ -77,7 +77,9 @@ def main() -> None:
         rows.append({"name": name, "ms": sec * 1e3, "peak_gib": peak})
         print(f"  {name}: {sec * 1e3:.1f} ms" + (f", peak {peak:.2f} GiB" if peak is not None else ""), flush=True)
 
-    for name, kw in (("ours update fp32", {}), ("ours update bf16 autocast", dict(bf16_autocast=True))):
+    bf16_rows = (("bf16 autocast", dict(bf16_autocast=True)),  # R's and Q's last layers fp32 (the default)
+                 ("bf16 autocast, R/Q out bf16", dict(bf16_autocast=True, fp32_value_out=False)))  # before 2026-12-24
+    for name, kw in (("ours update fp32", {}), *((f"ours update {n}", kw) for n, kw in bf16_rows)):
         pol = bt.ours_policy(device=dev, **kw).to(dev)
         step, _ = bt.update_fn(pol, lambda: on(dev, bt.ours_batch()), list(pol.get_optim_params()))
         add(name, step, args.iters)
@@ -90,7 +92,7 @@ def main() -> None:
         del pol, step
 
     budget = dict(num_samples=512, num_elites=64, num_pi_trajs=25, iterations=8)
-    for name, kw in (("ours MPPI fp32", {}), ("ours MPPI bf16 autocast", dict(bf16_autocast=True))):
+    for name, kw in (("ours MPPI fp32", {}), *((f"ours MPPI {n}", kw) for n, kw in bf16_rows)):
         pol = bt.ours_policy(device=dev, **budget, **kw).to(dev)
         add(name, bt.act_fn(pol, lambda: on(dev, bt.ours_obs())), args.iters)
         del pol

@@ -204,6 +204,9 @@ def main():
         ("ours update fp32, channels_last", dict(channels_last=True)),
         ("ours update bf16 autocast, NCHW", dict(channels_last=False, bf16_autocast=True)),
         ("ours update bf16 autocast, channels_last", dict(channels_last=True, bf16_autocast=True)),
+        # before 2026-12-24 R's and Q's last layers ran bf16 too: what their fp32 (the default) costs
+        ("ours update bf16 autocast, channels_last, R/Q out bf16",
+         dict(channels_last=True, bf16_autocast=True, fp32_value_out=False)),
     ):
         pol = ours_policy(**kw)
         step, fl = update_fn(pol, ours_batch, list(pol.get_optim_params()))
@@ -230,6 +233,7 @@ def main():
     for name, kw in () if args.skip_mppi else (
         ("ours MPPI fp32", {}),
         ("ours MPPI bf16 autocast", dict(bf16_autocast=True)),
+        ("ours MPPI bf16 autocast, R/Q out bf16", dict(bf16_autocast=True, fp32_value_out=False)),
     ):
         pol = ours_policy(**kw)
         fn = act_fn(pol, ours_obs)
