@@ -8,6 +8,7 @@ Uses only APIs both versions have: the policy config, make_policy-free construct
 
 from __future__ import annotations
 
+import dataclasses
 import json
 
 import torch
@@ -22,7 +23,11 @@ def make_policy():
     from lerobot_gcvrl.policies.gcvrl_tdmpc.configuration_gcvrl_tdmpc import GCVRLTDMPCConfig
     from lerobot_gcvrl.policies.gcvrl_tdmpc.modeling_gcvrl_tdmpc import GCVRLTDMPCPolicy
 
-    cfg = GCVRLTDMPCConfig(device="cpu", push_to_hub=False, **CPU_CONFIG, input_features={
+    # The reference ran R's and Q's last layers in bf16; since 2026-12-24 they run fp32 under bf16 autocast (a learning
+    # change, results/fidelity#precision), so this compares the speed work with that switched back.
+    names = {f.name for f in dataclasses.fields(GCVRLTDMPCConfig)}
+    old_numerics = {"fp32_value_out": False} if "fp32_value_out" in names else {}
+    cfg = GCVRLTDMPCConfig(device="cpu", push_to_hub=False, **CPU_CONFIG, **old_numerics, input_features={
         "observation.images.image": PolicyFeature(FeatureType.VISUAL, (3, IMG, IMG)),
         "observation.images.goal": PolicyFeature(FeatureType.VISUAL, (3, IMG, IMG)),
         "observation.state": PolicyFeature(FeatureType.STATE, (S,)),
