@@ -35,8 +35,8 @@ from lerobot_gcvrl.sweep.jobs import SlurmOptions, TrainJob, VIPJob, make_execut
 
 TABLE_HEADER = """# Fig. 3 at {scale} scale
 
-Written by `lerobot-gcvrl-sweep gather` from the eval logs in this folder (`<task>/<config>/seed_<n>.csv`, 10
-held-out episodes per eval; `seed_<n>.json` says whether the run finished). Figure: `fig3.png`."""
+Written by `lerobot-gcvrl-sweep gather` from the eval logs in this folder (`<task>/<config>/seed_<n>.csv`, one row
+per eval of held-out episodes; `seed_<n>.json` says whether the run finished). Figure: `fig3.png`."""
 
 
 def _grid_args(p: argparse.ArgumentParser) -> None:

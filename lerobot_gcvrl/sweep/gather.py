@@ -287,12 +287,14 @@ def dense_evidence(stats: dict[tuple[str, str], CellStats], cells: list[tuple[st
 
 
 def findings(stats: dict[tuple[str, str], CellStats],
-             floors: dict[str, float] | None = None) -> list[tuple[str, str, str, list[tuple[str, str]]]]:
+             floors: dict[str, float] | None = None,
+             tasks: tuple[str, ...] | list[str] = TASKS) -> list[tuple[str, str, str, list[tuple[str, str]]]]:
     """The paper's five findings with our verdict: (finding, verdict, evidence, the (task, config) cells compared).
     Verdicts use final success (mean over >= 2 finished seeds). With 2-4 seeds a t-interval is too wide to separate
     anything (t = 12.7 for 2), so a difference counts when the means differ by >= 20 points and every seed of one is
     above every seed of the other. `floors` (task -> % the zero action scores on the same eval seeds, 0 where not
-    measured): a configuration "fails" when it ends less than 10 points above its task's floor."""
+    measured): a configuration "fails" when it ends less than 10 points above its task's floor. `tasks`: the grid's
+    tasks, which the evidence names."""
     floors = floors or {}
     def get(task, config):
         s = stats.get((task, config))
@@ -306,36 +308,36 @@ def findings(stats: dict[tuple[str, str], CellStats],
         return f"{task} {config[0]} {_fmt(s.final)} % (n={s.n})" if s else f"{task} {config[0]} –"
 
     out = []
-    a = [get(t, "a_sparse") for t in TASKS]
+    a = [get(t, "a_sparse") for t in tasks]
     present = [s for s in a if s is not None]
     verdict = ("not yet measurable" if not present else
-               "reproduced" if all(s.final[0] < floors.get(t, 0.0) + 10 for t, s in zip(TASKS, a) if s is not None)
+               "reproduced" if all(s.final[0] < floors.get(t, 0.0) + 10 for t, s in zip(tasks, a) if s is not None)
                else "not reproduced")
     evidence = "; ".join(ev(t, "a_sparse") + (f" (zero-action floor {floors[t]:.0f} %)" if floors.get(t) else "")
-                         for t in TASKS)
+                         for t in tasks)
     out.append(("sparse TD-MPC (a) fails", verdict, evidence,
-                [(t, "a_sparse") for t in TASKS]))
-    pairs = [(get(t, "b_bc"), get(t, "a_sparse")) for t in TASKS]
+                [(t, "a_sparse") for t in tasks]))
+    pairs = [(get(t, "b_bc"), get(t, "a_sparse")) for t in tasks]
     pairs = [(b, a_) for b, a_ in pairs if b and a_]
     verdict = ("not yet measurable" if not pairs else
                "reproduced" if all(abs(b.final[0] - a_.final[0]) < 15 for b, a_ in pairs) else "not reproduced")
     if verdict == "reproduced" and all(max(b.finals + a_.finals) == 0 for b, a_ in pairs):
         verdict += ", both at 0 % (every seed of both)"
     out.append(("BC pre-training (b) is marginal", verdict,
-                "; ".join(f"{ev(t, 'b_bc')} vs {ev(t, 'a_sparse')}" for t in TASKS),
-                [(t, c) for t in TASKS for c in ("b_bc", "a_sparse")]))
+                "; ".join(f"{ev(t, 'b_bc')} vs {ev(t, 'a_sparse')}" for t in tasks),
+                [(t, c) for t in tasks for c in ("b_bc", "a_sparse")]))
     c, b = get("hammer", "c_vip"), get("hammer", "b_bc")
     verdict = "not yet measurable" if not (c and b) else "reproduced" if apart(c, b) else "not reproduced"
     out.append(("VIP (c) strongly helps hammer", verdict, f"{ev('hammer', 'c_vip')} vs {ev('hammer', 'b_bc')}",
                 [("hammer", "c_vip"), ("hammer", "b_bc")]))
-    pairs = [(get(t, "d_balanced"), get(t, "c_vip")) for t in TASKS]
+    pairs = [(get(t, "d_balanced"), get(t, "c_vip")) for t in tasks]
     pairs = [(d, c_) for d, c_ in pairs if d and c_]
     verdict = ("not yet measurable" if not pairs else
                "reproduced" if all(apart(d, c_) for d, c_ in pairs) else
                "partly reproduced" if any(apart(d, c_) for d, c_ in pairs) else "not reproduced")
     out.append(("balanced sampling (d) is critical", verdict,
-                "; ".join(f"{ev(t, 'd_balanced')} vs {ev(t, 'c_vip')}" for t in TASKS),
-                [(t, c) for t in TASKS for c in ("d_balanced", "c_vip")]))
+                "; ".join(f"{ev(t, 'd_balanced')} vs {ev(t, 'c_vip')}" for t in tasks),
+                [(t, c) for t in tasks for c in ("d_balanced", "c_vip")]))
     e = get("door", "e_vip_only")
     verdict = "not yet measurable" if not e else "reproduced" if e.final[0] >= 50 else "not reproduced"
     out.append(("VIP-only (e) reaches satisfactory success on door (>= 50 %)", verdict, ev("door", "e_vip_only"),
@@ -360,11 +362,34 @@ def _floor_note(floors: dict[str, dict], stats: dict[tuple[str, str], CellStats]
     return text
 
 
+def marks_table(results: dict[tuple[str, str], list[Curve]], budgets: dict[str, int]) -> list[str]:
+    """Success at every 10K agent steps from 20K on, for grids whose budget is past 20K (e.g. door to 50K): each seed
+    that reached the mark, pooled as 'at end' pools (the evals of the last tenth of the budget before the mark), so
+    a longer grid reads at the marks a 20K grid ends at. Running seeds count too (n says how many)."""
+    if max(budgets.values(), default=0) <= 20_000:
+        return []
+    marks = list(range(20_000, max(budgets.values()) + 1, 10_000))
+    lines = ["", "Success at the marks (%, mean ± Student-t 95 % half-width over the seeds that reached it, n):", "",
+             "| task | configuration | " + " | ".join(f"{m // 1000}K" for m in marks) + " |",
+             "|---|---|" + "---|" * len(marks)]
+    for (task, config), curves in sorted(results.items(), key=lambda kv: (TASKS.index(kv[0][0]),
+                                                                          ALL_CONFIGS.index(kv[0][1]))):
+        width = budgets[task] // WINDOW_FRACTION
+        cells = []
+        for m in marks:
+            vals = [window_mean(c, m, width) for c in curves if c.steps and c.steps[-1] + EVAL_SLACK >= m]
+            cells.append("–" if m > budgets[task] or not vals else f"{_fmt(mean_ci(vals))} (n={len(vals)})")
+        lines.append(f"| {task} | {LABELS[config]} | " + " | ".join(cells) + " |")
+    return lines
+
+
 def write_table(results: dict[tuple[str, str], list[Curve]], budgets: dict[str, int], out_md: Path,
                 header: str = "", floors: dict[str, dict] | None = None) -> Path:
     """results/fig3/README.md: one row per cell (and per task's zero-action floor where `floors` has it), the
     paper's findings beside ours, the stability test."""
     stats = {k: s for k, v in results.items() if (s := cell_stats(v, budgets[k[0]])) is not None}
+    present = [t for t in TASKS if any(k[0] == t for k in results)] or list(budgets)
+    budgets = {t: budgets[t] for t in present if t in budgets}
     floors = {t: r for t, r in (floors or {}).items() if t in TASKS}
     floor_pct = {t: floor_on_eval_seeds(r) for t, r in floors.items()}
     lines = [header, "",
@@ -388,10 +413,13 @@ def write_table(results: dict[tuple[str, str], list[Curve]], budgets: dict[str, 
         if task in floor_pct:  # constant over steps: the same number in every success column
             f = f"{floor_pct[task]:.0f}"
             lines.append(f"| {task} | floor: the zero action, nothing learnt | – | {f} | {f} | {f} | {f} | – |")
+    b0 = next(iter(budgets.values()), 20_000)
+    n_eps = "/".join(str(n) for n in sorted({c.n_episodes for v in results.values() for c in v})) or "10"
     lines += ["", "Mean ± Student-t 95 % half-width over finished seeds; budget per task: "
               + ", ".join(f"{t} {b // 1000}K" for t, b in budgets.items()) + " agent steps. 'At end' and 'at half "
               f"budget' are each seed's mean over the evals in the last {100 // WINDOW_FRACTION} % of the budget "
-              "before the mark (at 20K: the evals at 18K, 19K and 20K), not one 10-episode eval. 'Dense return' is the "
+              f"before the mark (at {b0 / 1000:g}K: the evals from {(b0 - b0 // WINDOW_FRACTION) / 1000:g}K to "
+              f"{b0 / 1000:g}K), not one {n_eps}-episode eval. 'Dense return' is the "
               "simulator's shaped reward summed over an eval episode, logged for measurement only: (a)-(e) never "
               "train on it (the ceiling row does); it shows progress where success is still 0. 'After BC' is the "
               "eval of the BC-pre-trained policy before the online phase starts (– for (a), which starts from "
@@ -400,7 +428,8 @@ def write_table(results: dict[tuple[str, str], list[Curve]], budgets: dict[str, 
               "| paper's finding | ours | evidence (final success) | dense return at end (measured only) |",
               "|---|---|---|---|"]
     lines += [f"| {f} | {v} | {e} | {dense_evidence(stats, cells)} |"
-              for f, v, e, cells in findings(stats, floor_pct)]
+              for f, v, e, cells in findings(stats, floor_pct, present) if any(t in present for t, _ in cells)]
+    lines += marks_table(results, budgets)
     rows = []
     for (task, config), curves in sorted(results.items()):
         for c in curves:

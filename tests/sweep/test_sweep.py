@@ -742,3 +742,20 @@ def test_two_sweep_commands_starting_at_once_never_exceed_max_parallel(tmp_path)
         t.join(timeout=30)
     assert out == {"first": ["ok", "ok"], "second": ["ok", "ok"]}
     assert peak[0] == 1
+
+
+def test_a_longer_door_only_grid_is_tabled_at_its_marks_and_its_own_budget(tmp_path):
+    """The door-50K grid (20 episodes per eval every 2500 steps): success at 20K, 30K, 40K, 50K pooled like 'at end',
+    running seeds counted up to where they got; only door's budget and door's findings; the eval size as logged."""
+    steps = list(range(2500, 50_001, 2500))
+    done = Curve(steps, [5.0 * (i // 4) for i in range(len(steps))], True, 20, 1)  # 0 until 10K, then +5 per 10K
+    running = Curve(steps[:13], [10.0] * 13, False, 20, 2)  # at 32.5K
+    table = write_table({("door", "d_balanced"): [done, running]}, {"door": 50_000}, tmp_path / "README.md").read_text()
+    row = next(line for line in table.splitlines() if line.startswith("| door | (d)") and "(n=" in line)
+    cells = [c.strip() for c in row.strip("|").split("|")][2:]
+    # 20K: seed 1 pools its evals at 15K-20K (5, 5, 5), seed 2 has 10: 7.5 ± t; 40K and 50K: seed 1 alone
+    assert cells[0].endswith("(n=2)") and cells[0].startswith("8 ± ")
+    assert cells[1].endswith("(n=2)") and cells[2] == "15 (n=1)" and cells[3] == "20 (n=1)"
+    assert "budget per task: door 50K agent steps" in table and "hammer" not in table
+    assert "(at 50K: the evals from 45K to 50K), not one 20-episode eval" in table
+    assert "| VIP-only (e) reaches satisfactory success on door" in table
