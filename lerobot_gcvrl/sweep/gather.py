@@ -392,6 +392,9 @@ def write_table(results: dict[tuple[str, str], list[Curve]], budgets: dict[str, 
     budgets = {t: budgets[t] for t in present if t in budgets}
     floors = {t: r for t, r in (floors or {}).items() if t in TASKS}
     floor_pct = {t: floor_on_eval_seeds(r) for t, r in floors.items()}
+    intro = Path(out_md).parent / "header.md"  # a hand-written top (the grid's result, date, machine), kept on regather
+    if intro.is_file():
+        header = intro.read_text().rstrip() + "\n\n" + "\n".join(header.splitlines()[1:]).lstrip("\n")
     lines = [header, "",
              "| task | configuration | finished seeds (unfinished: running or lost) | after BC, step 0 (%) "
              "| success at end (%) | at half budget (%) | AUC (mean success, %) | dense return at end |",

@@ -759,3 +759,14 @@ def test_a_longer_door_only_grid_is_tabled_at_its_marks_and_its_own_budget(tmp_p
     assert "budget per task: door 50K agent steps" in table and "hammer" not in table
     assert "(at 50K: the evals from 45K to 50K), not one 20-episode eval" in table
     assert "| VIP-only (e) reaches satisfactory success on door" in table
+
+
+def test_a_hand_written_header_md_replaces_the_generated_title_and_survives_regathering(tmp_path):
+    curves = [Curve([1000, 2000], [0.0, 10.0], True, 10, 1)]
+    (tmp_path / "header.md").write_text("# Door to 50K\n\nDoor (d) solves X % at 50K (2026-12-24, 2-core EPYC).\n")
+    for _ in range(2):
+        table = write_table({("door", "d_balanced"): curves}, {"door": 2000}, tmp_path / "README.md",
+                            header="# Fig. 3 at cpu scale\n\nWritten by gather.").read_text()
+    top = "# Door to 50K\n\nDoor (d) solves X % at 50K (2026-12-24, 2-core EPYC).\n\nWritten by gather."
+    assert table.startswith(top)
+    assert "Fig. 3 at cpu scale" not in table and table.count("Door (d) solves") == 1
