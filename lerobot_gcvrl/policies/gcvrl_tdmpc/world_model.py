@@ -317,7 +317,8 @@ def planner_view(model: WorldModel) -> WorldModel | PlannerView:
         return model
     dtype = torch.get_autocast_dtype(device)
     params = [p for name in ("dynamics", "reward", "pi_net", "q") for p in getattr(model, name).parameters()]
-    key = (dtype, model.fp32_value_out, _OPTIMIZER_STEPS[0], tuple((p._version, p.data_ptr(), p.dtype, p.device) for p in params))
+    versions = tuple((p._version, p.data_ptr(), p.dtype, p.device) for p in params)
+    key = (dtype, model.fp32_value_out, _OPTIMIZER_STEPS[0], versions)
     cached = _PLANNER_VIEWS.get(model)
     if cached is None or cached[0] != key:
         cached = _PLANNER_VIEWS[model] = (key, PlannerView(model, dtype))
