@@ -99,6 +99,9 @@ def build_parser() -> argparse.ArgumentParser:
     fl.add_argument("--episodes", type=int, default=None,
                     help="seeds from the runs' first eval seed (default: their eval_episodes, i.e. the very episodes "
                          "every eval runs; more give the rate over more seeds)")
+    fl.add_argument("--eval-episodes", type=int, default=None,
+                    help="the runs' episodes per eval where the grid overrides its configs' (e.g. "
+                         "--override online.eval_episodes=20); default: the configs'")
     fl.add_argument("--out", type=Path, default=Path("results/fig3"))
     return p
 
@@ -214,7 +217,8 @@ def _gather(args, root: Path, out: Path | None = None) -> list[Path]:
         plot_fig3(results, out / "fig3.png", budgets=budgets, floors=floors, smooth=smooth,
                   title=f"Fig. 3 at {args.scale} scale: mean eval success (top) and dense return (bottom, measured "
                   f"only) over seeds, {per_seed}, 95 % CI (dashed: unfinished runs)")
-        write_table(results, budgets, out / "README.md", header=TABLE_HEADER.format(scale=args.scale), floors=floors)
+        write_table(results, budgets, out / "README.md", header=TABLE_HEADER.format(scale=args.scale), floors=floors,
+                    configs=tuple(args.configs))
     return written
 
 
@@ -232,7 +236,7 @@ def cmd_gather(args) -> int:
 def cmd_floor(args) -> int:
     if args.episodes is not None and args.episodes < 1:
         raise SystemExit(f"--episodes must be >= 1, got {args.episodes}.")
-    floors = measure_floor(args.tasks, args.episodes, args.scale, args.config_dir)
+    floors = measure_floor(args.tasks, args.episodes, args.scale, args.config_dir, args.eval_episodes)
     path = write_floor(args.out, floors)
     for task, rec in floors.items():
         print(f"{task}: zero action {floor_on_eval_seeds(rec):.0f} % on the {rec['eval_episodes']} eval seeds, "

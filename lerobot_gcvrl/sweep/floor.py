@@ -51,16 +51,21 @@ def zero_action_successes(env_cfg: GCVRLAdroitEnvConfig, seed: int, episodes: in
         env.close()
 
 
-def measure_floor(tasks, episodes: int | None = None, scale: str = "cpu", config_dir: Path = CONFIG_DIR) -> dict:
-    """{task: floor record} for each task; `episodes` defaults to the runs' eval_episodes (their very seeds)."""
+def measure_floor(tasks, episodes: int | None = None, scale: str = "cpu", config_dir: Path = CONFIG_DIR,
+                  eval_episodes: int | None = None) -> dict:
+    """{task: floor record} for each task; `episodes` defaults to the runs' eval_episodes (their very seeds).
+    `eval_episodes`: the runs' episodes per eval where a grid overrides its configs' (the door-50K grid's 20)."""
+    if eval_episodes is not None and eval_episodes < 1:
+        raise ValueError(f"eval_episodes must be >= 1, got {eval_episodes}.")
     out = {}
     for task in tasks:
-        env_cfg, seed, eval_episodes = eval_settings(task, scale, config_dir)
-        n = eval_episodes if episodes is None else episodes
+        env_cfg, seed, configured = eval_settings(task, scale, config_dir)
+        per_eval = configured if eval_episodes is None else eval_episodes
+        n = per_eval if episodes is None else episodes
         if n < 1:  # 0 must not quietly mean "the default"
             raise ValueError(f"episodes must be >= 1, got {n}.")
         hits = zero_action_successes(env_cfg, seed, n)
-        out[task] = {"policy": "zero action", "seed": seed, "eval_episodes": eval_episodes,
+        out[task] = {"policy": "zero action", "seed": seed, "eval_episodes": per_eval,
                      "successes": [int(h) for h in hits],
                      "measured": time.strftime("%Y-%m-%d %H:%M UTC", time.gmtime())}
     return out

@@ -296,9 +296,9 @@ def findings(stats: dict[tuple[str, str], CellStats],
     measured): a configuration "fails" when it ends less than 10 points above its task's floor. `tasks`: the grid's
     tasks, which the evidence names."""
     floors = floors or {}
-    def get(task, config):
+    def get(task, config, min_seeds=2):
         s = stats.get((task, config))
-        return s if s is not None and s.n >= 2 else None
+        return s if s is not None and s.n >= min_seeds else None
 
     def apart(hi: CellStats, lo: CellStats) -> bool:
         return hi.final[0] - lo.final[0] >= 20 and min(hi.finals) > max(lo.finals)
@@ -308,11 +308,14 @@ def findings(stats: dict[tuple[str, str], CellStats],
         return f"{task} {config[0]} {_fmt(s.final)} % (n={s.n})" if s else f"{task} {config[0]} –"
 
     out = []
-    a = [get(t, "a_sparse") for t in tasks]
+    # "Fails" is judged on one seed too (a grid may afford only one (a) seed); the verdict then says so.
+    a = [get(t, "a_sparse", min_seeds=1) for t in tasks]
     present = [s for s in a if s is not None]
     verdict = ("not yet measurable" if not present else
                "reproduced" if all(s.final[0] < floors.get(t, 0.0) + 10 for t, s in zip(tasks, a) if s is not None)
                else "not reproduced")
+    if present and min(s.n for s in present) == 1:
+        verdict += " (on 1 seed)"
     evidence = "; ".join(ev(t, "a_sparse") + (f" (zero-action floor {floors[t]:.0f} %)" if floors.get(t) else "")
                          for t in tasks)
     out.append(("sparse TD-MPC (a) fails", verdict, evidence,
@@ -384,14 +387,16 @@ def marks_table(results: dict[tuple[str, str], list[Curve]], budgets: dict[str, 
 
 
 def write_table(results: dict[tuple[str, str], list[Curve]], budgets: dict[str, int], out_md: Path,
-                header: str = "", floors: dict[str, dict] | None = None) -> Path:
+                header: str = "", floors: dict[str, dict] | None = None, configs: tuple[str, ...] = ()) -> Path:
     """results/fig3/README.md: one row per cell (and per task's zero-action floor where `floors` has it), the
-    paper's findings beside ours, the stability test."""
+    paper's findings beside ours, the stability test. A finding is listed where the grid has every one of the
+    configurations it compares (those in `results` or `configs`, the grid's own, also those not started yet)."""
     stats = {k: s for k, v in results.items() if (s := cell_stats(v, budgets[k[0]])) is not None}
     present = [t for t in TASKS if any(k[0] == t for k in results)] or list(budgets)
     budgets = {t: budgets[t] for t in present if t in budgets}
     floors = {t: r for t, r in (floors or {}).items() if t in TASKS}
     floor_pct = {t: floor_on_eval_seeds(r) for t, r in floors.items()}
+    grid_configs = set(configs) | {c for _, c in results}
     intro = Path(out_md).parent / "header.md"  # a hand-written top (the grid's result, date, machine), kept on regather
     if intro.is_file():
         header = intro.read_text().rstrip() + "\n\n" + "\n".join(header.splitlines()[1:]).lstrip("\n")
@@ -431,7 +436,8 @@ def write_table(results: dict[tuple[str, str], list[Curve]], budgets: dict[str, 
               "| paper's finding | ours | evidence (final success) | dense return at end (measured only) |",
               "|---|---|---|---|"]
     lines += [f"| {f} | {v} | {e} | {dense_evidence(stats, cells)} |"
-              for f, v, e, cells in findings(stats, floor_pct, present) if any(t in present for t, _ in cells)]
+              for f, v, e, cells in findings(stats, floor_pct, present) if any(t in present for t, _ in cells)
+              and all(c in grid_configs for _, c in cells)]
     lines += marks_table(results, budgets)
     rows = []
     for (task, config), curves in sorted(results.items()):

@@ -20,6 +20,11 @@ def test_the_zero_action_solves_pen_eval_seed_7_and_no_door_seed(tmp_path):
     assert floors["pen"]["successes"] == [0] * 7 + [1]
     assert floors["pen"]["eval_episodes"] == 10 and floor_on_eval_seeds(floors["pen"]) == pytest.approx(12.5)
     assert measure_floor(["door"], episodes=1)["door"]["successes"] == [0]
+    # A grid that evaluates 20 episodes (the door-50K grid's override) tables the floor of its first 20 seeds.
+    door = measure_floor(["door"], episodes=1, eval_episodes=20)["door"]
+    assert door["eval_episodes"] == 20 and door["successes"] == [0]
+    with pytest.raises(ValueError, match="eval_episodes must be >= 1"):
+        measure_floor(["door"], episodes=1, eval_episodes=0)
 
 
 def test_floor_file_merges_tasks_and_a_broken_one_says_how_to_fix_it(tmp_path):

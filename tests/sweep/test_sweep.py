@@ -750,7 +750,9 @@ def test_a_longer_door_only_grid_is_tabled_at_its_marks_and_its_own_budget(tmp_p
     steps = list(range(2500, 50_001, 2500))
     done = Curve(steps, [5.0 * (i // 4) for i in range(len(steps))], True, 20, 1)  # 0 until 10K, then +5 per 10K
     running = Curve(steps[:13], [10.0] * 13, False, 20, 2)  # at 32.5K
-    table = write_table({("door", "d_balanced"): [done, running]}, {"door": 50_000}, tmp_path / "README.md").read_text()
+    grid = ("a_sparse", "c_vip", "d_balanced", "e_vip_only")
+    table = write_table({("door", "d_balanced"): [done, running]}, {"door": 50_000}, tmp_path / "README.md",
+                        configs=grid).read_text()
     row = next(line for line in table.splitlines() if line.startswith("| door | (d)") and "(n=" in line)
     cells = [c.strip() for c in row.strip("|").split("|")][2:]
     # 20K: seed 1 pools its evals at 15K-20K (5, 5, 5), seed 2 has 10: 7.5 ± t; 40K and 50K: seed 1 alone
@@ -759,6 +761,14 @@ def test_a_longer_door_only_grid_is_tabled_at_its_marks_and_its_own_budget(tmp_p
     assert "budget per task: door 50K agent steps" in table and "hammer" not in table
     assert "(at 50K: the evals from 45K to 50K), not one 20-episode eval" in table
     assert "| VIP-only (e) reaches satisfactory success on door" in table
+    # The grid's own configurations name its findings: (b) is not in it, so "BC pre-training is marginal" is not
+    # listed; (a) runs one seed, which "fails" is judged on and says so.
+    sparse = Curve(steps, [0.0] * len(steps), True, 20, 1)
+    table = write_table({("door", "d_balanced"): [done, running], ("door", "a_sparse"): [sparse]}, {"door": 50_000},
+                        tmp_path / "README.md", configs=grid).read_text()
+    assert "BC pre-training (b) is marginal" not in table
+    assert "| sparse TD-MPC (a) fails | reproduced (on 1 seed) | door a 0 % (n=1) |" in table
+    assert "| balanced sampling (d) is critical | not yet measurable |" in table
 
 
 def test_a_hand_written_header_md_replaces_the_generated_title_and_survives_regathering(tmp_path):
