@@ -1,6 +1,7 @@
 """`lerobot-gcvrl-ship-policy`: ship a trained checkpoint as `policies/<name>/` with a card, and push it to the hub.
 
     lerobot-gcvrl-ship-policy <run>/checkpoints/<step>/pretrained_model --name door_d_balanced [--eval-episodes 20]
+        [--also-fp32]    # where bf16 is native here: the same seeds again in fp32 (what CPUs without bf16 run)
     lerobot-gcvrl-ship-policy policies/door_d_balanced --push-to-hub --repo-id <user>/gcvrl_door_d_balanced
     lerobot-gcvrl-ship-policy <...>/pretrained_model --name door_d_balanced --push-to-hub --repo-id <user>/<name>
 
@@ -58,6 +59,8 @@ def main(argv: list[str] | None = None) -> int:
                                                          "found in the sweep's job log)")
     p.add_argument("--machine", default=None, help="machine description for the card (default: this machine)")
     p.add_argument("--force", action="store_true", help="replace an existing policies/<name>")
+    p.add_argument("--also-fp32", action="store_true", help="where the eval runs bf16 (native here), evaluate the "
+                   "same seeds again in fp32, as CPUs without native bf16 run it; the card tables both")
     p.add_argument("--push-to-hub", action="store_true", help="also push it with LeRobot's policy push")
     p.add_argument("--repo-id", default=None, help="<user or org>/<name> on the hub")
     p.add_argument("--private", action="store_true", help="create the hub repo as private")
@@ -75,7 +78,7 @@ def main(argv: list[str] | None = None) -> int:
             torch_threads()
             folder = ship(a.source, a.name, a.policies_dir, a.eval_episodes, a.eval_seed,
                           a.eval_dir or Path("outputs/ship") / a.name, a.videos, a.video_size, a.eval_batch,
-                          a.force, a.device, a.train_command, a.machine)
+                          a.force, a.device, a.train_command, a.machine, a.also_fp32)
         if a.push_to_hub:
             url = push(folder, a.repo_id, a.private)
             print(f"Pushed {folder} to {url}")

@@ -45,6 +45,26 @@ def training_summary(online: dict) -> str:
     return f"{demos} with {' + '.join(rewards) or 'no online reward'}, no hand-written dense reward"
 
 
+PRECISION_WORDS = {"bf16": "bf16 autocast, native on this CPU (R's and Q's last layers fp32)",
+                   "fp32": "fp32 (bf16 autocast off, or no native bf16 on this CPU)"}
+
+
+def other_evals_section(info: dict) -> str:
+    """The same seeds in another precision: a policy near 10 % can flip episodes on tiny numeric changes, so the
+    card shows how much its number moves between what bf16 CPUs and the others compute."""
+    others = info.get("other_evals") or []
+    if not others:
+        return ""
+    e = info["eval"]
+    rows = [f"| {e.get('precision', 'fp32')} (above) | {info['eval_machine']} | {e['successes']}/{e['episodes']} "
+            f"({pct(e['wilson_ci95'][0])}-{pct(e['wilson_ci95'][1])} %) | – | – |"]
+    rows += [f"| {o['precision']} | {o['machine']} | {o['successes']}/{o['episodes']} ({pct(o['wilson_ci95'][0])}-"
+             f"{pct(o['wilson_ci95'][1])} %) | {len(o['only_here'])} | {len(o['only_main'])} |" for o in others]
+    return ("## The same seeds in another precision\n\nCPUs without native bf16 (e.g. AVX2-only) run the policy in "
+            "fp32. Same seeds, same torch seed; Wilson 95 % intervals.\n\n| precision | machine | success | solved "
+            "only here | solved only above |\n|---|---|---|---|---|\n" + "\n".join(rows) + "\n\n")
+
+
 def card_text(info: dict) -> str:
     e = info["eval"]
     lo, hi = e["wilson_ci95"]
@@ -74,6 +94,7 @@ it acts from a {env['image_size']} px camera view and a goal image, trained {rew
 | training seed | {info['seed']} |
 | eval | {e['episodes']} episodes on seeds {seeds} (held out: training episodes use seeds seed x 1000003 + i, the training loop's evals 100000 + i), MPPI on its mean, torch seeded with {e['seed']}; mean first success at agent step {e['mean_first_success_step'] if e['mean_first_success_step'] is not None else '–'} |
 | eval success | {pct(e['success_rate'])} % ({e['successes']}/{e['episodes']}), Wilson 95 % CI {pct(lo)}-{pct(hi)} % |
+| precision | {PRECISION_WORDS.get(e.get('precision', 'fp32'), e.get('precision'))} |
 | shipped / evaluated | {info['eval_date']}, {info['eval_machine']} |
 | checkpoint written | {info['checkpoint_date']}{f", after {info['train_wall_min']} min of training" if info.get('train_wall_min') else ''} |
 | source checkpoint | `{info['source']}` |
@@ -97,9 +118,9 @@ From the hub, `--policy.path=<user>/<repo>` instead (with `pip install lerobot_p
 `gcvrl_tdmpc` type). The env flags must be the ones above (the policy's input size).
 
 Reproduce this card: `lerobot-gcvrl-ship-policy <checkpoint>/pretrained_model --name {name} --eval-episodes
-{e['episodes']} --eval-seed {e['seed']}` (re-evaluates with the same seeds and torch seed).
+{e['episodes']} --eval-seed {e['seed']}{' --also-fp32' if info.get('other_evals') else ''}` (re-evaluates with the same seeds and torch seed).
 
-## Per-episode results (`eval_info.json`)
+{other_evals_section(info)}## Per-episode results (`eval_info.json`)
 
 | seed | success | first success (agent step) | final door hinge (rad) |
 |---|---|---|---|
@@ -114,10 +135,25 @@ LeRobot's pretrained_model layout: `config.json`, `model.safetensors`, `policy_p
 """
 
 
+def other_eval(result: dict, main: dict, machine: str) -> dict:
+    """A second eval of the same seeds (another precision): its success and the episodes only one of the two
+    solved, so the card tells a real difference from a few flipped episodes."""
+    mine = {e["seed"]: bool(e["success"]) for e in result["episodes"]}
+    ref = {e["seed"]: bool(e["success"]) for e in main["episodes"]}
+    k, n = sum(mine.values()), len(mine)
+    return {"machine": machine, "precision": result["precision"], "episodes": n, "successes": k,
+            "success_rate": k / n, "wilson_ci95": list(wilson_interval(k, n)), "avg_return": result["avg_return"],
+            "only_here": sorted(s for s in mine if mine[s] and not ref.get(s)),
+            "only_main": sorted(s for s in mine if ref.get(s) and not mine[s]),
+            "successes_per_seed": {str(s): v for s, v in mine.items()}}
+
+
 def ship_info(name: str, src: Path, train_cfg: dict, result: dict, episodes: int, seed: int, eval_dir: Path,
-              has_strip: bool, train_command: str | None, machine: str | None) -> dict:
-    """ship_info.json (and the card's numbers): the env, the training run, the eval and each episode."""
+              has_strip: bool, train_command: str | None, machine: str | None, others: list[dict] = ()) -> dict:
+    """ship_info.json (and the card's numbers): the env, the training run, the eval and each episode; `others`:
+    the same seeds evaluated in another precision (ship --also-fp32)."""
     eps = result["episodes"]
+    machine = machine or machine_description()
     successes = sum(bool(e["success"]) for e in eps)
     firsts = [e["first_success_step"] for e in eps if e["first_success_step"] is not None]
     env = env_config(train_cfg)
@@ -139,12 +175,14 @@ def ship_info(name: str, src: Path, train_cfg: dict, result: dict, episodes: int
         "source": str(src.resolve()),
         "checkpoint_date": dt.datetime.fromtimestamp(stat.st_mtime, dt.timezone.utc).strftime("%Y-%m-%d %H:%M UTC"),
         "eval_date": dt.datetime.now(dt.timezone.utc).strftime("%Y-%m-%d %H:%M UTC"),
-        "eval_machine": machine or machine_description(),
+        "eval_machine": machine,
         "eval": {"episodes": episodes, "successes": successes, "success_rate": successes / episodes,
                  "wilson_ci95": list(wilson_interval(successes, episodes)), "seed": seed,
                  "mean_first_success_step": round(sum(firsts) / len(firsts), 1) if firsts else None,
                  "avg_return": result["avg_return"], "eval_s": round(result["eval_s"], 1),
+                 "precision": result.get("precision", "fp32"),
                  "videos_dir": str(Path(eval_dir).resolve() / "videos") if result["videos"] else None},
         "strip": STRIP if has_strip else None,
+        "other_evals": [other_eval(o, result, machine) for o in others],
         "episodes": [{k: v for k, v in e.items() if k != "video"} for e in eps],
     }

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import json
 from pathlib import Path
 
 import gymnasium as gym
@@ -9,6 +10,7 @@ import torch
 from lerobot.configs.policies import PreTrainedConfig
 
 from lerobot_gcvrl.online.rollout import PolicyActor, evaluate
+from lerobot_gcvrl.policies.gcvrl_tdmpc.precision import resolve_bf16
 from lerobot_gcvrl.shipping.source import env_config
 
 # Held-out eval seeds 200000 + i: training episodes use seeds seed * 1000003 + i and the training loop's evals
@@ -16,14 +18,25 @@ from lerobot_gcvrl.shipping.source import env_config
 HELD_OUT_SEED = 200_000
 
 
+def eval_precision(folder: Path, device: str | None = None, fp32: bool = False) -> str:
+    """What the policy in `folder` computes in when evaluated here: 'bf16' where its bf16_autocast is on and this
+    device runs bf16 natively (R's and Q's last layers stay fp32 where fp32_value_out), else 'fp32'."""
+    cfg = json.loads((Path(folder) / "config.json").read_text())
+    device_type = (device or cfg.get("device") or "cpu").split(":")[0]
+    if fp32 or not resolve_bf16(bool(cfg.get("bf16_autocast")), device_type):
+        return "fp32"
+    return "bf16" if cfg.get("fp32_value_out", True) else "bf16, R and Q out bf16"
+
+
 def evaluate_folder(folder: Path, train_cfg: dict, episodes: int, seed: int, eval_dir: Path, videos: int,
-                    video_size: int, batch: int, device: str | None = None) -> dict:
+                    video_size: int, batch: int, device: str | None = None, fp32: bool = False) -> dict:
     """lerobot-gcvrl-eval's evaluation of the policy in `folder` (same loading, same rollout code), with episodes
-    planned `batch` at a time and torch seeded, so the same call gives the same numbers."""
+    planned `batch` at a time and torch seeded, so the same call gives the same numbers. `fp32`: with bf16
+    autocast off, as a CPU without native bf16 runs it."""
     # lazy: lerobot.policies (every LeRobot policy) takes ~0.5 s to import; needed once the folder is copied
     from lerobot.policies import make_policy, make_pre_post_processors
 
-    overrides = [f"--device={device}"] if device else []
+    overrides = ([f"--device={device}"] if device else []) + (["--bf16_autocast=false"] if fp32 else [])
     policy_cfg = PreTrainedConfig.from_pretrained(folder, cli_overrides=overrides)
     policy_cfg.pretrained_path = Path(folder)
     plain_env = env_config(train_cfg)

@@ -281,6 +281,53 @@ def test_failure_mid_ship_leaves_no_folder_and_keeps_the_old_one(tiny_checkpoint
     assert [p.name for p in policies.iterdir()] == ["door_x"] and (old / "README.md").read_text() == "previous card"
 
 
+def test_also_fp32_evaluates_the_same_seeds_again_where_bf16_is_native(tiny_checkpoint, tmp_path):
+    """--also-fp32 on a bf16-autocast policy: where this CPU runs bf16 natively the card tables a second, fp32 eval
+    of the same seeds (what CPUs without bf16 compute); elsewhere the eval already was fp32 and it says so."""
+    import shutil
+
+    from lerobot_gcvrl.policies.gcvrl_tdmpc.precision import bf16_runs_natively
+
+    src = tmp_path / "bf16_checkpoint"
+    shutil.copytree(tiny_checkpoint, src)
+    cfg = json.loads((src / "config.json").read_text())
+    (src / "config.json").write_text(json.dumps({**cfg, "bf16_autocast": True}))
+    r = _ship(src, tmp_path / "policies", "door_bf16", "--also-fp32", "--videos", "0")
+    assert r.returncode == 0, r.stderr[-4000:]
+    shipped = tmp_path / "policies" / "door_bf16"
+    info = json.loads((shipped / "ship_info.json").read_text())
+    card = (shipped / "README.md").read_text()
+    if bf16_runs_natively("cpu"):
+        assert info["eval"]["precision"] == "bf16" and "| precision | bf16 autocast, native" in card
+        (other,) = info["other_evals"]
+        assert other["precision"] == "fp32" and other["episodes"] == EPISODES
+        assert sorted(other["successes_per_seed"]) == [str(SEED + i) for i in range(EPISODES)]
+        assert "## The same seeds in another precision" in card and "--also-fp32" in card
+        assert f"| fp32 | {info['eval_machine']} | {other['successes']}/{EPISODES} (" in card
+    else:
+        assert info["eval"]["precision"] == "fp32" and info["other_evals"] == []
+        assert "already ran fp32 on this machine" in r.stdout and "another precision" not in card
+
+
+def test_a_second_eval_counts_the_episodes_only_one_of_the_two_solved():
+    from lerobot_gcvrl.shipping.card import other_eval, other_evals_section
+
+    def result(successes, precision):
+        return {"precision": precision, "avg_return": 0.0,
+                "episodes": [{"seed": SEED + i, "success": s} for i, s in enumerate(successes)]}
+
+    main = result([1, 1, 0, 0], "bf16")
+    o = other_eval(result([1, 0, 1, 1], "fp32"), main, "a 2-core EPYC")
+    assert (o["successes"], o["episodes"], o["success_rate"]) == (3, 4, 0.75)
+    assert o["only_here"] == [SEED + 2, SEED + 3] and o["only_main"] == [SEED + 1]
+    info = {"eval": {"precision": "bf16", "successes": 2, "episodes": 4, "wilson_ci95": [0.15, 0.85]},
+            "eval_machine": "a 2-core EPYC", "other_evals": [o]}
+    section = other_evals_section(info)
+    assert "| bf16 (above) | a 2-core EPYC | 2/4 (15-85 %) | – | – |" in section
+    assert "| fp32 | a 2-core EPYC | 3/4 (" in section and section.rstrip().endswith("| 2 | 1 |")
+    assert other_evals_section({**info, "other_evals": []}) == ""
+
+
 def test_success_strip_from_a_video(tmp_path):
     import numpy as np
     from PIL import Image
