@@ -27,6 +27,8 @@ def paper_scale(task: str, name: str) -> dict:
         "job_name": f"{task}_{name}",
         "seed": 1,
         "batch_size": 256,
+        # Our expert's demos for every task; MoDem's (datasets/gcvrl_adroit_<task>_modem) were no better in (d) at
+        # 20K on door or hammer, only in BC on hammer (results/demos/README.md, "Defaults").
         "dataset": {"repo_id": f"lerobot_gcvrl/gcvrl_adroit_{task}", "root": f"datasets/gcvrl_adroit_{task}"},
         "env": {"type": "gcvrl_adroit", "task": task, "image_size": 224, "camera": "view_1"},
         "policy": {"type": "gcvrl_tdmpc", "device": "cuda", "push_to_hub": False},
