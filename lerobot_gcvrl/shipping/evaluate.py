@@ -18,12 +18,12 @@ from lerobot_gcvrl.shipping.source import env_config
 HELD_OUT_SEED = 200_000
 
 
-def eval_precision(folder: Path, device: str | None = None, fp32: bool = False) -> str:
+def eval_precision(folder: Path, device: str | None = None) -> str:
     """What the policy in `folder` computes in when evaluated here: 'bf16' where its bf16_autocast is on and this
     device runs bf16 natively (R's and Q's last layers stay fp32 where fp32_value_out), else 'fp32'."""
     cfg = json.loads((Path(folder) / "config.json").read_text())
     device_type = (device or cfg.get("device") or "cpu").split(":")[0]
-    if fp32 or not resolve_bf16(bool(cfg.get("bf16_autocast")), device_type):
+    if not resolve_bf16(bool(cfg.get("bf16_autocast")), device_type):
         return "fp32"
     return "bf16" if cfg.get("fp32_value_out", True) else "bf16, R and Q out bf16"
 

@@ -48,8 +48,9 @@ def ship(src: Path, name: str, policies_dir: Path, episodes: int, seed: int, eva
               flush=True)
         result = evaluate_folder(tmp, train_cfg, episodes, seed, Path(eval_dir), videos, video_size, batch, device)
         result["precision"] = eval_precision(tmp, device)
-        others = [fp32_eval(tmp, train_cfg, episodes, seed, Path(eval_dir), batch, device)] if also_fp32 else []
-        others = [o for o in others if o is not None]
+        fp32 = fp32_eval(tmp, train_cfg, episodes, seed, Path(eval_dir), batch, device, result["precision"]) \
+            if also_fp32 else None
+        others = [fp32] if fp32 else []
         eps = result["episodes"]
         strip = None
         success_video = next((e["video"] for e in eps if e["success"] and e.get("video")), None)
@@ -80,10 +81,10 @@ def ship(src: Path, name: str, policies_dir: Path, episodes: int, seed: int, eva
 
 
 def fp32_eval(folder: Path, train_cfg: dict, episodes: int, seed: int, eval_dir: Path, batch: int,
-              device: str | None) -> dict | None:
+              device: str | None, main_precision: str) -> dict | None:
     """The same held-out seeds with bf16 autocast off: what the policy does on a CPU without native bf16 (an
     AVX2-only EPYC), where a ~10 % policy can flip on tiny numeric changes. None where the main eval ran fp32."""
-    if eval_precision(folder, device) == "fp32":
+    if main_precision == "fp32":
         print("--also-fp32: the eval already ran fp32 on this machine (no native bf16, or bf16_autocast off); "
               "no second eval.", flush=True)
         return None
