@@ -359,22 +359,23 @@ def test_make_demo_report(shipped, tmp_path):
     assert r.returncode == 0 and "shipped policy: success 0 % (0/1)" in r.stdout
 
 
-REAL = Path(__file__).resolve().parents[2] / "policies" / "door_d_balanced"
+SHIPPED = sorted(p.parent for p in (Path(__file__).resolve().parents[2] / "policies").glob("*/model.safetensors"))
 
 
 @pytest.mark.slow  # a long CLI run: `make test-all`
-@pytest.mark.skipif(not (REAL / "model.safetensors").exists(), reason="no door policy shipped yet")
-def test_the_shipped_door_policy_runs_in_both_eval_clis(tmp_path):
-    """policies/door_d_balanced (a real training run): its card agrees with its eval, and it loads and acts in
-    lerobot-gcvrl-eval (on one seed where its own eval succeeded, at the card's settings) and in lerobot-eval."""
-    info = json.loads((REAL / "ship_info.json").read_text())
-    ev = json.loads((REAL / "eval_info.json").read_text())
+@pytest.mark.skipif(not SHIPPED, reason="no policy shipped yet")
+@pytest.mark.parametrize("policy_dir", SHIPPED, ids=[p.name for p in SHIPPED])
+def test_each_shipped_policy_runs_in_both_eval_clis(tmp_path, policy_dir):
+    """policies/<name> (real training runs, e.g. door_d_balanced): its card agrees with its eval, and it loads and
+    acts in lerobot-gcvrl-eval (on one seed where its own eval succeeded, at the card's settings) and in lerobot-eval."""
+    info = json.loads((policy_dir / "ship_info.json").read_text())
+    ev = json.loads((policy_dir / "eval_info.json").read_text())
     wins = [e["seed"] for e in ev["episodes"] if e["success"]]
     assert info["eval"]["success_rate"] == pytest.approx(len(wins) / len(ev["episodes"])) and wins
     assert f"{round(100 * len(wins) / len(ev['episodes']))} % ({len(wins)}/{len(ev['episodes'])}" in \
-        (REAL / "README.md").read_text()
+        (policy_dir / "README.md").read_text()
     out = tmp_path / "eval"
-    r = subprocess.run([str(BIN / "lerobot-gcvrl-eval"), f"--policy.path={REAL}", *info["env_flags"],
+    r = subprocess.run([str(BIN / "lerobot-gcvrl-eval"), f"--policy.path={policy_dir}", *info["env_flags"],
                         "--episodes=1", f"--seed={wins[0]}", "--videos=0", f"--output_dir={out}"],
                        capture_output=True, text=True, timeout=600, env=ENV)
     assert r.returncode == 0, r.stderr[-4000:]
@@ -383,7 +384,7 @@ def test_the_shipped_door_policy_runs_in_both_eval_clis(tmp_path):
     # the card's; it must run the full episode on the requested seed
     assert one["seed"] == wins[0] and one["length"] == info["env"]["episode_length"]
     out = tmp_path / "lerobot_eval"
-    r = subprocess.run([str(BIN / "lerobot-eval"), f"--policy.path={REAL}", "--env.type=gcvrl_adroit",
+    r = subprocess.run([str(BIN / "lerobot-eval"), f"--policy.path={policy_dir}", "--env.type=gcvrl_adroit",
                         *info["env_flags"], "--env.episode_length=10", "--eval.n_episodes=1", "--eval.batch_size=1",
                         f"--output_dir={out}"], capture_output=True, text=True, timeout=600, env=ENV)
     assert r.returncode == 0, r.stderr[-4000:]
