@@ -432,12 +432,13 @@ def write_table(results: dict[tuple[str, str], list[Curve]], budgets: dict[str, 
               "train on it (the ceiling row does); it shows progress where success is still 0. 'After BC' is the "
               "eval of the BC-pre-trained policy before the online phase starts (– for (a), which starts from "
               "scratch): online training helps where 'at end' is above it."
-              + _floor_note(floors, stats), "",
-              "| paper's finding | ours | evidence (final success) | dense return at end (measured only) |",
-              "|---|---|---|---|"]
-    lines += [f"| {f} | {v} | {e} | {dense_evidence(stats, cells)} |"
-              for f, v, e, cells in findings(stats, floor_pct, present) if any(t in present for t, _ in cells)
-              and all(c in grid_configs for _, c in cells)]
+              + _floor_note(floors, stats)]
+    verdicts = [f"| {f} | {v} | {e} | {dense_evidence(stats, cells)} |"
+                for f, v, e, cells in findings(stats, floor_pct, present) if any(t in present for t, _ in cells)
+                and all(c in grid_configs for _, c in cells)]
+    if verdicts:  # a grid of one configuration (e.g. hammer (d) alone) compares nothing the paper claims
+        lines += ["", "| paper's finding | ours | evidence (final success) | dense return at end (measured only) |",
+                  "|---|---|---|---|", *verdicts]
     lines += marks_table(results, budgets)
     rows = []
     for (task, config), curves in sorted(results.items()):

@@ -771,6 +771,16 @@ def test_a_longer_door_only_grid_is_tabled_at_its_marks_and_its_own_budget(tmp_p
     assert "| balanced sampling (d) is critical | not yet measurable |" in table
 
 
+def test_a_grid_of_one_configuration_has_no_findings_table(tmp_path):
+    """Hammer (d) alone to 50K compares nothing the paper claims: no findings table, not an empty one."""
+    steps = list(range(2500, 50_001, 2500))
+    curves = [Curve(steps, [0.0] * len(steps), True, 20, 1)]
+    table = write_table({("hammer", "d_balanced"): curves}, {"hammer": 50_000}, tmp_path / "README.md",
+                        configs=("d_balanced",)).read_text()
+    assert "paper's finding" not in table
+    assert "| hammer | (d) + balanced sampling | 0 (n=1) |" in table  # the marks table is still there
+
+
 def test_a_hand_written_header_md_replaces_the_generated_title_and_survives_regathering(tmp_path):
     curves = [Curve([1000, 2000], [0.0, 10.0], True, 10, 1)]
     (tmp_path / "header.md").write_text("# Door to 50K\n\nDoor (d) solves X % at 50K (2026-12-24, 2-core EPYC).\n")
